@@ -1,0 +1,296 @@
+//! The HybridNet layers as Burn modules, device-agnostic: classical [`Conv3x3`] and [`Linear`],
+//! and the quantum [`FlippedQuanv3x3`] and [`DataReUploadingLinear`].
+//!
+//! The quantum primitives come from [`Primitives`], so that a faster exponential, Pauli
+//! transform or data embedding slots in without touching the layers.
+use crate::complex::CTensor;
+use crate::expm::{DataEmbedding, ExpPrecision, MatrixExp, TaylorExp, TaylorRealEmbedding};
+use crate::pauli::{ButterflyWht, PauliTransform};
+use burn::module::{Module, Param};
+use burn::tensor::module::{conv2d, unfold4d};
+use burn::tensor::ops::{ConvOptions, UnfoldOptions};
+use burn::tensor::Tensor;
+use std::sync::Arc;
+
+/// How FlippedQuanv3x3 is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum QuanvPath {
+    /// An ordinary conv2d with the derived kernel `K[o,c,j,k] = Re(conj φ_j φ_k)/C_in` (SPEC §3).
+    Fast,
+    /// The observable `O(x) = (M + Mᵀ)/2` built for every patch and `Re⟨φ|O|φ⟩` evaluated.
+    Literal,
+}
+
+/// Which embedding and readout the DataReUploadingLinear follows (SPEC §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Convention {
+    /// `W = expm(−i H_M/(2L))`, readout `⟨ψ|(P_k ⊗ I_8)|ψ⟩`.
+    Paper,
+    /// `W = expm(+i H_M/L)`, readout `|ψ_k|²` (the authors' code).
+    Code,
+}
+
+impl Convention {
+    /// `s` in `W = expm(i s H_M)`.
+    pub fn embedding_scale(self, layers: usize) -> f64 {
+        match self {
+            Convention::Paper => -0.5 / layers as f64,
+            Convention::Code => 1.0 / layers as f64,
+        }
+    }
+}
+
+/// The quantum primitives a model uses.
+#[derive(Clone, Debug)]
+pub struct Primitives {
+    /// `exp(A)` for SU(N).
+    pub expm: Arc<dyn MatrixExp>,
+    /// `Σ θ_j G_j`.
+    pub pauli: Arc<dyn PauliTransform>,
+    /// `exp(i s H)` for the data.
+    pub embed: Arc<dyn DataEmbedding>,
+    /// How quanv is evaluated.
+    pub quanv: QuanvPath,
+}
+
+impl Default for Primitives {
+    fn default() -> Self {
+        Self {
+            expm: Arc::new(TaylorExp { precision: ExpPrecision::PromoteF64 }),
+            pauli: Arc::new(ButterflyWht),
+            embed: Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
+            quanv: QuanvPath::Fast,
+        }
+    }
+}
+
+/// Conv2d 3×3, stride 1, no padding (cross-correlation, PyTorch layout).
+#[derive(Module, Debug)]
+pub struct Conv3x3 {
+    /// `(C_out, C_in, 3, 3)`.
+    pub weight: Param<Tensor<4>>,
+    /// `(C_out,)`.
+    pub bias: Param<Tensor<1>>,
+}
+
+impl Conv3x3 {
+    /// # Shapes
+    /// `(B, C_in, H, W)` → `(B, C_out, H−2, W−2)`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        conv2d(x, self.weight.val(), Some(self.bias.val()), ConvOptions::new([1, 1], [0, 0], [1, 1], 1))
+    }
+}
+
+/// Linear layer, PyTorch layout.
+#[derive(Module, Debug)]
+pub struct Linear {
+    /// `(out, in)`.
+    pub weight: Param<Tensor<2>>,
+    /// `(out,)`.
+    pub bias: Param<Tensor<1>>,
+}
+
+impl Linear {
+    /// # Shapes
+    /// `(B, in)` → `(B, out)`.
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        x.matmul(self.weight.val().transpose()) + self.bias.val().unsqueeze::<2>()
+    }
+}
+
+/// FlippedQuanv3x3 (SPEC §3): `y[o] = (1/C_in) Σ_c Re⟨φ_oc|O(patch_c)|φ_oc⟩ + bias[o]`.
+#[derive(Module, Debug)]
+pub struct FlippedQuanv3x3 {
+    /// `Re θ`, `(C_out, C_in, 15)`.
+    pub theta_re: Param<Tensor<3>>,
+    /// `Im θ` in the complex-parameter mode.
+    pub theta_im: Option<Param<Tensor<3>>>,
+    /// `Re bias`, `(C_out, 1)`.
+    pub bias_re: Param<Tensor<2>>,
+    /// `Im bias` in the complex-parameter mode (ignored by the forward pass, as in PyTorch).
+    pub bias_im: Option<Param<Tensor<2>>>,
+    /// The primitives.
+    #[module(skip)]
+    pub prims: Primitives,
+}
+
+impl FlippedQuanv3x3 {
+    /// The states `φ_oc = SU(4)(θ_oc)|00⟩`.
+    ///
+    /// # Shapes
+    /// → `(C_out·C_in, 4)` complex.
+    pub fn states(&self) -> CTensor<2> {
+        let [co, ci, p] = self.theta_re.dims();
+        let re = self.theta_re.val().reshape([co * ci, p]);
+        let im = match &self.theta_im {
+            Some(t) => t.val().reshape([co * ci, p]),
+            None => re.zeros_like(),
+        };
+        let g = co * ci;
+        let h = self.prims.pauli.generator(CTensor::new(re, im), 2);
+        let u = self.prims.expm.expm(h.mul_i());
+        u.map(|t| t.slice([0..g, 0..4, 0..1]).reshape([g, 4]))
+    }
+
+    /// The equivalent conv2d kernel `K[o, c, j, k] = Re(conj φ_j φ_k)/C_in`, `j, k < 3`.
+    ///
+    /// # Shapes
+    /// → `(C_out, C_in, 3, 3)`.
+    pub fn kernel(&self) -> Tensor<4> {
+        let [co, ci, _] = self.theta_re.dims();
+        let g = co * ci;
+        let phi = self.states().map(|t| t.slice([0..g, 0..3]));
+        let outer = |t: Tensor<2>| t.clone().unsqueeze_dim::<3>(2) * t.unsqueeze_dim::<3>(1);
+        let k = outer(phi.re) + outer(phi.im);
+        k.reshape([co, ci, 3, 3]).div_scalar(ci as f64)
+    }
+
+    /// # Shapes
+    /// `(B, C_in, H, W)` → `(B, C_out, H−2, W−2)`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        match self.prims.quanv {
+            QuanvPath::Fast => self.forward_fast(x),
+            QuanvPath::Literal => self.forward_literal(x),
+        }
+    }
+
+    /// conv2d with the derived kernel.
+    pub fn forward_fast(&self, x: Tensor<4>) -> Tensor<4> {
+        let [co, _] = self.bias_re.dims();
+        conv2d(x, self.kernel(), Some(self.bias_re.val().reshape([co])), ConvOptions::new([1, 1], [0, 0], [1, 1], 1))
+    }
+
+    /// The observable `O(x) = (M + Mᵀ)/2` of every 3×3 patch, `M` zero-padded to 4×4.
+    ///
+    /// # Shapes
+    /// `(B, C_in, H, W)` → `(B, C_in, (H−2)(W−2), 4, 4)`.
+    pub fn observables(x: Tensor<4>) -> Tensor<5> {
+        let [b, ci, h, w] = x.dims();
+        let l = (h - 2) * (w - 2);
+        let patches = unfold4d(x, [3, 3], UnfoldOptions::new([1, 1], [0, 0], [1, 1]));
+        // (B, C_in·9, L) → (B, C_in, L, 3, 3)
+        let m = patches.reshape([b, ci, 3, 3, l]).permute([0, 1, 4, 2, 3]);
+        let dev = m.device();
+        let dtype = m.dtype();
+        let m = Tensor::cat(vec![m, Tensor::zeros([b, ci, l, 3, 1], (&dev, dtype))], 4);
+        let m = Tensor::cat(vec![m, Tensor::zeros([b, ci, l, 1, 4], (&dev, dtype))], 3);
+        (m.clone() + m.swap_dims(3, 4)).mul_scalar(0.5)
+    }
+
+    /// The observable of every patch, and `Re⟨φ|O|φ⟩` evaluated for it.
+    pub fn forward_literal(&self, x: Tensor<4>) -> Tensor<4> {
+        let [b, ci, h, w] = x.dims();
+        let [co, _, _] = self.theta_re.dims();
+        let (ho, wo) = (h - 2, w - 2);
+        let l = ho * wo;
+        let obs = Self::observables(x);
+        let phi = self.states(); // (C_out·C_in, 4)
+        let mut outs = Vec::with_capacity(co);
+        for o in 0..co {
+            let p = phi.clone().map(|t| t.slice([o * ci..(o + 1) * ci, 0..4]));
+            // Re⟨φ|O|φ⟩ = φ_reᵀ O φ_re + φ_imᵀ O φ_im (O real symmetric).
+            let quad = |v: Tensor<2>| {
+                let col = v.clone().reshape([1, ci, 1, 1, 4]);
+                let ov = (obs.clone() * col).sum_dim(4); // (B, C_in, L, 4, 1)
+                let row = v.reshape([1, ci, 1, 4, 1]);
+                (ov * row).sum_dim(3).reshape([b, ci, l])
+            };
+            let f = quad(p.re) + quad(p.im);
+            outs.push(f.sum_dim(1).div_scalar(ci as f64)); // (B, 1, L)
+        }
+        let y = Tensor::cat(outs, 1).reshape([b, co, ho, wo]);
+        y + self.bias_re.val().reshape([1, co, 1, 1])
+    }
+}
+
+/// DataReUploadingLinear (SPEC §4): `ψ ← SU(2^n)(ω_i)·(W·ψ)`, `L` times, then the readout.
+#[derive(Module, Debug)]
+pub struct DataReUploadingLinear {
+    /// `Re ω`, `(L, 4^n − 1)`.
+    pub omega_re: Param<Tensor<2>>,
+    /// `Im ω` in the complex-parameter mode.
+    pub omega_im: Option<Param<Tensor<2>>>,
+    /// `Re bias`, `(K,)`.
+    pub bias_re: Param<Tensor<1>>,
+    /// `Im bias` in the complex-parameter mode (ignored, as in PyTorch).
+    pub bias_im: Option<Param<Tensor<1>>>,
+    /// Number of qubits.
+    #[module(skip)]
+    pub qubits: usize,
+    /// Embedding and readout convention.
+    #[module(skip)]
+    pub convention: Convention,
+    /// The primitives.
+    #[module(skip)]
+    pub prims: Primitives,
+}
+
+impl DataReUploadingLinear {
+    /// The `L` unitaries `SU(2^n)(ω_i)`.
+    ///
+    /// # Shapes
+    /// → `(L, 2^n, 2^n)` complex.
+    pub fn unitaries(&self) -> CTensor<3> {
+        let re = self.omega_re.val();
+        let im = match &self.omega_im {
+            Some(t) => t.val(),
+            None => re.zeros_like(),
+        };
+        let h = self.prims.pauli.generator(CTensor::new(re, im), self.qubits);
+        self.prims.expm.expm(h.mul_i())
+    }
+
+    /// `H_M = (M + Mᵀ)/2` of each input, zero-padded to `4^n` and reshaped row-major.
+    ///
+    /// # Shapes
+    /// `(B, F)` → `(B, 2^n, 2^n)`.
+    pub fn data_hamiltonian(v: Tensor<2>, qubits: usize) -> Tensor<3> {
+        let [b, f] = v.dims();
+        let d = 1usize << qubits;
+        let v = if f < d * d {
+            let pad = Tensor::zeros([b, d * d - f], (&v.device(), v.dtype()));
+            Tensor::cat(vec![v, pad], 1)
+        } else {
+            v
+        };
+        let m = v.reshape([b, d, d]);
+        (m.clone() + m.swap_dims(1, 2)).mul_scalar(0.5)
+    }
+
+    /// The final state `ψ_L` of every input.
+    ///
+    /// # Shapes
+    /// `(B, F)` → `(B, 2^n)` complex.
+    pub fn state(&self, v: Tensor<2>) -> CTensor<2> {
+        let [b, _] = v.dims();
+        let d = 1usize << self.qubits;
+        let [layers, _] = self.omega_re.dims();
+        let dev = v.device();
+        let dtype = v.dtype();
+        let w = self.prims.embed.exp_i(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
+        let us = self.unitaries();
+        let mut psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).div_scalar((d as f64).sqrt()));
+        for i in 0..layers {
+            let u = w.clone().matmul(psi); // (B, d, 1)
+            let ui = us.clone().map(|t| t.slice([i..i + 1, 0..d, 0..d]).reshape([d, d]));
+            // ψ_b ← U_i u_b for every b: (B, d) · U_iᵀ.
+            let row = u.map(|t| t.reshape([b, d]));
+            psi = row.matmul(ui.transpose()).map(|t| t.reshape([b, d, 1]));
+        }
+        psi.map(|t| t.reshape([b, d]))
+    }
+
+    /// # Shapes
+    /// `(B, F)` → `(B, K)`.
+    pub fn forward(&self, v: Tensor<2>) -> Tensor<2> {
+        let [b, _] = v.dims();
+        let d = 1usize << self.qubits;
+        let [k] = self.bias_re.dims();
+        let prob = self.state(v).norm_sqr();
+        let p = match self.convention {
+            Convention::Code => prob.slice([0..b, 0..k]),
+            Convention::Paper => prob.reshape([b, 16, d / 16]).sum_dim(2).reshape([b, 16]).slice([0..b, 0..k]),
+        };
+        p + self.bias_re.val().unsqueeze::<2>()
+    }
+}

@@ -1,0 +1,122 @@
+//! # qcreep-backends — the HybridNet on Burn tensors
+//!
+//! One model, written once against Burn 0.22's tensor API, run on any Burn device
+//! (`flex`, `ndarray`, `wgpu`; `cpu` and `cuda` behind opt-in features). The backend is carried
+//! by the [`burn::tensor::Device`], so several devices live side by side in one process.
+//!
+//! - [`complex`]: complex tensors as `(re, im)` pairs;
+//! - [`expm`]: the matrix exponential and the data embedding (traits + Taylor implementations);
+//! - [`pauli`]: the fast Pauli transform (two implementations);
+//! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
+//! - [`state`], [`npz`]: parameters by the authors' PyTorch `state_dict` names, `.npy`/`.npz` I/O;
+//! - [`device`]: the device catalogue.
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod complex;
+pub mod device;
+pub mod expm;
+pub mod layers;
+pub mod model;
+pub mod npz;
+pub mod pauli;
+pub mod state;
+
+pub use device::{DeviceName, Precision};
+
+/// Everything that can go wrong in this crate.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    /// A required parameter is missing.
+    #[error("missing key {key}")]
+    MissingKey {
+        /// The state-dict name.
+        key: String,
+    },
+    /// A key that the level does not have.
+    #[error("unknown key {key} (expected only: {expected})")]
+    UnknownKey {
+        /// The key found.
+        key: String,
+        /// The keys the level has.
+        expected: String,
+    },
+    /// A parameter or input has the wrong shape.
+    #[error("{key}: expected shape {expected}, found {found:?}")]
+    Shape {
+        /// The key or field.
+        key: String,
+        /// What was expected.
+        expected: String,
+        /// What was found.
+        found: Vec<usize>,
+    },
+    /// A complex value where only real ones are allowed.
+    #[error("{key}: complex values are only allowed for quantum parameters and their biases")]
+    ComplexNotAllowed {
+        /// The key.
+        key: String,
+    },
+    /// NaN or Inf.
+    #[error("{key}: non-finite value (NaN or Inf) at flat index {index}")]
+    NonFinite {
+        /// The key.
+        key: String,
+        /// Flat index of the first bad value.
+        index: usize,
+    },
+    /// Level not 0, 1 or 2.
+    #[error("level must be 0, 1 or 2, found {level}")]
+    Level {
+        /// The level given.
+        level: u8,
+    },
+    /// Dtype not available on the device.
+    #[error("dtype {dtype} is not supported on this device")]
+    DtypeUnsupported {
+        /// The dtype.
+        dtype: &'static str,
+    },
+    /// Unknown device name.
+    #[error("unknown device {name:?} (known: flex, ndarray, wgpu, cpu, cuda)")]
+    UnknownDevice {
+        /// The name given.
+        name: String,
+    },
+    /// Unknown dtype name.
+    #[error("unknown dtype {name:?} (known: f32, f64)")]
+    UnknownDtype {
+        /// The name given.
+        name: String,
+    },
+    /// The device kind is not compiled into this build.
+    #[error("device {name} is not compiled into this build (enable the cargo feature `{name}`)")]
+    NotCompiled {
+        /// The device.
+        name: &'static str,
+    },
+    /// The device is compiled in but cannot be opened here.
+    #[error("device {name} is not available on this machine: {why}")]
+    DeviceUnavailable {
+        /// The device.
+        name: &'static str,
+        /// Why.
+        why: String,
+    },
+    /// An I/O error on a file.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A malformed file.
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong: the field, what was expected, what was found.
+        what: String,
+    },
+}

@@ -1,0 +1,252 @@
+//! HybridNet (SPEC §1), levels 0, 1 and 2, as one Burn module written once for every device.
+use crate::layers::{Conv3x3, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
+use crate::state::{HostArray, StateDict, validate};
+use crate::{BackendError, Precision};
+use burn::module::{Module, Param};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// A feature layer: Conv2d (level 0) or FlippedQuanv3x3 (levels 1, 2).
+#[derive(Module, Debug)]
+pub enum Feature {
+    /// Classical.
+    Conv(Conv3x3),
+    /// Quantum.
+    Quanv(FlippedQuanv3x3),
+}
+
+impl Feature {
+    /// # Shapes
+    /// `(B, C_in, H, W)` → `(B, C_out, H−2, W−2)`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        match self {
+            Feature::Conv(c) => c.forward(x),
+            Feature::Quanv(q) => q.forward(x),
+        }
+    }
+}
+
+/// The head: Linear (levels 0, 1) or DataReUploadingLinear (level 2).
+#[derive(Module, Debug)]
+pub enum Head {
+    /// Classical.
+    Linear(Linear),
+    /// Quantum.
+    Dru(DataReUploadingLinear),
+}
+
+/// The hybrid network.
+#[derive(Module, Debug)]
+pub struct HybridNet {
+    /// First feature layer (`C → 32`).
+    pub layer0: Feature,
+    /// Second feature layer (`32 → 16`).
+    pub layer1: Feature,
+    /// The head (`12544 → 10`).
+    pub head: Head,
+}
+
+/// What a model is built with besides its parameters.
+#[derive(Debug, Clone)]
+pub struct ModelOptions {
+    /// Embedding and readout convention of the head at level 2.
+    pub convention: Convention,
+    /// Quantum primitives.
+    pub prims: Primitives,
+}
+
+impl Default for ModelOptions {
+    fn default() -> Self {
+        Self { convention: Convention::Code, prims: Primitives::default() }
+    }
+}
+
+fn tensor<const D: usize>(a: &[f64], shape: &[usize], device: &Device, p: Precision) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(a.to_vec(), shape.to_vec()), (device, p.dtype()))
+}
+
+fn param<const D: usize>(a: &[f64], shape: &[usize], device: &Device, p: Precision) -> Param<Tensor<D>> {
+    Param::from_tensor(tensor(a, shape, device, p))
+}
+
+fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
+    t.to_data().iter::<f64>().collect()
+}
+
+impl HybridNet {
+    /// The replacement level.
+    pub fn level(&self) -> u8 {
+        match (&self.layer0, &self.head) {
+            (Feature::Conv(_), _) => 0,
+            (Feature::Quanv(_), Head::Linear(_)) => 1,
+            (Feature::Quanv(_), Head::Dru(_)) => 2,
+        }
+    }
+
+    /// Build from a state dict (validated first) on a device, in a precision.
+    pub fn from_state(
+        level: u8,
+        sd: &StateDict,
+        device: &Device,
+        precision: Precision,
+        opts: &ModelOptions,
+    ) -> Result<Self, BackendError> {
+        validate(level, sd)?;
+        if !device.supports_dtype(precision.dtype()) {
+            return Err(BackendError::DtypeUnsupported { dtype: precision.name() });
+        }
+        let g = |k: &str| &sd[k];
+        let feature = |l: usize| -> Feature {
+            let w = g(&format!("layers.{l}.weight"));
+            let b = g(&format!("layers.{l}.bias"));
+            if level == 0 {
+                Feature::Conv(Conv3x3 {
+                    weight: param(&w.re, &w.shape, device, precision),
+                    bias: param(&b.re, &b.shape, device, precision),
+                })
+            } else {
+                Feature::Quanv(FlippedQuanv3x3 {
+                    theta_re: param(&w.re, &w.shape, device, precision),
+                    theta_im: w.im.as_ref().map(|im| param(im, &w.shape, device, precision)),
+                    bias_re: param(&b.re, &b.shape, device, precision),
+                    bias_im: b.im.as_ref().map(|im| param(im, &b.shape, device, precision)),
+                    prims: opts.prims.clone(),
+                })
+            }
+        };
+        let bias = g("layers.3.bias");
+        let head = if level == 2 {
+            let om = g("layers.3.params");
+            Head::Dru(DataReUploadingLinear {
+                omega_re: param(&om.re, &om.shape, device, precision),
+                omega_im: om.im.as_ref().map(|im| param(im, &om.shape, device, precision)),
+                bias_re: param(&bias.re, &bias.shape, device, precision),
+                bias_im: bias.im.as_ref().map(|im| param(im, &bias.shape, device, precision)),
+                qubits: 7,
+                convention: opts.convention,
+                prims: opts.prims.clone(),
+            })
+        } else {
+            let w = g("layers.3.weight");
+            Head::Linear(Linear {
+                weight: param(&w.re, &w.shape, device, precision),
+                bias: param(&bias.re, &bias.shape, device, precision),
+            })
+        };
+        Ok(Self { layer0: feature(0), layer1: feature(1), head })
+    }
+
+    /// Forward pass.
+    ///
+    /// # Shapes
+    /// `(B, C, 32, 32)` → `(B, 10)`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        self.forward_traced(x).0
+    }
+
+    /// Forward pass keeping every layer's output, flattened to `(B, ·)`:
+    /// `layers.0`, `layers.1`, `flatten`, `layers.3`.
+    pub fn forward_traced(&self, x: Tensor<4>) -> (Tensor<2>, Vec<(String, Tensor<2>)>) {
+        let [b, _, _, _] = x.dims();
+        let y0 = self.layer0.forward(x);
+        let y1 = self.layer1.forward(y0.clone());
+        let flat: Tensor<2> = y1.clone().flatten(1, 3);
+        let out = match &self.head {
+            Head::Linear(l) => l.forward(flat.clone()),
+            Head::Dru(d) => d.forward(flat.clone()),
+        };
+        let acts = vec![
+            ("layers.0".to_string(), y0.reshape([b as i64, -1])),
+            ("layers.1".to_string(), y1.reshape([b as i64, -1])),
+            ("flatten".to_string(), flat),
+            ("layers.3".to_string(), out.clone()),
+        ];
+        (out, acts)
+    }
+
+    /// Every parameter by state-dict name: `(name, real part, imaginary part)`.
+    fn named(&self) -> Vec<(String, PRef<'_>, Option<PRef<'_>>)> {
+        let mut v = Vec::new();
+        for (l, f) in [&self.layer0, &self.layer1].into_iter().enumerate() {
+            match f {
+                Feature::Conv(c) => {
+                    v.push((format!("layers.{l}.weight"), PRef::T4(&c.weight), None));
+                    v.push((format!("layers.{l}.bias"), PRef::T1(&c.bias), None));
+                }
+                Feature::Quanv(q) => {
+                    v.push((format!("layers.{l}.weight"), PRef::T3(&q.theta_re), q.theta_im.as_ref().map(PRef::T3)));
+                    v.push((format!("layers.{l}.bias"), PRef::T2(&q.bias_re), q.bias_im.as_ref().map(PRef::T2)));
+                }
+            }
+        }
+        match &self.head {
+            Head::Linear(h) => {
+                v.push(("layers.3.weight".into(), PRef::T2(&h.weight), None));
+                v.push(("layers.3.bias".into(), PRef::T1(&h.bias), None));
+            }
+            Head::Dru(d) => {
+                v.push(("layers.3.params".into(), PRef::T2(&d.omega_re), d.omega_im.as_ref().map(PRef::T2)));
+                v.push(("layers.3.bias".into(), PRef::T1(&d.bias_re), d.bias_im.as_ref().map(PRef::T1)));
+            }
+        }
+        v
+    }
+
+    /// The parameters as a host state dict.
+    pub fn to_state(&self) -> StateDict {
+        self.named()
+            .into_iter()
+            .map(|(k, re, im)| (k, HostArray { shape: re.shape(), re: re.host(), im: im.map(|t| t.host()) }))
+            .collect()
+    }
+
+    /// Gradients by state-dict name from a backward pass; complex parameters get `∂L/∂Im` as
+    /// their imaginary part (zero where the model ignores the parameter, as for a bias's).
+    pub fn grads_state(&self, grads: &burn::tensor::Gradients) -> StateDict {
+        self.named()
+            .into_iter()
+            .map(|(k, re, im)| {
+                let shape = re.shape();
+                let n = shape.iter().product();
+                let gre = re.grad(grads).unwrap_or_else(|| vec![0.0; n]);
+                let gim = im.map(|t| t.grad(grads).unwrap_or_else(|| vec![0.0; n]));
+                (k, HostArray { shape, re: gre, im: gim })
+            })
+            .collect()
+    }
+}
+
+/// A parameter of any rank.
+enum PRef<'a> {
+    T1(&'a Param<Tensor<1>>),
+    T2(&'a Param<Tensor<2>>),
+    T3(&'a Param<Tensor<3>>),
+    T4(&'a Param<Tensor<4>>),
+}
+
+impl PRef<'_> {
+    fn shape(&self) -> Vec<usize> {
+        match self {
+            PRef::T1(p) => p.dims().to_vec(),
+            PRef::T2(p) => p.dims().to_vec(),
+            PRef::T3(p) => p.dims().to_vec(),
+            PRef::T4(p) => p.dims().to_vec(),
+        }
+    }
+    fn host(&self) -> Vec<f64> {
+        match self {
+            PRef::T1(p) => host(&p.val()),
+            PRef::T2(p) => host(&p.val()),
+            PRef::T3(p) => host(&p.val()),
+            PRef::T4(p) => host(&p.val()),
+        }
+    }
+    fn grad(&self, g: &burn::tensor::Gradients) -> Option<Vec<f64>> {
+        match self {
+            PRef::T1(p) => p.grad(g).map(|t| host(&t)),
+            PRef::T2(p) => p.grad(g).map(|t| host(&t)),
+            PRef::T3(p) => p.grad(g).map(|t| host(&t)),
+            PRef::T4(p) => p.grad(g).map(|t| host(&t)),
+        }
+    }
+}
+

@@ -1,0 +1,150 @@
+//! The generator `Σ_j θ_j G_j` on Burn tensors through the fast Pauli transform (SPEC §2),
+//! never through a dense `(4^n − 1) × 2^n × 2^n` basis:
+//! `H[c ⊕ x, c] = Σ_z θ(x, z) · i^{|x∧z|} · (−1)^{|z∧c|}`, a length-`2^n` Walsh–Hadamard
+//! transform for each X-mask `x`.
+//!
+//! [`PauliTransform`] has two implementations: [`ButterflyWht`] (`n` butterfly stages,
+//! `O(n·4^n)` work) and [`DenseHadamard`] (one `2^n × 2^n` product per X-mask, `O(8^n)`); the
+//! conformance suite checks them against each other and against the reference.
+use crate::complex::CTensor;
+use burn::tensor::{Int, Tensor, TensorData};
+use std::fmt::Debug;
+
+/// Builds the generator of `SU(2^n)` for a batch of parameter vectors.
+pub trait PauliTransform: Debug + Send + Sync {
+    /// # Shapes
+    /// `theta (G, 4^n − 1)` complex → `(G, 2^n, 2^n)` complex.
+    fn generator(&self, theta: CTensor<2>, n: usize) -> CTensor<3>;
+    /// A short name for reports.
+    fn name(&self) -> String;
+}
+
+/// Host-side tables of the transform for `n` qubits.
+struct Tables {
+    /// For flat position `x·D + z`: index into θ padded with a leading zero (`I…I`).
+    perm: Vec<i64>,
+    /// Real and imaginary parts of `i^{|x∧z|}`.
+    phase_re: Vec<f64>,
+    phase_im: Vec<f64>,
+    /// For flat position `r·D + c` of `H`: flat position `(r ⊕ c)·D + c` of `F[x, c]`.
+    gather: Vec<i64>,
+}
+
+fn tables(n: usize) -> Tables {
+    let d = 1usize << n;
+    let mut perm = vec![0i64; d * d];
+    let mut phase_re = vec![0.0; d * d];
+    let mut phase_im = vec![0.0; d * d];
+    for x in 0..d {
+        for z in 0..d {
+            // Digits per qubit q (most significant first): I=0, X=1, Y=2, Z=3.
+            let mut code = 0usize;
+            for q in 0..n {
+                let bit = 1 << (n - 1 - q);
+                let digit = match (x & bit != 0, z & bit != 0) {
+                    (false, false) => 0,
+                    (true, false) => 1,
+                    (true, true) => 2,
+                    (false, true) => 3,
+                };
+                code = code * 4 + digit;
+            }
+            perm[x * d + z] = code as i64; // θ_pad[0] = 0 stands for I…I.
+            let (re, im) = match (x & z).count_ones() % 4 {
+                0 => (1.0, 0.0),
+                1 => (0.0, 1.0),
+                2 => (-1.0, 0.0),
+                _ => (0.0, -1.0),
+            };
+            phase_re[x * d + z] = re;
+            phase_im[x * d + z] = im;
+        }
+    }
+    let mut gather = vec![0i64; d * d];
+    for r in 0..d {
+        for c in 0..d {
+            gather[r * d + c] = (((r ^ c) * d) + c) as i64;
+        }
+    }
+    Tables { perm, phase_re, phase_im, gather }
+}
+
+/// `a(x, z) = θ(x, z) · i^{|x∧z|}` laid out as `(G·D, D)`, and the gather that finishes `H`.
+fn prepare(theta: CTensor<2>, n: usize) -> (CTensor<2>, Tensor<1, Int>, usize) {
+    let d = 1usize << n;
+    let [g, p] = theta.re.dims();
+    assert_eq!(p, d * d - 1, "θ must have 4^n − 1 = {} entries per row, found {p}", d * d - 1);
+    let device = theta.re.device();
+    let dtype = theta.re.dtype();
+    let t = tables(n);
+    let zero = Tensor::<2>::zeros([g, 1], (&device, dtype));
+    let pad = CTensor::new(
+        Tensor::cat(vec![zero.clone(), theta.re], 1),
+        Tensor::cat(vec![zero, theta.im], 1),
+    );
+    let perm = Tensor::<1, Int>::from_data(TensorData::new(t.perm, [d * d]), &device);
+    let sel = pad.map(|x| x.select(1, perm.clone()));
+    let ph = CTensor::new(
+        Tensor::<1>::from_data(TensorData::new(t.phase_re, [d * d]), (&device, dtype)).unsqueeze::<2>(),
+        Tensor::<1>::from_data(TensorData::new(t.phase_im, [d * d]), (&device, dtype)).unsqueeze::<2>(),
+    );
+    let a = sel.mul(ph).map(|x| x.reshape([g * d, d]));
+    let gather = Tensor::<1, Int>::from_data(TensorData::new(t.gather, [d * d]), &device);
+    (a, gather, g)
+}
+
+fn finish(f: CTensor<2>, gather: Tensor<1, Int>, g: usize, d: usize) -> CTensor<3> {
+    f.map(|x| x.reshape([g, d * d]).select(1, gather.clone()).reshape([g, d, d]))
+}
+
+/// The Walsh–Hadamard transform as `n` butterfly stages of reshapes, slices and adds.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ButterflyWht;
+
+/// `f(c) = Σ_z a(z)(−1)^{|z∧c|}` along the last axis of `(R, 2^n)`.
+pub fn wht_butterfly(a: Tensor<2>, n: usize) -> Tensor<2> {
+    let [rows, d] = a.dims();
+    let mut x = a;
+    for k in 0..n {
+        let h = 1usize << k;
+        let blocks = d / (2 * h);
+        let v = x.reshape([rows, blocks, 2, h]);
+        let lo = v.clone().slice([0..rows, 0..blocks, 0..1, 0..h]);
+        let hi = v.slice([0..rows, 0..blocks, 1..2, 0..h]);
+        x = Tensor::cat(vec![lo.clone() + hi.clone(), lo - hi], 2).reshape([rows, d]);
+    }
+    x
+}
+
+impl PauliTransform for ButterflyWht {
+    fn generator(&self, theta: CTensor<2>, n: usize) -> CTensor<3> {
+        let (a, gather, g) = prepare(theta, n);
+        let f = a.map(|x| wht_butterfly(x, n));
+        finish(f, gather, g, 1 << n)
+    }
+    fn name(&self) -> String {
+        "butterfly-wht".into()
+    }
+}
+
+/// The Walsh–Hadamard transform as a product with the dense `±1` Hadamard matrix.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DenseHadamard;
+
+impl PauliTransform for DenseHadamard {
+    fn generator(&self, theta: CTensor<2>, n: usize) -> CTensor<3> {
+        let d = 1usize << n;
+        let device = theta.re.device();
+        let dtype = theta.re.dtype();
+        let had: Vec<f64> = (0..d * d)
+            .map(|i| if ((i / d) & (i % d)).count_ones() % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let had = Tensor::<2>::from_data(TensorData::new(had, [d, d]), (&device, dtype));
+        let (a, gather, g) = prepare(theta, n);
+        let f = a.map(|x| x.matmul(had.clone()));
+        finish(f, gather, g, d)
+    }
+    fn name(&self) -> String {
+        "dense-hadamard".into()
+    }
+}

@@ -1,0 +1,118 @@
+//! Host-side parameters keyed by the authors' PyTorch `state_dict` names (CLI.md), with the
+//! validation every importer goes through: missing and unknown keys, shapes, complex values
+//! where only real ones are allowed, NaN and Inf.
+use crate::BackendError;
+use std::collections::BTreeMap;
+
+/// One named host array in C order: real part and, for a complex parameter, imaginary part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostArray {
+    /// Shape.
+    pub shape: Vec<usize>,
+    /// Real part, C order.
+    pub re: Vec<f64>,
+    /// Imaginary part, C order (complex arrays only).
+    pub im: Option<Vec<f64>>,
+}
+
+impl HostArray {
+    /// A real array.
+    pub fn real(shape: Vec<usize>, re: Vec<f64>) -> Self {
+        Self { shape, re, im: None }
+    }
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.re.len()
+    }
+    /// Whether it has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.re.is_empty()
+    }
+}
+
+/// Parameters by state-dict name.
+pub type StateDict = BTreeMap<String, HostArray>;
+
+/// What a level expects under one key.
+#[derive(Debug, Clone)]
+pub struct KeySpec {
+    /// The state-dict name.
+    pub name: &'static str,
+    /// The expected shape.
+    pub shape: Vec<usize>,
+    /// Whether the parameter may be complex (quantum weights and their biases).
+    pub quantum: bool,
+}
+
+/// The keys of a level with `c` input channels, in state-dict order.
+pub fn expected_keys(level: u8, c: usize) -> Vec<KeySpec> {
+    let k = |name, shape: Vec<usize>, quantum| KeySpec { name, shape, quantum };
+    let mut v = if level == 0 {
+        vec![
+            k("layers.0.weight", vec![32, c, 3, 3], false),
+            k("layers.0.bias", vec![32], false),
+            k("layers.1.weight", vec![16, 32, 3, 3], false),
+            k("layers.1.bias", vec![16], false),
+        ]
+    } else {
+        vec![
+            k("layers.0.weight", vec![32, c, 15], true),
+            k("layers.0.bias", vec![32, 1], true),
+            k("layers.1.weight", vec![16, 32, 15], true),
+            k("layers.1.bias", vec![16, 1], true),
+        ]
+    };
+    if level == 2 {
+        v.push(k("layers.3.params", vec![10, 16383], true));
+        v.push(k("layers.3.bias", vec![10], true));
+    } else {
+        v.push(k("layers.3.weight", vec![10, 12544], false));
+        v.push(k("layers.3.bias", vec![10], false));
+    }
+    v
+}
+
+/// The number of input channels a state dict implies (from `layers.0.weight`).
+pub fn channels(sd: &StateDict) -> Result<usize, BackendError> {
+    let w = sd.get("layers.0.weight").ok_or_else(|| BackendError::MissingKey { key: "layers.0.weight".into() })?;
+    match w.shape.get(1) {
+        Some(&c) if c == 1 || c == 3 => Ok(c),
+        _ => Err(BackendError::Shape {
+            key: "layers.0.weight".into(),
+            expected: "(32, C, 3, 3) or (32, C, 15) with C = 1 or 3".into(),
+            found: w.shape.clone(),
+        }),
+    }
+}
+
+/// Check a state dict against a level: every key present, none unknown, shapes exact,
+/// complex values only on quantum parameters, every value finite.
+pub fn validate(level: u8, sd: &StateDict) -> Result<usize, BackendError> {
+    if level > 2 {
+        return Err(BackendError::Level { level });
+    }
+    let c = channels(sd)?;
+    let specs = expected_keys(level, c);
+    for key in sd.keys() {
+        if !specs.iter().any(|s| s.name == key) {
+            return Err(BackendError::UnknownKey {
+                key: key.clone(),
+                expected: specs.iter().map(|s| s.name).collect::<Vec<_>>().join(", "),
+            });
+        }
+    }
+    for s in &specs {
+        let a = sd.get(s.name).ok_or_else(|| BackendError::MissingKey { key: s.name.into() })?;
+        if a.shape != s.shape {
+            return Err(BackendError::Shape { key: s.name.into(), expected: format!("{:?}", s.shape), found: a.shape.clone() });
+        }
+        if a.im.is_some() && !s.quantum {
+            return Err(BackendError::ComplexNotAllowed { key: s.name.into() });
+        }
+        let bad = a.re.iter().chain(a.im.iter().flatten()).position(|v| !v.is_finite());
+        if let Some(i) = bad {
+            return Err(BackendError::NonFinite { key: s.name.into(), index: i % a.len().max(1) });
+        }
+    }
+    Ok(c)
+}

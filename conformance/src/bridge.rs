@@ -1,0 +1,118 @@
+//! Moving parameters and arrays between the reference (ndarray, float64) and the Burn side.
+use qcreep_backends::complex::CTensor;
+use qcreep_backends::state::{HostArray, StateDict};
+use qcreep_backends::Precision;
+use qcreep_reference::model::{Param, Params};
+use qcreep_reference::C64;
+use burn::tensor::{Device, Tensor, TensorData};
+use ndarray::{Array2, ArrayD, IxDyn};
+
+/// Reference parameters → host state dict.
+pub fn to_state(p: &Params) -> StateDict {
+    p.iter()
+        .map(|(k, v)| {
+            let shape = v.re.shape().to_vec();
+            (k.clone(), HostArray { shape, re: v.re.iter().copied().collect(), im: v.im.as_ref().map(|a| a.iter().copied().collect()) })
+        })
+        .collect()
+}
+
+/// Host state dict → reference parameters.
+pub fn from_state(sd: &StateDict) -> Params {
+    sd.iter()
+        .map(|(k, v)| {
+            let arr = |x: &Vec<f64>| ArrayD::from_shape_vec(IxDyn(&v.shape), x.clone()).expect("validated shape");
+            (k.clone(), Param { re: arr(&v.re), im: v.im.as_ref().map(arr) })
+        })
+        .collect()
+}
+
+/// Host values of a tensor.
+pub fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
+    t.to_data().iter::<f64>().collect()
+}
+
+/// A tensor from host values.
+pub fn tensor<const D: usize>(v: Vec<f64>, shape: [usize; D], device: &Device, p: Precision) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape.to_vec()), (device, p.dtype()))
+}
+
+/// A batch of one complex matrix on the device.
+pub fn cmat(a: &Array2<C64>, device: &Device, p: Precision) -> CTensor<3> {
+    let (r, c) = a.dim();
+    CTensor::new(
+        tensor(a.iter().map(|z| z.re).collect(), [1, r, c], device, p),
+        tensor(a.iter().map(|z| z.im).collect(), [1, r, c], device, p),
+    )
+}
+
+/// Back to host: the `i`-th matrix of a batch.
+pub fn host_cmat(t: &CTensor<3>, i: usize) -> Array2<C64> {
+    let [_, r, c] = t.re.dims();
+    let re = host(&t.re);
+    let im = host(&t.im);
+    Array2::from_shape_fn((r, c), |(a, b)| {
+        let k = i * r * c + a * c + b;
+        C64::new(re[k], im[k])
+    })
+}
+
+/// `(max |a − b|, ‖a − b‖_F / ‖b‖_F)` for complex matrices.
+pub fn err_c(a: &Array2<C64>, b: &Array2<C64>) -> (f64, f64) {
+    let d = a - b;
+    let max = d.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let fro = d.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    let nb = b.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    (max, fro / nb.max(f64::MIN_POSITIVE))
+}
+
+/// `(max |a − b|, ‖a − b‖₂ / ‖b‖₂)` for real vectors.
+pub fn err_r(a: &[f64], b: &[f64]) -> (f64, f64) {
+    assert_eq!(a.len(), b.len(), "compared arrays have the same length");
+    let max = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, |m: f64, v| if v.is_nan() { f64::NAN } else { m.max(v) });
+    let num = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    let den = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+    (max, num / den.max(f64::MIN_POSITIVE))
+}
+
+/// A small deterministic generator (SplitMix64) for reproducible cases.
+#[derive(Debug, Clone)]
+pub struct Rng(pub u64);
+
+impl Rng {
+    /// Uniform in `[0, 1)`.
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Standard normal.
+    pub fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform().max(1e-300), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+    /// Rounded to f32 when the precision is f32, so that both sides see the same input.
+    pub fn normal_in(&mut self, p: Precision) -> f64 {
+        round(self.normal(), p)
+    }
+}
+
+/// Round to the precision's grid.
+pub fn round(x: f64, p: Precision) -> f64 {
+    match p {
+        Precision::F32 => x as f32 as f64,
+        Precision::F64 => x,
+    }
+}
+
+/// Round every parameter to the precision's grid.
+pub fn round_params(p: &mut Params, prec: Precision) {
+    for v in p.values_mut() {
+        v.re.mapv_inplace(|x| round(x, prec));
+        if let Some(im) = v.im.as_mut() {
+            im.mapv_inplace(|x| round(x, prec));
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! The conformance gate: every check × device × dtype, every failure collected before the
+//! verdict, into a `qcreep.conformance/1` report.
+use crate::checks::{Check, Ctx, catalogue};
+use qcreep_backends::{DeviceName, Precision};
+use qcreep_reports::{CONFORMANCE_SCHEMA, CheckResult, ConformanceReport, MissingDevice, ToleranceJson};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct GateConfig {
+    /// Devices (a missing one is reported and fails the gate).
+    pub devices: Vec<DeviceName>,
+    /// Dtypes.
+    pub dtypes: Vec<Precision>,
+    /// Random cases per check.
+    pub cases: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Only checks whose name contains this.
+    pub filter: Option<String>,
+}
+
+fn panic_message(e: Box<dyn std::any::Any + Send>) -> String {
+    e.downcast_ref::<String>()
+        .cloned()
+        .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "panic".into())
+}
+
+fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
+    let dev = ctx.device_name.as_str().to_string();
+    let dtype = ctx.precision.name().to_string();
+    let failed = |detail: String| CheckResult {
+        check: check.name.into(),
+        family: check.family.into(),
+        device: dev.clone(),
+        dtype: dtype.clone(),
+        cases: 0,
+        max_abs_err: f64::NAN,
+        max_rel_err: f64::NAN,
+        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not reached".into() },
+        margin: None,
+        passed: false,
+        detail,
+    };
+    let run = check.run;
+    let ctx2 = ctx.clone();
+    match std::panic::catch_unwind(move || run(&ctx2)) {
+        Ok(Ok(m)) => {
+            let passed = m.cases > 0 && m.tol.passes(m.abs, m.rel);
+            CheckResult {
+                check: check.name.into(),
+                family: check.family.into(),
+                device: dev,
+                dtype,
+                cases: m.cases,
+                max_abs_err: m.abs,
+                max_rel_err: m.rel,
+                margin: m.tol.margin(m.abs, m.rel),
+                tolerance: m.tol.json(),
+                passed,
+                detail: m.detail,
+            }
+        }
+        Ok(Err(e)) => failed(format!("error: {e}")),
+        Err(p) => failed(format!("panicked (a bug): {}", panic_message(p))),
+    }
+}
+
+/// Run the gate; `progress` is told about each result as it comes.
+pub fn run(cfg: &GateConfig, mut progress: impl FnMut(&CheckResult, usize, usize)) -> ConformanceReport {
+    let checks: Vec<Check> = catalogue()
+        .into_iter()
+        .filter(|c| cfg.filter.as_ref().is_none_or(|f| c.name.contains(f.as_str())))
+        .collect();
+    let mut missing = Vec::new();
+    let mut present = Vec::new();
+    for &d in &cfg.devices {
+        match d.probe() {
+            Ok(dev) => present.push((d, dev)),
+            Err(e) => missing.push(MissingDevice { device: d.as_str().into(), reason: e.to_string() }),
+        }
+    }
+    let total = checks.len() * present.len() * cfg.dtypes.len();
+    let mut results = Vec::new();
+    // Silence panic output while checks run: panics are caught and reported as failures.
+    let prev = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    for (name, device) in &present {
+        for &p in &cfg.dtypes {
+            if !device.supports_dtype(p.dtype()) {
+                for c in &checks {
+                    let r = CheckResult {
+                        check: c.name.into(),
+                        family: c.family.into(),
+                        device: name.as_str().into(),
+                        dtype: p.name().into(),
+                        cases: 0,
+                        max_abs_err: f64::NAN,
+                        max_rel_err: f64::NAN,
+                        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not run".into() },
+                        margin: None,
+                        passed: false,
+                        detail: format!("dtype {} is not supported on {}", p.name(), name.as_str()),
+                    };
+                    progress(&r, results.len() + 1, total);
+                    results.push(r);
+                }
+                continue;
+            }
+            let ctx = Ctx { device_name: *name, device: device.clone(), precision: p, cases: cfg.cases.max(1), seed: cfg.seed };
+            for c in &checks {
+                let r = run_one(c, &ctx);
+                progress(&r, results.len() + 1, total);
+                results.push(r);
+            }
+        }
+    }
+    std::panic::set_hook(prev);
+    ConformanceReport {
+        schema: CONFORMANCE_SCHEMA.into(),
+        revision: qcreep_reports::revision(),
+        devices: present.iter().map(|(d, _)| d.as_str().to_string()).collect(),
+        dtypes: cfg.dtypes.iter().map(|p| p.name().to_string()).collect(),
+        seed: cfg.seed,
+        cases: cfg.cases,
+        missing_devices: missing,
+        results,
+    }
+}
