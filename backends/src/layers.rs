@@ -142,7 +142,10 @@ impl FlippedQuanv3x3 {
         let phi = self.states().map(|t| t.slice([0..g, 0..3]));
         let outer = |t: Tensor<2>| t.clone().unsqueeze_dim::<3>(2) * t.unsqueeze_dim::<3>(1);
         let k = outer(phi.re) + outer(phi.im);
-        k.reshape([co, ci, 3, 3]).div_scalar(ci as f64)
+        // `mul_scalar(1/x)`, never `div_scalar(x)` on a tracked tensor: Burn 0.22.1's autodiff
+        // takes the reciprocal of the scalar in f32 in div_scalar's backward, a 3e-8 relative
+        // error in every f64 gradient behind it (found by conformance `grad.level1` on f64).
+        k.reshape([co, ci, 3, 3]).mul_scalar(1.0 / ci as f64)
     }
 
     /// # Shapes
@@ -196,7 +199,7 @@ impl FlippedQuanv3x3 {
                 (ov * row).sum_dim(3).reshape([b, ci, l])
             };
             let f = quad(p.re) + quad(p.im);
-            outs.push(f.sum_dim(1).div_scalar(ci as f64)); // (B, 1, L)
+            outs.push(f.sum_dim(1).mul_scalar(1.0 / ci as f64)); // (B, 1, L)
         }
         let y = Tensor::cat(outs, 1).reshape([b, co, ho, wo]);
         y + self.bias_re.val().reshape([1, co, 1, 1])
@@ -269,7 +272,7 @@ impl DataReUploadingLinear {
         let dtype = v.dtype();
         let w = self.prims.embed.exp_i(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
         let us = self.unitaries();
-        let mut psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).div_scalar((d as f64).sqrt()));
+        let mut psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).mul_scalar(1.0 / (d as f64).sqrt()));
         for i in 0..layers {
             let u = w.clone().matmul(psi); // (B, d, 1)
             let ui = us.clone().map(|t| t.slice([i..i + 1, 0..d, 0..d]).reshape([d, d]));

@@ -1,1 +1,26 @@
-//! placeholder
+//! # qcreep-bench — benchmarks of the quantum primitives
+//!
+//! Criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
+//! training step, per device, with the device synchronised inside the timed closure (a host
+//! read-back of one element).
+//!
+//! FLOP counts (real multiply-adds counted as 2 FLOP):
+//! - data embedding `exp(i s H)`, `N = 128`, Taylor plan `(m, s)`: Paterson–Stockmeyer with
+//!   `q = ⌈√m⌉` uses `q − 1` real powers, `⌊m/q⌋` complex-by-real Horner steps (2 real products
+//!   each) and 3 real products per squaring: `(q − 1 + 2⌊m/q⌋ + 3s)·2N³` per matrix.
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
+
+/// FLOP of one `exp(i s H)` with the real-arithmetic Taylor embedding for an `n × n` matrix.
+pub fn embedding_flop(n: usize, p: TaylorPlan) -> f64 {
+    let q = ((p.degree as f64).sqrt().ceil() as usize).max(1);
+    let products = (q - 1) + 2 * (p.degree / q) + 3 * p.squarings as usize;
+    products as f64 * 2.0 * (n as f64).powi(3)
+}
+
+/// The plan for `‖sH‖₁ = norm` in float64 working precision.
+pub fn plan_f64(norm: f64) -> TaylorPlan {
+    plan(norm, unit_roundoff(burn::tensor::DType::F64))
+}

@@ -1,7 +1,7 @@
 //! Evaluating the model on one "side" (a device and dtype, the float64 reference, or outputs
 //! saved by PyTorch/JAX in the `eval` layout) and comparing two sides layer by layer.
 use crate::bridge::{self, err_r, host};
-use crate::checks::{cross_entropy, model_tolerance};
+use crate::checks::{backward_cross_entropy, cross_entropy_host, model_tolerance};
 use crate::tolerance::Tolerance;
 use crate::ConformanceError;
 use ndarray::Array4;
@@ -123,12 +123,11 @@ pub fn evaluate(side: &Side, level: u8, sd: &StateDict, inputs: &Inputs, convent
             let acts_h: Vec<(String, Vec<f64>)> = acts.iter().map(|(k, t)| (k.clone(), host(t))).collect();
             let logits_h = host(&logits);
             let (loss, g) = match &inputs.labels {
-                Some(l) => {
-                    let loss_t = cross_entropy(logits, l, &device, *p);
-                    let loss = host(&loss_t)[0];
-                    let g = grads.then(|| model.grads_state(&loss_t.backward()));
-                    (Some(loss), g)
+                Some(l) if grads => {
+                    let (loss, g) = backward_cross_entropy(logits, l, &device, *p);
+                    (Some(loss), Some(model.grads_state(&g)))
                 }
+                Some(l) => (Some(cross_entropy_host(&logits_h, l).0), None),
                 None => (None, None),
             };
             Ok(Outputs { acts: acts_h, logits: logits_h, loss, grads: g })

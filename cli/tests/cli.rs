@@ -1,0 +1,195 @@
+//! The binary as users and CI scripts call it: eval on a device against eval on the reference,
+//! diff, and every kind of bad input ending in exit status 2 with one line and no output file.
+use qcreep_backends::npz::{NpyArray, NpyData, read_npz, write_npz};
+use qcreep_conformance::bridge::{self, Rng};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_qcreep"))
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("qcreep-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write_params(path: &Path, level: u8, c: usize, complex: bool, seed: u64) {
+    let mut r = Rng(seed);
+    let p = qcreep_reference::model::random_params(level, c, complex, &mut || r.uniform());
+    let sd = bridge::to_state(&p);
+    let arrays: BTreeMap<String, NpyArray> = sd
+        .into_iter()
+        .map(|(k, a)| {
+            let data = match a.im {
+                Some(im) => NpyData::Complex(a.re, im),
+                None => NpyData::Real(a.re),
+            };
+            (k, NpyArray { shape: a.shape, data })
+        })
+        .collect();
+    write_npz(path, &arrays).unwrap();
+}
+
+fn write_inputs(path: &Path, b: usize, c: usize, labels: Option<Vec<i64>>) {
+    let mut r = Rng(7);
+    let mut arrays = BTreeMap::new();
+    arrays.insert("images".to_string(), NpyArray { shape: vec![b, c, 32, 32], data: NpyData::Real((0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect()) });
+    if let Some(l) = labels {
+        arrays.insert("labels".to_string(), NpyArray { shape: vec![l.len()], data: NpyData::Int(l) });
+    }
+    write_npz(path, &arrays).unwrap();
+}
+
+fn real(a: &NpyArray) -> Vec<f64> {
+    match &a.data {
+        NpyData::Real(v) => v.clone(),
+        NpyData::Complex(re, _) => re.clone(),
+        NpyData::Int(v) => v.iter().map(|&x| x as f64).collect(),
+    }
+}
+
+#[test]
+fn eval_on_a_device_agrees_with_the_reference_and_diff_reports_layers() {
+    let d = tmpdir("eval");
+    for (level, c, complex) in [(0u8, 3usize, false), (1, 1, true)] {
+        let p = d.join(format!("p{level}.npz"));
+        let x = d.join("x.npz");
+        write_params(&p, level, c, complex, 11 + level as u64);
+        write_inputs(&x, 2, c, Some(vec![1, 8]));
+        let mut outs = Vec::new();
+        for dev in ["flex", "reference"] {
+            let y = d.join(format!("y{level}-{dev}.npz"));
+            let st = bin()
+                .args(["eval", "--level", &level.to_string(), "--device", dev, "--dtype", "f64", "--grad"])
+                .arg("--params").arg(&p).arg("--input").arg(&x).arg("--out").arg(&y)
+                .output().unwrap();
+            assert!(st.status.success(), "eval {dev}: {}", String::from_utf8_lossy(&st.stderr));
+            outs.push(read_npz(&y).unwrap());
+        }
+        let (a, b) = (&outs[0], &outs[1]);
+        assert_eq!(a["logits"].shape, vec![2, 10]);
+        for k in a.keys() {
+            let (e_abs, e_rel) = bridge::err_r(&real(&a[k]), &real(&b[k]));
+            assert!(e_rel <= 1e-10 || e_abs <= 1e-12, "level {level} {k}: flex:f64 vs reference: abs {e_abs:.2e}, rel (2-norm) {e_rel:.2e}");
+        }
+        assert!(a.contains_key("grad.layers.0.weight") && a.contains_key("loss"));
+        if complex {
+            assert!(matches!(a["grad.layers.0.weight"].data, NpyData::Complex(..)), "complex parameter, complex gradient");
+        }
+        // diff against the saved reference outputs and against the reference itself
+        let y_ref = d.join(format!("y{level}-reference.npz"));
+        for bside in [y_ref.display().to_string(), "reference".to_string()] {
+            let out = bin()
+                .args(["diff", "--level", &level.to_string(), "--a", "flex:f64", "--b", &bside, "--grad"])
+                .arg("--params").arg(&p).arg("--input").arg(&x).arg("--json").arg(d.join("diff.json"))
+                .output().unwrap();
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "diff vs {bside}: {text}{}", String::from_utf8_lossy(&out.stderr));
+            for layer in ["layers.3", "grad.layers.0.weight"] {
+                assert!(text.contains(layer), "diff lists {layer}: {text}");
+            }
+            let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("diff.json")).unwrap()).unwrap();
+            assert_eq!(json["schema"], "qcreep.diff/1");
+            assert!(json["first_divergence"].is_null());
+        }
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+fn expect_exit2(args: &[&str], p: &Path, x: &Path, out: &Path, needle: &str) {
+    let o = bin().args(args).arg("--params").arg(p).arg("--input").arg(x).arg("--out").arg(out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "exit 2 expected for {needle:?}; stderr: {err}");
+    assert!(err.contains(needle), "stderr names {needle:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(!out.exists(), "no output file is written on bad input");
+}
+
+#[test]
+fn bad_inputs_exit_2_with_one_line_and_no_output() {
+    let d = tmpdir("bad");
+    let good_p = d.join("p.npz");
+    let good_x = d.join("x.npz");
+    let out = d.join("y.npz");
+    write_params(&good_p, 0, 1, false, 3);
+    write_inputs(&good_x, 1, 1, Some(vec![4]));
+    let eval = ["eval", "--level", "0", "--device", "flex"];
+    let mut cases = 0;
+    let edit = |name: &str, f: &dyn Fn(&mut BTreeMap<String, NpyArray>)| -> PathBuf {
+        let mut a = read_npz(&good_p).unwrap();
+        f(&mut a);
+        let p = d.join(name);
+        write_npz(&p, &a).unwrap();
+        p
+    };
+    let missing = edit("missing.npz", &|a| {
+        a.remove("layers.1.bias");
+    });
+    expect_exit2(&eval, &missing, &good_x, &out, "missing key layers.1.bias");
+    cases += 1;
+    let unknown = edit("unknown.npz", &|a| {
+        a.insert("layers.9.weight".into(), NpyArray { shape: vec![1], data: NpyData::Real(vec![0.0]) });
+    });
+    expect_exit2(&eval, &unknown, &good_x, &out, "unknown key layers.9.weight");
+    cases += 1;
+    let shape = edit("shape.npz", &|a| {
+        a.insert("layers.0.bias".into(), NpyArray { shape: vec![31], data: NpyData::Real(vec![0.0; 31]) });
+    });
+    expect_exit2(&eval, &shape, &good_x, &out, "layers.0.bias: expected shape [32]");
+    cases += 1;
+    let nan = edit("nan.npz", &|a| {
+        if let NpyData::Real(v) = &mut a.get_mut("layers.3.weight").unwrap().data {
+            v[5] = f64::NAN;
+        }
+    });
+    expect_exit2(&eval, &nan, &good_x, &out, "layers.3.weight: non-finite");
+    cases += 1;
+    let complex = edit("complex.npz", &|a| {
+        a.insert("layers.0.bias".into(), NpyArray { shape: vec![32], data: NpyData::Complex(vec![0.0; 32], vec![0.0; 32]) });
+    });
+    expect_exit2(&eval, &complex, &good_x, &out, "complex values are only allowed");
+    cases += 1;
+    // A truncated file and something that is not a zip at all.
+    let bytes = std::fs::read(&good_p).unwrap();
+    let trunc = d.join("trunc.npz");
+    std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
+    expect_exit2(&eval, &trunc, &good_x, &out, "trunc.npz");
+    cases += 1;
+    let junk = d.join("junk.npz");
+    std::fs::write(&junk, b"not a zip file").unwrap();
+    expect_exit2(&eval, &junk, &good_x, &out, "not a valid .npz");
+    cases += 1;
+    expect_exit2(&eval, &d.join("absent.npz"), &good_x, &out, "absent.npz");
+    cases += 1;
+    // Inputs: labels out of range, wrong image shape, wrong channel count for the parameters.
+    let xl = d.join("xl.npz");
+    write_inputs(&xl, 1, 1, Some(vec![10]));
+    expect_exit2(&eval, &good_p, &xl, &out, "labels: expected values in 0..=9, found 10");
+    cases += 1;
+    let xc = d.join("xc.npz");
+    write_inputs(&xc, 1, 3, None);
+    expect_exit2(&eval, &good_p, &xc, &out, "images: expected shape (1, 1, 32, 32)");
+    cases += 1;
+    let xs = d.join("xs.npz");
+    let mut a = BTreeMap::new();
+    a.insert("images".to_string(), NpyArray { shape: vec![1, 1, 28, 28], data: NpyData::Real(vec![0.0; 784]) });
+    write_npz(&xs, &a).unwrap();
+    expect_exit2(&eval, &good_p, &xs, &out, "images: expected shape (B, C, 32, 32)");
+    cases += 1;
+    // Gradients without labels, and an unknown device.
+    let xn = d.join("xn.npz");
+    write_inputs(&xn, 1, 1, None);
+    expect_exit2(&["eval", "--level", "0", "--device", "flex", "--grad"], &good_p, &xn, &out, "gradients need labels");
+    cases += 1;
+    expect_exit2(&["eval", "--level", "0", "--device", "tpu"], &good_p, &good_x, &out, "unknown device \"tpu\"");
+    cases += 1;
+    // The wrong level for the parameters.
+    expect_exit2(&["eval", "--level", "2", "--device", "flex"], &good_p, &good_x, &out, "expected shape [32, 1, 15]");
+    cases += 1;
+    assert_eq!(cases, 14);
+    std::fs::remove_dir_all(&d).unwrap();
+}
