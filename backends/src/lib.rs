@@ -14,8 +14,10 @@
 #![forbid(unsafe_code)]
 
 pub mod complex;
+pub mod data;
 pub mod device;
 pub mod expm;
+pub mod interop;
 pub mod layers;
 pub mod model;
 pub mod npz;
@@ -34,10 +36,12 @@ pub enum BackendError {
         key: String,
     },
     /// A key that the level does not have.
-    #[error("unknown key {key} (expected only: {expected})")]
+    #[error("unknown key {key} (level {level} has only: {expected})")]
     UnknownKey {
         /// The key found.
         key: String,
+        /// The level.
+        level: u8,
         /// The keys the level has.
         expected: String,
     },

@@ -97,6 +97,7 @@ pub fn validate(level: u8, sd: &StateDict) -> Result<usize, BackendError> {
         if !specs.iter().any(|s| s.name == key) {
             return Err(BackendError::UnknownKey {
                 key: key.clone(),
+                level,
                 expected: specs.iter().map(|s| s.name).collect::<Vec<_>>().join(", "),
             });
         }
@@ -115,4 +116,16 @@ pub fn validate(level: u8, sd: &StateDict) -> Result<usize, BackendError> {
         }
     }
     Ok(c)
+}
+
+/// The level a state dict is for: `layers.3.params` means 2, a `(C_out, C_in, 15)` first weight 1,
+/// otherwise 0.
+pub fn infer_level(sd: &StateDict) -> u8 {
+    if sd.contains_key("layers.3.params") {
+        2
+    } else if sd.get("layers.0.weight").is_some_and(|w| w.shape.len() == 3) {
+        1
+    } else {
+        0
+    }
 }

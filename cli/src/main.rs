@@ -38,6 +38,40 @@ impl From<ConventionArg> for Convention {
     }
 }
 
+/// The model, its parameters and its inputs, shared by `eval` and `diff`.
+#[derive(clap::Args)]
+struct ModelRun {
+    /// Replacement level: 0, 1 or 2.
+    #[arg(long)]
+    level: u8,
+    /// Parameters (.npz with the authors' PyTorch state_dict key names).
+    #[arg(long)]
+    params: PathBuf,
+    /// Inputs (.npz with `images` (B, C, 32, 32) and optional `labels` (B,)).
+    #[arg(long)]
+    input: PathBuf,
+    /// Embedding and readout convention of the level-2 head.
+    #[arg(long, value_enum, default_value = "code")]
+    convention: ConventionArg,
+    /// Also compute `grad.<key>` for every parameter (needs labels).
+    #[arg(long)]
+    grad: bool,
+}
+
+impl ModelRun {
+    /// Read and validate the parameters and inputs.
+    fn load(&self) -> Result<(StateDict, Inputs)> {
+        let sd = state_from_npz(&self.params)?;
+        qcreep_backends::state::validate(self.level, &sd).map_err(|e| anyhow!("{}: {e}", self.params.display()))?;
+        Ok((sd, inputs_from_npz(&self.input)?))
+    }
+
+    /// Evaluate on one side.
+    fn evaluate(&self, side: &Side, sd: &StateDict, inputs: &Inputs) -> Result<diff::Outputs> {
+        Ok(diff::evaluate(side, self.level, sd, inputs, self.convention.into(), self.grad)?)
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run every conformance check on every device and dtype against the float64 reference.
@@ -66,15 +100,8 @@ enum Cmd {
     },
     /// Forward pass (loss, gradients) from external parameters in the PyTorch state_dict layout.
     Eval {
-        /// 0, 1 or 2.
-        #[arg(long)]
-        level: u8,
-        /// Parameters (.npz with the authors' state_dict key names).
-        #[arg(long)]
-        params: PathBuf,
-        /// Inputs (.npz with `images` (B, C, 32, 32) and optional `labels` (B,)).
-        #[arg(long)]
-        input: PathBuf,
+        #[command(flatten)]
+        run: ModelRun,
         /// Output .npz.
         #[arg(long)]
         out: PathBuf,
@@ -84,31 +111,55 @@ enum Cmd {
         /// f32 or f64.
         #[arg(long, default_value = "f32")]
         dtype: String,
-        #[arg(long, value_enum, default_value = "code")]
-        convention: ConventionArg,
-        /// Also write `grad.<key>` for every parameter (needs labels).
-        #[arg(long)]
-        grad: bool,
     },
     /// Run the same model on two sides and report, layer by layer, where they part ways.
     Diff {
-        #[arg(long)]
-        level: u8,
-        #[arg(long)]
-        params: PathBuf,
-        #[arg(long)]
-        input: PathBuf,
+        #[command(flatten)]
+        run: ModelRun,
         /// DEV[:DTYPE].
         #[arg(long)]
         a: String,
         /// DEV[:DTYPE], `reference`, or a Y.npz written in the `eval` layout.
         #[arg(long)]
         b: String,
+        /// Write the `qcreep.diff/1` JSON report here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Convert an Equinox checkpoint of the paper's JAX code into the P.npz layout.
+    Import {
+        /// The `.eqx` file.
+        #[arg(long)]
+        eqx: PathBuf,
+        /// Output .npz (authors' PyTorch state_dict names).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Loss and accuracy (overall and per class) of P.npz on a real dataset split.
+    Evaluate {
+        #[arg(long)]
+        params: PathBuf,
+        /// mnist or fashion-mnist.
+        #[arg(long)]
+        dataset: String,
+        /// train or test.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Only the first N images.
+        #[arg(long)]
+        limit: Option<usize>,
+        #[arg(long, default_value = "flex")]
+        device: String,
+        #[arg(long, default_value = "f32")]
+        dtype: String,
+        #[arg(long, default_value_t = 250)]
+        batch: usize,
         #[arg(long, value_enum, default_value = "code")]
         convention: ConventionArg,
-        #[arg(long)]
-        grad: bool,
-        /// Write the `qcreep.diff/1` JSON report here.
+        /// Write a `qcreep.evaluate/1` JSON report here.
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -202,6 +253,84 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Cmd::Import { eqx, out } => {
+            qcreep_reports::check_writable(&out)?;
+            let (level, sd) = qcreep_backends::interop::read_eqx(&eqx)?;
+            let arrays: BTreeMap<String, NpyArray> = sd.into_iter().map(|(k, a)| (k, real(a.shape, a.re))).collect();
+            write_npz(&out, &arrays)?;
+            eprintln!("{}: level {level}, {} parameters", out.display(), arrays.len());
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Evaluate { params, dataset, split, data, limit, device, dtype, batch, convention, json } => {
+            if let Some(p) = &json {
+                qcreep_reports::check_writable(p)?;
+            }
+            if batch == 0 {
+                bail!("--batch: expected at least 1");
+            }
+            let sd = state_from_npz(&params)?;
+            let level = qcreep_backends::state::infer_level(&sd);
+            let c = qcreep_backends::state::validate(level, &sd).map_err(|e| anyhow!("{}: {e}", params.display()))?;
+            let ds = qcreep_backends::data::load(&dataset, &split, data.as_deref())?;
+            if ds.c != c {
+                bail!("{}: the parameters take {c} channels, {dataset} has {}", params.display(), ds.c);
+            }
+            let n = limit.unwrap_or(ds.n).min(ds.n);
+            let name = DeviceName::parse(&device)?;
+            let precision = Precision::parse(&dtype)?;
+            let dev = name.probe()?;
+            let opts = qcreep_backends::model::ModelOptions { convention: convention.into(), ..Default::default() };
+            let model = qcreep_backends::model::HybridNet::from_state(level, &sd, &dev, precision, &opts)?;
+            let start = std::time::Instant::now();
+            let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+            let (mut loss, mut correct) = (0.0f64, 0usize);
+            let mut per_class = [(0usize, 0usize); 10];
+            for lo in (0..n).step_by(batch) {
+                let hi = (lo + batch).min(n);
+                let x: Vec<f64> = ds.images[lo * c * 1024..hi * c * 1024].iter().map(|&v| v as f64).collect();
+                let xt = qcreep_conformance::bridge::tensor(x, [hi - lo, c, 32, 32], &dev, precision);
+                let logits = qcreep_conformance::bridge::host(&model.forward(xt));
+                let labels: Vec<usize> = ds.labels[lo..hi].iter().map(|&l| l as usize).collect();
+                let (l, _) = qcreep_conformance::checks::cross_entropy_host(&logits, &labels);
+                if !l.is_finite() {
+                    bail!("non-finite loss in images {lo}..{hi}");
+                }
+                loss += l * (hi - lo) as f64;
+                for (i, &y) in labels.iter().enumerate() {
+                    let row = &logits[i * 10..(i + 1) * 10];
+                    let pred = (0..10).fold(0, |b, j| if row[j] > row[b] { j } else { b });
+                    per_class[y].1 += 1;
+                    if pred == y {
+                        correct += 1;
+                        per_class[y].0 += 1;
+                    }
+                }
+                let rate = hi as f64 / start.elapsed().as_secs_f64();
+                if tty || hi == n {
+                    eprint!("\r{hi}/{n} images, accuracy {:.2}%, {rate:.0} images/s   ", 100.0 * correct as f64 / hi as f64);
+                }
+            }
+            eprintln!();
+            let acc = correct as f64 / n.max(1) as f64;
+            let loss = loss / n.max(1) as f64;
+            println!("{} on {dataset} {split} ({n} images, level {level}, {}:{}): loss {loss:.4}, accuracy {:.2}%", params.display(), name.as_str(), precision.name(), 100.0 * acc);
+            for (k, (ok, all)) in per_class.iter().enumerate() {
+                println!("  class {k}: {:.2}% of {all}", 100.0 * *ok as f64 / (*all).max(1) as f64);
+            }
+            if let Some(p) = &json {
+                let v = serde_json::json!({
+                    "schema": "qcreep.evaluate/1",
+                    "revision": qcreep_reports::revision(),
+                    "device": name.as_str(), "dtype": precision.name(),
+                    "params": params.display().to_string(), "level": level,
+                    "dataset": dataset, "split": split, "images": n,
+                    "loss": loss, "accuracy": acc,
+                    "per_class_accuracy": per_class.iter().map(|(ok, all)| *ok as f64 / (*all).max(1) as f64).collect::<Vec<_>>(),
+                });
+                qcreep_reports::write_json(p, &v)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Cmd::Conform { device, dtype, cases, seed, filter, json, markdown } => {
             let cfg = GateConfig { devices: parse_devices(&device)?, dtypes: parse_dtypes(&dtype)?, cases, seed, filter };
             for p in json.iter().chain(markdown.iter()) {
@@ -233,13 +362,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if report.passed() { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
-        Cmd::Eval { level, params, input, out, device, dtype, convention, grad } => {
+        Cmd::Eval { run, out, device, dtype } => {
             qcreep_reports::check_writable(&out)?;
-            let sd = state_from_npz(&params)?;
-            qcreep_backends::state::validate(level, &sd).map_err(|e| anyhow!("{}: {e}", params.display()))?;
-            let inputs = inputs_from_npz(&input)?;
+            let (sd, inputs) = run.load()?;
             let side = eval_side(&device, &dtype)?;
-            let o = diff::evaluate(&side, level, &sd, &inputs, convention.into(), grad)?;
+            let o = run.evaluate(&side, &sd, &inputs)?;
             let b = inputs.images.dim().0;
             let mut arrays = BTreeMap::new();
             arrays.insert("logits".to_string(), real(vec![b, 10], o.logits.clone()));
@@ -265,20 +392,19 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Diff { level, params, input, a, b, convention, grad, json } => {
+        Cmd::Diff { run, a, b, json } => {
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
-            let sd = state_from_npz(&params)?;
-            qcreep_backends::state::validate(level, &sd).map_err(|e| anyhow!("{}: {e}", params.display()))?;
-            let inputs = inputs_from_npz(&input)?;
+            let (sd, inputs) = run.load()?;
+            let level = run.level;
             let sa = Side::parse(&a)?;
             let sb = Side::parse(&b)?;
             if matches!(sa, Side::Saved(_)) {
                 bail!("--a must be a device (DEV[:DTYPE]) or reference; saved outputs go in --b");
             }
-            let oa = diff::evaluate(&sa, level, &sd, &inputs, convention.into(), grad)?;
-            let ob = diff::evaluate(&sb, level, &sd, &inputs, convention.into(), grad)?;
+            let oa = run.evaluate(&sa, &sd, &inputs)?;
+            let ob = run.evaluate(&sb, &sd, &inputs)?;
             let rep = diff::compare(&oa, &ob, level, sa.precision(), sb.precision(), (sa.label(), sb.label()));
             println!("{} vs {} (level {level})", rep.a, rep.b);
             println!("{:<28} {:>10} {:>10} {:>9}  ", "layer / parameter", "max abs", "rel (2)", "tol rel");

@@ -55,7 +55,7 @@ fn real(a: &NpyArray) -> Vec<f64> {
 #[test]
 fn eval_on_a_device_agrees_with_the_reference_and_diff_reports_layers() {
     let d = tmpdir("eval");
-    for (level, c, complex) in [(0u8, 3usize, false), (1, 1, true)] {
+    for (level, c, complex, conv) in [(0u8, 3usize, false, "code"), (1, 1, true, "code"), (2, 3, true, "paper"), (2, 1, false, "code")] {
         let p = d.join(format!("p{level}.npz"));
         let x = d.join("x.npz");
         write_params(&p, level, c, complex, 11 + level as u64);
@@ -64,7 +64,7 @@ fn eval_on_a_device_agrees_with_the_reference_and_diff_reports_layers() {
         for dev in ["flex", "reference"] {
             let y = d.join(format!("y{level}-{dev}.npz"));
             let st = bin()
-                .args(["eval", "--level", &level.to_string(), "--device", dev, "--dtype", "f64", "--grad"])
+                .args(["eval", "--level", &level.to_string(), "--device", dev, "--dtype", "f64", "--grad", "--convention", conv])
                 .arg("--params").arg(&p).arg("--input").arg(&x).arg("--out").arg(&y)
                 .output().unwrap();
             assert!(st.status.success(), "eval {dev}: {}", String::from_utf8_lossy(&st.stderr));
@@ -74,7 +74,8 @@ fn eval_on_a_device_agrees_with_the_reference_and_diff_reports_layers() {
         assert_eq!(a["logits"].shape, vec![2, 10]);
         for k in a.keys() {
             let (e_abs, e_rel) = bridge::err_r(&real(&a[k]), &real(&b[k]));
-            assert!(e_rel <= 1e-10 || e_abs <= 1e-12, "level {level} {k}: flex:f64 vs reference: abs {e_abs:.2e}, rel (2-norm) {e_rel:.2e}");
+            // f64 on both sides; the level-2 SU(128) series (11 squarings) bounds agreement at ~1e-12.
+            assert!(e_rel <= 1e-10 || e_abs <= 1e-12, "level {level} {conv} {k}: flex:f64 vs reference: abs {e_abs:.2e}, rel (2-norm) {e_rel:.2e}");
         }
         assert!(a.contains_key("grad.layers.0.weight") && a.contains_key("loss"));
         if complex {
@@ -84,7 +85,7 @@ fn eval_on_a_device_agrees_with_the_reference_and_diff_reports_layers() {
         let y_ref = d.join(format!("y{level}-reference.npz"));
         for bside in [y_ref.display().to_string(), "reference".to_string()] {
             let out = bin()
-                .args(["diff", "--level", &level.to_string(), "--a", "flex:f64", "--b", &bside, "--grad"])
+                .args(["diff", "--level", &level.to_string(), "--a", "flex:f64", "--b", &bside, "--grad", "--convention", conv])
                 .arg("--params").arg(&p).arg("--input").arg(&x).arg("--json").arg(d.join("diff.json"))
                 .output().unwrap();
             let text = String::from_utf8_lossy(&out.stdout);
@@ -188,7 +189,7 @@ fn bad_inputs_exit_2_with_one_line_and_no_output() {
     expect_exit2(&["eval", "--level", "0", "--device", "tpu"], &good_p, &good_x, &out, "unknown device \"tpu\"");
     cases += 1;
     // The wrong level for the parameters.
-    expect_exit2(&["eval", "--level", "2", "--device", "flex"], &good_p, &good_x, &out, "expected shape [32, 1, 15]");
+    expect_exit2(&["eval", "--level", "2", "--device", "flex"], &good_p, &good_x, &out, "unknown key layers.3.weight (level 2 has only");
     cases += 1;
     assert_eq!(cases, 14);
     std::fs::remove_dir_all(&d).unwrap();

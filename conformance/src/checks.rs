@@ -269,12 +269,18 @@ fn expm_init_norm(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let p = ctx.precision;
     let mut ctx1 = ctx.clone();
     ctx1.cases = ctx.cases.min(2);
-    expm_vs_reference(&ctx1, "expm.init", "i·Σθ_jG_j, n = 7, θ ~ N(0,1) (‖·‖₁ ≈ 1450), vs Hermitian eigendecomposition; max and F/F", &|r, _| {
+    let mut m = expm_vs_reference(&ctx1, "expm.init", "i·Σθ_jG_j, n = 7, θ ~ N(0,1) (‖·‖₁ ≈ 1450), vs Hermitian eigendecomposition; max and F/F", &|r, _| {
         let theta = ctheta(r, 7, false, p);
         let h = pauli::generator_fast(7, &theta);
         let want = linalg::ExpIHermitian::new(&h).expect("eigh residuals").u;
         (h.mapv(|z| z * C64::new(0.0, 1.0)), want)
-    })
+    })?;
+    // The generator (entries up to ~50) is rounded to the dtype on its way to the device:
+    // ‖δA‖_F ≤ u·‖A‖_F with ‖A‖_F = √(N·Σθ²) ≈ √(128·16383), and for skew-Hermitian A the
+    // exponential's first-order sensitivity is ≤ 1 in the Frobenius norm, ‖U‖_F = √N.
+    let input = unit(p) * (128.0 * 16383.0f64).sqrt() / 128f64.sqrt();
+    m.tol = Tolerance::new(m.tol.rel + input, 0.0, format!("{} + u·‖A‖_F/‖U‖_F for the input's rounding to the dtype (≈ 128·u)", m.tol.reason));
+    Ok(m)
 }
 
 fn expm_nilpotent(ctx: &Ctx) -> Result<Measured, ConformanceError> {

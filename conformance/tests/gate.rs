@@ -9,7 +9,8 @@ fn every_check_passes_on_every_device_and_dtype() {
     let cfg = GateConfig {
         devices: DeviceName::compiled_all(),
         dtypes: vec![Precision::F32, Precision::F64],
-        cases: 1,
+        // Two cases: whole-model checks then cover one and three input channels.
+        cases: 2,
         seed: 1701,
         filter: std::env::var("QCREEP_CONFORM_FILTER").ok(),
     };
