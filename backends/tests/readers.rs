@@ -60,7 +60,9 @@ fn idx_pairs_preprocess_with_a_minus_one_border_and_check_labels() {
     let gz = gz.finish().unwrap();
     std::fs::write(&im, &gz[..gz.len() / 2]).unwrap();
     std::fs::write(&lb, idx(&[1], &[1])).unwrap();
-    assert!(load_idx(&im, &lb).unwrap_err().to_string().contains("gzip stream is corrupt or truncated"));
+    let e = load_idx(&im, &lb).unwrap_err().to_string();
+    // Either the decoder notices the missing trailer, or the header sizes disagree with the data.
+    assert!(e.contains("gzip stream is corrupt or truncated") || e.contains("data bytes"), "{e}");
     std::fs::remove_dir_all(&d).unwrap();
 }
 
