@@ -32,6 +32,17 @@ pub enum NpyData {
     Int(Vec<i64>),
 }
 
+impl From<crate::state::HostArray> for NpyArray {
+    /// A state-dict array as a `.npy` array: complex when it has an imaginary part.
+    fn from(a: crate::state::HostArray) -> Self {
+        let data = match a.im {
+            Some(im) => NpyData::Complex(a.re, im),
+            None => NpyData::Real(a.re),
+        };
+        NpyArray { shape: a.shape, data }
+    }
+}
+
 impl NpyArray {
     /// Number of elements.
     pub fn len(&self) -> usize {

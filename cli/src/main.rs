@@ -256,7 +256,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Cmd::Import { eqx, out } => {
             qcreep_reports::check_writable(&out)?;
             let (level, sd) = qcreep_backends::interop::read_eqx(&eqx)?;
-            let arrays: BTreeMap<String, NpyArray> = sd.into_iter().map(|(k, a)| (k, real(a.shape, a.re))).collect();
+            let arrays: BTreeMap<String, NpyArray> = sd.into_iter().map(|(k, a)| (k, a.into())).collect();
             write_npz(&out, &arrays)?;
             eprintln!("{}: level {level}, {} parameters", out.display(), arrays.len());
             Ok(ExitCode::SUCCESS)
@@ -378,11 +378,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             if let Some(g) = o.grads {
                 for (k, a) in g {
-                    let data = match a.im {
-                        Some(im) => NpyData::Complex(a.re, im),
-                        None => NpyData::Real(a.re),
-                    };
-                    arrays.insert(format!("grad.{k}"), NpyArray { shape: a.shape, data });
+                    arrays.insert(format!("grad.{k}"), a.into());
                 }
             }
             write_npz(&out, &arrays)?;

@@ -23,13 +23,7 @@ fn write_params(path: &Path, level: u8, c: usize, complex: bool, seed: u64) {
     let sd = bridge::to_state(&p);
     let arrays: BTreeMap<String, NpyArray> = sd
         .into_iter()
-        .map(|(k, a)| {
-            let data = match a.im {
-                Some(im) => NpyData::Complex(a.re, im),
-                None => NpyData::Real(a.re),
-            };
-            (k, NpyArray { shape: a.shape, data })
-        })
+        .map(|(k, a)| (k, NpyArray::from(a)))
         .collect();
     write_npz(path, &arrays).unwrap();
 }
