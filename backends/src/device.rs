@@ -118,6 +118,13 @@ impl Precision {
             Precision::F64 => "f64",
         }
     }
+    /// Round a value to this precision's grid (identity for f64).
+    pub fn round(self, x: f64) -> f64 {
+        match self {
+            Precision::F32 => x as f32 as f64,
+            Precision::F64 => x,
+        }
+    }
     /// Parse a CLI name.
     pub fn parse(s: &str) -> Result<Self, BackendError> {
         match s {

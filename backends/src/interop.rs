@@ -8,10 +8,6 @@ use crate::npz::{NpyArray, NpyData, parse_npy};
 use crate::state::{HostArray, StateDict, validate};
 use std::path::Path;
 
-fn fmt(path: &Path, what: impl Into<String>) -> BackendError {
-    BackendError::Format { path: path.display().to_string(), what: what.into() }
-}
-
 /// Read an `.eqx` checkpoint into the state-dict layout; returns the level too.
 pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
     let bytes = std::fs::read(path).map_err(|e| BackendError::Io { path: path.display().to_string(), source: e })?;
@@ -23,25 +19,25 @@ pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
         at += used;
     }
     let mut it = records.into_iter().enumerate();
-    let mut next = |what: &str| it.next().ok_or_else(|| fmt(path, format!("ends before {what}")));
+    let mut next = |what: &str| it.next().ok_or_else(|| BackendError::format(path.display(), format!("ends before {what}")));
     let scalar = |(i, a): (usize, NpyArray), what: &str| -> Result<i64, BackendError> {
         match (&a.data, a.shape.is_empty()) {
             (NpyData::Int(v), true) => Ok(v[0]),
-            _ => Err(fmt(path, format!("record {i} ({what}): expected an int64 scalar, found {} {:?}", a.kind(), a.shape))),
+            _ => Err(BackendError::format(path.display(), format!("record {i} ({what}): expected an int64 scalar, found {} {:?}", a.kind(), a.shape))),
         }
     };
     let float = |(i, a): (usize, NpyArray), what: &str, shape: &[usize]| -> Result<HostArray, BackendError> {
         let NpyData::Real(v) = a.data else {
-            return Err(fmt(path, format!("record {i} ({what}): expected a float array of shape {shape:?}, found {}", a.kind())));
+            return Err(BackendError::format(path.display(), format!("record {i} ({what}): expected a float array of shape {shape:?}, found {}", a.kind())));
         };
         if a.shape != shape {
-            return Err(fmt(path, format!("record {i} ({what}): expected shape {shape:?}, found {:?}", a.shape)));
+            return Err(BackendError::format(path.display(), format!("record {i} ({what}): expected shape {shape:?}, found {:?}", a.shape)));
         }
         Ok(HostArray::real(a.shape, v))
     };
     let level = scalar(next("the level")?, "level")?;
     if !(0..=2).contains(&level) {
-        return Err(fmt(path, format!("record 0 (level): expected 0, 1 or 2, found {level}")));
+        return Err(BackendError::format(path.display(), format!("record 0 (level): expected 0, 1 or 2, found {level}")));
     }
     let level = level as u8;
     let mut sd = StateDict::new();
@@ -50,7 +46,7 @@ pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
     for (l, co) in [(0usize, 32usize), (1, 16)] {
         let w = next("a layer weight")?;
         let ci = match c_in {
-            None => w.1.shape.get(1).copied().filter(|&c| c == 1 || c == 3).ok_or_else(|| fmt(path, format!("record {} (layers.0 weight): expected (32, C, …) with C = 1 or 3, found {:?}", w.0, w.1.shape)))?,
+            None => w.1.shape.get(1).copied().filter(|&c| c == 1 || c == 3).ok_or_else(|| BackendError::format(path.display(), format!("record {} (layers.0 weight): expected (32, C, …) with C = 1 or 3, found {:?}", w.0, w.1.shape)))?,
             Some(_) => 32,
         };
         c_in.get_or_insert(ci);
@@ -65,7 +61,7 @@ pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
                 let v = scalar(next(k)?, k)?;
                 let want = if k == "stride" { 1 } else { 0 };
                 if v != want {
-                    return Err(fmt(path, format!("quanv layer {l} {k}: expected {want} (the paper's model), found {v}")));
+                    return Err(BackendError::format(path.display(), format!("quanv layer {l} {k}: expected {want} (the paper's model), found {v}")));
                 }
             }
         }
@@ -76,7 +72,7 @@ pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
         for (k, want) in [("L", 10), ("in", 12544), ("out", 10), ("qubits", 7)] {
             let v = scalar(next(k)?, k)?;
             if v != want {
-                return Err(fmt(path, format!("DRU {k}: expected {want}, found {v}")));
+                return Err(BackendError::format(path.display(), format!("DRU {k}: expected {want}, found {v}")));
             }
         }
     } else {
@@ -84,8 +80,8 @@ pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
         sd.insert("layers.3.bias".into(), float(next("the linear bias")?, "linear bias", &[10])?);
     }
     if let Some((i, _)) = it.next() {
-        return Err(fmt(path, format!("record {i}: unexpected trailing record after the head")));
+        return Err(BackendError::format(path.display(), format!("record {i}: unexpected trailing record after the head")));
     }
-    validate(level, &sd).map_err(|e| fmt(path, e.to_string()))?;
+    validate(level, &sd).map_err(|e| BackendError::format(path.display(), e.to_string()))?;
     Ok((level, sd))
 }

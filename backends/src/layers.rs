@@ -31,6 +31,13 @@ pub enum Convention {
 }
 
 impl Convention {
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Convention::Paper => "paper",
+            Convention::Code => "code",
+        }
+    }
     /// `s` in `W = expm(i s H_M)`.
     pub fn embedding_scale(self, layers: usize) -> f64 {
         match self {

@@ -9,6 +9,8 @@
 //! - [`pauli`]: the fast Pauli transform (two implementations);
 //! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
 //! - [`state`], [`npz`]: parameters by the authors' PyTorch `state_dict` names, `.npy`/`.npz` I/O;
+//! - [`data`]: IDX, CSV and CIFAR-10 readers (SPEC §7); [`interop`]: Equinox checkpoints;
+//! - [`train`]: Adam, the two protocols, checkpoints and resume; [`rng`]: the random streams;
 //! - [`device`]: the device catalogue.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
@@ -17,12 +19,15 @@ pub mod complex;
 pub mod data;
 pub mod device;
 pub mod expm;
+pub mod fetch;
 pub mod interop;
 pub mod layers;
 pub mod model;
 pub mod npz;
 pub mod pauli;
+pub mod rng;
 pub mod state;
+pub mod train;
 
 pub use device::{DeviceName, Precision};
 
@@ -115,6 +120,39 @@ pub enum BackendError {
         /// The error.
         source: std::io::Error,
     },
+    /// NaN or Inf during training.
+    #[error("non-finite values in training at epoch {epoch}, step {step}: {what}")]
+    Fault {
+        /// Epoch (1-based).
+        epoch: usize,
+        /// Step within the epoch (1-based).
+        step: usize,
+        /// What was non-finite and where.
+        what: String,
+    },
+    /// NaN or Inf loss while scoring a dataset.
+    #[error("non-finite loss {loss} on images {lo}..{hi}")]
+    NonFiniteLoss {
+        /// First image of the batch.
+        lo: usize,
+        /// One past the last.
+        hi: usize,
+        /// The loss.
+        loss: f64,
+    },
+    /// A download whose SHA-256 is not the pinned one.
+    #[error("{url}: SHA-256 mismatch: expected {expected}, found {found}; the file was deleted")]
+    Checksum {
+        /// Where it came from.
+        url: String,
+        /// The pinned digest.
+        expected: String,
+        /// The digest of what arrived.
+        found: String,
+    },
+    /// A report could not be written.
+    #[error(transparent)]
+    Report(#[from] qcreep_reports::ReportError),
     /// A malformed file.
     #[error("{path}: {what}")]
     Format {
@@ -123,4 +161,15 @@ pub enum BackendError {
         /// What is wrong: the field, what was expected, what was found.
         what: String,
     },
+}
+
+impl BackendError {
+    /// A malformed-file error: `path` (any displayable: a path or a name), and what is wrong.
+    pub fn format(path: impl std::fmt::Display, what: impl Into<String>) -> Self {
+        BackendError::Format { path: path.to_string(), what: what.into() }
+    }
+    /// An I/O error on a file.
+    pub fn io(path: impl std::fmt::Display, source: std::io::Error) -> Self {
+        BackendError::Io { path: path.to_string(), source }
+    }
 }

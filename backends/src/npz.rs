@@ -62,57 +62,53 @@ impl NpyArray {
     }
 }
 
-fn fmt_err(path: &str, what: impl Into<String>) -> BackendError {
-    BackendError::Format { path: path.to_string(), what: what.into() }
-}
-
 /// Parse one `.npy` record from the front of `bytes`; returns the array and the bytes used.
 pub fn parse_npy(bytes: &[u8], path: &str) -> Result<(NpyArray, usize), BackendError> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(fmt_err(path, "not a .npy record: magic \\x93NUMPY missing"));
+        return Err(BackendError::format(path, "not a .npy record: magic \\x93NUMPY missing"));
     }
     let major = bytes[6];
     let (hlen, start): (usize, usize) = match major {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 => {
             if bytes.len() < 12 {
-                return Err(fmt_err(path, "truncated .npy header"));
+                return Err(BackendError::format(path, "truncated .npy header"));
             }
             (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
         }
-        v => return Err(fmt_err(path, format!("unsupported .npy version {v}.x (expected 1, 2 or 3)"))),
+        v => return Err(BackendError::format(path, format!("unsupported .npy version {v}.x (expected 1, 2 or 3)"))),
     };
     let end = start.checked_add(hlen).filter(|&e| e <= bytes.len()).ok_or_else(|| {
-        fmt_err(path, format!("header length {hlen} runs past the end of the data ({} bytes)", bytes.len()))
+        BackendError::format(path, format!("header length {hlen} runs past the end of the data ({} bytes)", bytes.len()))
     })?;
-    let header = std::str::from_utf8(&bytes[start..end]).map_err(|_| fmt_err(path, "header is not text"))?;
-    let descr = dict_str(header, "descr").ok_or_else(|| fmt_err(path, "header has no 'descr'"))?;
+    let header = std::str::from_utf8(&bytes[start..end]).map_err(|_| BackendError::format(path, "header is not text"))?;
+    let descr = dict_str(header, "descr").ok_or_else(|| BackendError::format(path, "header has no 'descr'"))?;
     let fortran = match dict_raw(header, "fortran_order").map(str::trim) {
         Some(s) if s.starts_with("True") => true,
         Some(s) if s.starts_with("False") => false,
-        _ => return Err(fmt_err(path, "header has no 'fortran_order' True/False")),
+        _ => return Err(BackendError::format(path, "header has no 'fortran_order' True/False")),
     };
-    let shape = parse_shape(header).ok_or_else(|| fmt_err(path, "header has no valid 'shape' tuple"))?;
+    let shape = parse_shape(header).ok_or_else(|| BackendError::format(path, "header has no valid 'shape' tuple"))?;
     let n = shape
         .iter()
         .try_fold(1usize, |a, &d| a.checked_mul(d))
         .filter(|&n| n <= MAX_ELEMENTS)
-        .ok_or_else(|| fmt_err(path, format!("shape {shape:?} has more than {MAX_ELEMENTS} elements")))?;
+        .ok_or_else(|| BackendError::format(path, format!("shape {shape:?} has more than {MAX_ELEMENTS} elements")))?;
     let (order, kind) = descr.split_at(1.min(descr.len()));
     if order == ">" && kind != "u1" && kind != "b1" {
-        return Err(fmt_err(path, format!("big-endian dtype {descr:?} is not supported (expected '<' or '|')")));
+        return Err(BackendError::format(path, format!("big-endian dtype {descr:?} is not supported (expected '<' or '|')")));
     }
     let size = match kind {
         "f4" | "i4" => 4,
         "f8" | "i8" | "c8" => 8,
         "c16" => 16,
         "u1" | "b1" => 1,
-        _ => return Err(fmt_err(path, format!("dtype {descr:?} is not supported (expected f4, f8, c8, c16, i4, i8, u1, b1)"))),
+        _ => return Err(BackendError::format(path, format!("dtype {descr:?} is not supported (expected f4, f8, c8, c16, i4, i8, u1, b1)"))),
     };
     let need = n * size;
     let body = &bytes[end..];
     if body.len() < need {
-        return Err(fmt_err(path, format!("data truncated: shape {shape:?} of {descr} needs {need} bytes, found {}", body.len())));
+        return Err(BackendError::format(path, format!("data truncated: shape {shape:?} of {descr} needs {need} bytes, found {}", body.len())));
     }
     let body = &body[..need];
     let chunk = |i: usize, w: usize| &body[i * w..(i + 1) * w];
@@ -198,29 +194,46 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, BackendError>
     let p = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|e| BackendError::Io { path: p.clone(), source: e })?;
     let file_len = file.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
-    let mut zip = zip::ZipArchive::new(file).map_err(|e| fmt_err(&p, format!("not a valid .npz (zip) archive: {e}")))?;
+    let mut zip = zip::ZipArchive::new(file).map_err(|e| BackendError::format(&p, format!("not a valid .npz (zip) archive: {e}")))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut entry = zip.by_index(i).map_err(|e| fmt_err(&p, format!("zip entry {i}: {e}")))?;
-        let name = entry.name().map_err(|e| fmt_err(&p, format!("zip entry {i} has a bad name: {e}")))?.to_string();
+        let mut entry = zip.by_index(i).map_err(|e| BackendError::format(&p, format!("zip entry {i}: {e}")))?;
+        let name = entry.name().map_err(|e| BackendError::format(&p, format!("zip entry {i} has a bad name: {e}")))?.to_string();
         let key = name.strip_suffix(".npy").unwrap_or(&name).to_string();
         let declared = entry.size();
         // Deflate can expand; cap the read so a lying header cannot make us allocate gigabytes.
         let cap = (MAX_ELEMENTS as u64 * 16 + 4096).min(declared.max(file_len.saturating_mul(1100)) + 4096);
         let mut buf = Vec::new();
-        (&mut entry).take(cap).read_to_end(&mut buf).map_err(|e| fmt_err(&p, format!("entry {name}: {e}")))?;
+        (&mut entry).take(cap).read_to_end(&mut buf).map_err(|e| BackendError::format(&p, format!("entry {name}: {e}")))?;
         let (arr, used) = parse_npy(&buf, &format!("{p}:{name}"))?;
         if used != buf.len() {
-            return Err(fmt_err(&p, format!("entry {name}: {} bytes of trailing data after the array", buf.len() - used)));
+            return Err(BackendError::format(&p, format!("entry {name}: {} bytes of trailing data after the array", buf.len() - used)));
         }
         out.insert(key, arr);
     }
     Ok(out)
 }
 
+/// Float width of written arrays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Width {
+    /// `<f8` / `<c16` (exact for every value qcreep holds).
+    F64,
+    /// `<f4` / `<c8` (PyTorch's default `float32` / `complex64`; values are rounded).
+    F32,
+}
+
 /// Encode one array as a `.npy` v1.0 record (`<f8`, `<c16` or `<i8`).
 pub fn encode_npy(a: &NpyArray) -> Vec<u8> {
+    encode_npy_as(a, Width::F64)
+}
+
+/// Encode one array as a `.npy` v1.0 record with floats of the given width (`<i8` for integers).
+pub fn encode_npy_as(a: &NpyArray, width: Width) -> Vec<u8> {
+    let single = width == Width::F32;
     let descr = match a.data {
+        NpyData::Real(_) if single => "<f4",
+        NpyData::Complex(..) if single => "<c8",
         NpyData::Real(_) => "<f8",
         NpyData::Complex(..) => "<c16",
         NpyData::Int(_) => "<i8",
@@ -238,40 +251,39 @@ pub fn encode_npy(a: &NpyArray) -> Vec<u8> {
     out.extend_from_slice(b"\x93NUMPY\x01\x00");
     out.extend_from_slice(&(header.len() as u16).to_le_bytes());
     out.extend_from_slice(header.as_bytes());
+    let put = |out: &mut Vec<u8>, x: f64| {
+        if single {
+            out.extend_from_slice(&(x as f32).to_le_bytes())
+        } else {
+            out.extend_from_slice(&x.to_le_bytes())
+        }
+    };
     match &a.data {
-        NpyData::Real(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        NpyData::Complex(re, im) => re.iter().zip(im).for_each(|(x, y)| {
-            out.extend_from_slice(&x.to_le_bytes());
-            out.extend_from_slice(&y.to_le_bytes());
+        NpyData::Real(v) => v.iter().for_each(|&x| put(&mut out, x)),
+        NpyData::Complex(re, im) => re.iter().zip(im).for_each(|(&x, &y)| {
+            put(&mut out, x);
+            put(&mut out, y);
         }),
         NpyData::Int(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
     }
     out
 }
 
-/// Write arrays to a `.npz` (stored, uncompressed) atomically: a temporary file in the same
-/// folder, renamed over `path` only when complete.
+/// Write arrays to a `.npz` (stored, uncompressed) atomically: built in memory, then written to
+/// a temporary file in the same folder and renamed over `path` ([`qcreep_reports::write_atomic`]).
 pub fn write_npz(path: &Path, arrays: &BTreeMap<String, NpyArray>) -> Result<(), BackendError> {
+    write_npz_as(path, arrays, Width::F64)
+}
+
+/// [`write_npz`] with floats of the given width.
+pub fn write_npz_as(path: &Path, arrays: &BTreeMap<String, NpyArray>, width: Width) -> Result<(), BackendError> {
     let p = path.display().to_string();
-    let io = |e: std::io::Error| BackendError::Io { path: p.clone(), source: e };
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(".{}.tmp-{}", path.file_name().and_then(|s| s.to_str()).unwrap_or("out"), std::process::id()));
-    let res = (|| -> Result<(), BackendError> {
-        let f = std::fs::File::create(&tmp).map_err(io)?;
-        let mut zip = zip::ZipWriter::new(f);
-        let opts = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Stored)
-            .large_file(true);
-        for (k, a) in arrays {
-            zip.start_file(format!("{k}.npy"), opts).map_err(|e| fmt_err(&p, e.to_string()))?;
-            zip.write_all(&encode_npy(a)).map_err(io)?;
-        }
-        let f = zip.finish().map_err(|e| fmt_err(&p, e.to_string()))?;
-        f.sync_all().map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
+    for (k, a) in arrays {
+        zip.start_file(format!("{k}.npy"), opts).map_err(|e| BackendError::format(&p, e.to_string()))?;
+        zip.write_all(&encode_npy_as(a, width)).map_err(|e| BackendError::io(&p, e))?;
     }
-    res
+    let bytes = zip.finish().map_err(|e| BackendError::format(&p, e.to_string()))?.into_inner();
+    Ok(qcreep_reports::write_atomic(path, &bytes)?)
 }

@@ -16,6 +16,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod train;
+
 #[derive(Parser)]
 #[command(name = "qcreep", version, about = "Reproducible, fast, numerically trustworthy hybrid quantum-classical networks (Let the Quantum Creep In) on every Burn backend")]
 struct Cli {
@@ -24,7 +26,7 @@ struct Cli {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
-enum ConventionArg {
+pub(crate) enum ConventionArg {
     Code,
     Paper,
 }
@@ -163,8 +165,43 @@ enum Cmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Train a HybridNet with Adam under the PyTorch or JAX protocol (SPEC §6).
+    Train(train::TrainArgs),
+    /// Write the parameters of a training checkpoint in the P.npz layout (PyTorch state_dict names).
+    Export {
+        /// A checkpoint.npz, or the run folder holding it.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Output P.npz.
+        #[arg(long)]
+        out: PathBuf,
+        /// f32 (float32/complex64, as PyTorch holds them) or f64.
+        #[arg(long, default_value = "f32")]
+        dtype: String,
+    },
+    /// Datasets: `data fetch NAME` downloads the official files with SHA-256 verification.
+    Data {
+        #[command(subcommand)]
+        cmd: DataCmd,
+    },
     /// List the devices compiled into this build and whether each is present.
     Devices,
+}
+
+#[derive(Subcommand)]
+enum DataCmd {
+    /// Download mnist, fashion-mnist or cifar10 into DATA/NAME (default ./data/NAME).
+    Fetch {
+        /// mnist, fashion-mnist or cifar10.
+        name: String,
+        /// Data root (the dataset goes in DATA/NAME).
+        #[arg(long, default_value = "data")]
+        data: PathBuf,
+        /// Download from this folder URL instead of the official one (same file names; the
+        /// pinned SHA-256 digests still apply).
+        #[arg(long)]
+        mirror: Option<String>,
+    },
 }
 
 fn parse_devices(s: &str) -> Result<Vec<DeviceName>> {
@@ -283,36 +320,22 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let model = qcreep_backends::model::HybridNet::from_state(level, &sd, &dev, precision, &opts)?;
             let start = std::time::Instant::now();
             let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-            let (mut loss, mut correct) = (0.0f64, 0usize);
-            let mut per_class = [(0usize, 0usize); 10];
-            for lo in (0..n).step_by(batch) {
-                let hi = (lo + batch).min(n);
-                let x: Vec<f64> = ds.images[lo * c * 1024..hi * c * 1024].iter().map(|&v| v as f64).collect();
-                let xt = qcreep_conformance::bridge::tensor(x, [hi - lo, c, 32, 32], &dev, precision);
-                let logits = qcreep_conformance::bridge::host(&model.forward(xt));
-                let labels: Vec<usize> = ds.labels[lo..hi].iter().map(|&l| l as usize).collect();
-                let (l, _) = qcreep_conformance::checks::cross_entropy_host(&logits, &labels);
-                if !l.is_finite() {
-                    bail!("non-finite loss in images {lo}..{hi}");
+            let ev = qcreep_backends::train::evaluate(&model, &ds, n, batch, &dev, precision, &mut |done, n, ok| {
+                if tty || done == n {
+                    let rate = done as f64 / start.elapsed().as_secs_f64();
+                    eprint!("\r{done}/{n} images, accuracy {:.2}%, {rate:.0} images/s   ", 100.0 * ok as f64 / done as f64);
                 }
-                loss += l * (hi - lo) as f64;
-                for (i, &y) in labels.iter().enumerate() {
-                    let row = &logits[i * 10..(i + 1) * 10];
-                    let pred = (0..10).fold(0, |b, j| if row[j] > row[b] { j } else { b });
-                    per_class[y].1 += 1;
-                    if pred == y {
-                        correct += 1;
-                        per_class[y].0 += 1;
-                    }
-                }
-                let rate = hi as f64 / start.elapsed().as_secs_f64();
-                if tty || hi == n {
-                    eprint!("\r{hi}/{n} images, accuracy {:.2}%, {rate:.0} images/s   ", 100.0 * correct as f64 / hi as f64);
-                }
-            }
+            });
             eprintln!();
-            let acc = correct as f64 / n.max(1) as f64;
-            let loss = loss / n.max(1) as f64;
+            let ev = match ev {
+                Ok(ev) => ev,
+                Err(e @ qcreep_backends::BackendError::NonFiniteLoss { .. }) => {
+                    eprintln!("qcreep: error: {e}");
+                    return Ok(ExitCode::from(1));
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let (acc, loss, per_class) = (ev.accuracy, ev.loss, ev.per_class);
             println!("{} on {dataset} {split} ({n} images, level {level}, {}:{}): loss {loss:.4}, accuracy {:.2}%", params.display(), name.as_str(), precision.name(), 100.0 * acc);
             for (k, (ok, all)) in per_class.iter().enumerate() {
                 println!("  class {k}: {:.2}% of {all}", 100.0 * *ok as f64 / (*all).max(1) as f64);
@@ -328,6 +351,28 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "per_class_accuracy": per_class.iter().map(|(ok, all)| *ok as f64 / (*all).max(1) as f64).collect::<Vec<_>>(),
                 });
                 qcreep_reports::write_json(p, &v)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Cmd::Train(args) => train::train(args),
+        Cmd::Export { checkpoint, out, dtype } => train::export(&checkpoint, &out, &dtype),
+        Cmd::Data { cmd: DataCmd::Fetch { name, data, mirror } } => {
+            let res = qcreep_backends::fetch::catalogue(&name)?;
+            let dir = data.join(&name);
+            let bar = indicatif::ProgressBar::new(0);
+            bar.set_style(indicatif::ProgressStyle::with_template("{prefix:30} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}").expect("template").progress_chars("=> "));
+            let paths = qcreep_backends::fetch::fetch(&res, &dir, mirror.as_deref(), &mut |file, done, total| {
+                bar.set_prefix(file.to_string());
+                bar.set_length(total);
+                bar.set_position(done);
+            });
+            bar.finish_and_clear();
+            let mut paths = paths?;
+            if name == "cifar10" {
+                paths = qcreep_backends::fetch::extract_cifar(&paths[0], &dir)?;
+            }
+            for p in &paths {
+                println!("{} (SHA-256 verified)", p.display());
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -75,36 +75,12 @@ pub fn err_r(a: &[f64], b: &[f64]) -> (f64, f64) {
     (max, num / den.max(f64::MIN_POSITIVE))
 }
 
-/// A small deterministic generator (SplitMix64) for reproducible cases.
-#[derive(Debug, Clone)]
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// Uniform in `[0, 1)`.
-    pub fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal.
-    pub fn normal(&mut self) -> f64 {
-        let (a, b) = (self.uniform().max(1e-300), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    }
-    /// Rounded to f32 when the precision is f32, so that both sides see the same input.
-    pub fn normal_in(&mut self, p: Precision) -> f64 {
-        round(self.normal(), p)
-    }
-}
+/// The deterministic generator of the cases (SplitMix64, shared with training's streams).
+pub use qcreep_backends::rng::SplitMix64 as Rng;
 
 /// Round to the precision's grid.
 pub fn round(x: f64, p: Precision) -> f64 {
-    match p {
-        Precision::F32 => x as f32 as f64,
-        Precision::F64 => x,
-    }
+    p.round(x)
 }
 
 /// Round every parameter to the precision's grid.

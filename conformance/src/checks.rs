@@ -7,7 +7,7 @@ use crate::bridge::{self, Rng, cmat, err_c, err_r, host, host_cmat, tensor};
 use crate::tolerance::{Tolerance, unit};
 use crate::ConformanceError;
 use burn::module::Param;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use ndarray::{Array2, Array4};
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::expm::{self, DataEmbedding, ExpPrecision, MatrixExp, TaylorExp, TaylorRealEmbedding};
@@ -569,7 +569,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
         let xt = tensor(x.iter().copied().collect(), [2, c, 32, 32], &device, p);
         if grads {
             let (_, _, want) = net.loss_and_grads(&x, &labels)?;
-            let (_, g) = backward_cross_entropy(model.forward(xt), &labels, &device, p);
+            let (_, _, g) = backward_cross_entropy(model.forward(xt), &labels, &device, p);
             let got = model.grads_state(&g);
             for (k, w) in &want {
                 let gk = &got[k];
@@ -605,38 +605,7 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
     }
 }
 
-/// Mean softmax cross-entropy of host logits `(B, K)` in float64, and its gradient
-/// `(softmax − onehot)/B` w.r.t. the logits.
-pub fn cross_entropy_host(logits: &[f64], labels: &[usize]) -> (f64, Vec<f64>) {
-    let b = labels.len();
-    let k = logits.len() / b.max(1);
-    let mut loss = 0.0;
-    let mut grad = vec![0.0; logits.len()];
-    for (i, &l) in labels.iter().enumerate() {
-        let row = &logits[i * k..(i + 1) * k];
-        let m = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let lse = m + row.iter().map(|x| (x - m).exp()).sum::<f64>().ln();
-        loss += lse - row[l];
-        for j in 0..k {
-            grad[i * k + j] = ((row[j] - lse).exp() - if j == l { 1.0 } else { 0.0 }) / b as f64;
-        }
-    }
-    (loss / b as f64, grad)
-}
-
-/// Backward pass of the mean cross-entropy through the model: the loss and its seed
-/// `∂L/∂logits` are computed on the host in float64, and the device differentiates
-/// `Σ seed ⊙ logits`, which has the same parameter gradients (chain rule).
-///
-/// The loss stays off the device on purpose: on wgpu (Vulkan, lavapipe here) `exp` on f64 is
-/// wrong in Burn 0.22.1 / CubeCL 0.11 (GLSL.std.450 `Exp` is defined for 16/32-bit floats only),
-/// so an on-device log-softmax gives ±inf; the model itself uses no `exp`.
-pub fn backward_cross_entropy(logits: Tensor<2>, labels: &[usize], device: &Device, p: Precision) -> (f64, burn::tensor::Gradients) {
-    let [b, k] = logits.dims();
-    let (loss, seed) = cross_entropy_host(&host(&logits), labels);
-    let seed = Tensor::<2>::from_data(TensorData::new(seed, [b, k]), (device, p.dtype()));
-    (loss, (logits * seed).sum().backward())
-}
+pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
     ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $grads:expr;)*) => {

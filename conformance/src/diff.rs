@@ -124,7 +124,7 @@ pub fn evaluate(side: &Side, level: u8, sd: &StateDict, inputs: &Inputs, convent
             let logits_h = host(&logits);
             let (loss, g) = match &inputs.labels {
                 Some(l) if grads => {
-                    let (loss, g) = backward_cross_entropy(logits, l, &device, *p);
+                    let (loss, _, g) = backward_cross_entropy(logits, l, &device, *p);
                     (Some(loss), Some(model.grads_state(&g)))
                 }
                 Some(l) => (Some(cross_entropy_host(&logits_h, l).0), None),
