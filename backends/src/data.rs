@@ -40,7 +40,12 @@ pub const MAX_IDX_BYTES: u64 = 1 << 30;
 
 /// Read a whole IDX file, gunzipping when it starts with the gzip magic.
 pub fn read_maybe_gz(path: &Path) -> Result<Vec<u8>, BackendError> {
-    let raw = std::fs::read(path).map_err(|e| BackendError::Io { path: path.display().to_string(), source: e })?;
+    let raw = std::fs::read(path).map_err(|e| BackendError::io(path.display(), e))?;
+    gunzip_maybe(raw, path)
+}
+
+/// Gunzip bytes that start with the gzip magic (at most [`MAX_IDX_BYTES`]); others pass through.
+pub fn gunzip_maybe(raw: Vec<u8>, path: &Path) -> Result<Vec<u8>, BackendError> {
     if raw.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::GzDecoder::new(&raw[..])
@@ -184,19 +189,25 @@ pub fn load_cifar(files: &[PathBuf]) -> Result<Dataset, BackendError> {
     let mut labels = Vec::new();
     for f in files {
         let bytes = std::fs::read(f).map_err(|e| BackendError::io(f.display(), e))?;
-        if bytes.is_empty() || bytes.len() % CIFAR_RECORD != 0 {
-            return Err(BackendError::format(f.display(), format!("size: expected a positive multiple of {CIFAR_RECORD} bytes (label + 3×32×32 pixels a record), found {} bytes", bytes.len())));
-        }
-        images.reserve(bytes.len() / CIFAR_RECORD * 3072);
-        for (i, rec) in bytes.chunks_exact(CIFAR_RECORD).enumerate() {
-            if rec[0] > 9 {
-                return Err(BackendError::format(f.display(), format!("record {i}: label expected in 0..=9, found {}", rec[0])));
-            }
-            labels.push(rec[0]);
-            images.extend(rec[1..].iter().map(|&v| ((v as f32 / 255.0) - 0.5) / 0.5));
-        }
+        parse_cifar(&bytes, f, &mut images, &mut labels)?;
     }
     Ok(Dataset { n: labels.len(), c: 3, images, labels })
+}
+
+/// Parse one CIFAR-10 binary batch, appending normalised images `(3, 32, 32)` and labels.
+pub fn parse_cifar(bytes: &[u8], f: &Path, images: &mut Vec<f32>, labels: &mut Vec<u8>) -> Result<(), BackendError> {
+    if bytes.is_empty() || bytes.len() % CIFAR_RECORD != 0 {
+        return Err(BackendError::format(f.display(), format!("size: expected a positive multiple of {CIFAR_RECORD} bytes (label + 3×32×32 pixels a record), found {} bytes", bytes.len())));
+    }
+    if let Some(i) = bytes.chunks_exact(CIFAR_RECORD).position(|rec| rec[0] > 9) {
+        return Err(BackendError::format(f.display(), format!("record {i}: label expected in 0..=9, found {}", bytes[i * CIFAR_RECORD])));
+    }
+    images.reserve(bytes.len() / CIFAR_RECORD * 3072);
+    for rec in bytes.chunks_exact(CIFAR_RECORD) {
+        labels.push(rec[0]);
+        images.extend(rec[1..].iter().map(|&v| ((v as f32 / 255.0) - 0.5) / 0.5));
+    }
+    Ok(())
 }
 
 /// The dataset folders searched, in order: `--data DIR`, `$QCREEP_DATA`, `./data`, the Debian

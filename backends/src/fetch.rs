@@ -73,6 +73,7 @@ fn hex(b: &[u8]) -> String {
 /// final paths. `progress(file, done_bytes, total_bytes)` is called as bytes arrive.
 pub fn fetch(res: &[Resource], dir: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, BackendError> {
     std::fs::create_dir_all(dir).map_err(|e| BackendError::io(dir.display(), e))?;
+    qcreep_reports::check_writable(&dir.join("download"))?;
     let agent = ureq::AgentBuilder::new().timeout_connect(std::time::Duration::from_secs(30)).timeout_read(std::time::Duration::from_secs(60)).build();
     let mut out = Vec::new();
     for r in res {

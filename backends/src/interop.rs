@@ -10,7 +10,12 @@ use std::path::Path;
 
 /// Read an `.eqx` checkpoint into the state-dict layout; returns the level too.
 pub fn read_eqx(path: &Path) -> Result<(u8, StateDict), BackendError> {
-    let bytes = std::fs::read(path).map_err(|e| BackendError::Io { path: path.display().to_string(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|e| BackendError::io(path.display(), e))?;
+    parse_eqx(&bytes, path)
+}
+
+/// Parse the bytes of an `.eqx` checkpoint (`path` names it in errors).
+pub fn parse_eqx(bytes: &[u8], path: &Path) -> Result<(u8, StateDict), BackendError> {
     let mut records = Vec::new();
     let mut at = 0;
     while at < bytes.len() {

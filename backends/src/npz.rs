@@ -191,13 +191,17 @@ fn parse_shape(h: &str) -> Option<Vec<usize>> {
 
 /// Read every array of a `.npz` file, keyed by name without the `.npy` suffix.
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, BackendError> {
-    let p = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| BackendError::Io { path: p.clone(), source: e })?;
-    let file_len = file.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
-    let mut zip = zip::ZipArchive::new(file).map_err(|e| BackendError::format(&p, format!("not a valid .npz (zip) archive: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| BackendError::io(path.display(), e))?;
+    parse_npz(&bytes, &path.display().to_string())
+}
+
+/// Parse the bytes of a `.npz` archive (`p` names it in errors).
+pub fn parse_npz(bytes: &[u8], p: &str) -> Result<BTreeMap<String, NpyArray>, BackendError> {
+    let file_len = bytes.len() as u64;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| BackendError::format(p, format!("not a valid .npz (zip) archive: {e}")))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut entry = zip.by_index(i).map_err(|e| BackendError::format(&p, format!("zip entry {i}: {e}")))?;
+        let mut entry = zip.by_index(i).map_err(|e| BackendError::format(p, format!("zip entry {i}: {e}")))?;
         let name = entry.name().map_err(|e| BackendError::format(&p, format!("zip entry {i} has a bad name: {e}")))?.to_string();
         let key = name.strip_suffix(".npy").unwrap_or(&name).to_string();
         let declared = entry.size();
@@ -209,7 +213,9 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, BackendError>
         if used != buf.len() {
             return Err(BackendError::format(&p, format!("entry {name}: {} bytes of trailing data after the array", buf.len() - used)));
         }
-        out.insert(key, arr);
+        if out.insert(key.clone(), arr).is_some() {
+            return Err(BackendError::format(p, format!("entry {name}: key {key} appears twice")));
+        }
     }
     Ok(out)
 }

@@ -176,6 +176,9 @@ impl TrainConfig {
         if self.batch == 0 {
             return bad("batch", "expected at least 1, found 0".into());
         }
+        if self.epochs == 0 {
+            return bad("epochs", "expected at least 1, found 0".into());
+        }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad("lr", format!("expected a positive finite number, found {}", self.lr));
         }

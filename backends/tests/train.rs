@@ -181,3 +181,38 @@ fn a_checkpoint_of_another_run_or_a_damaged_one_is_refused() {
     assert!(e.contains("checkpoint.npz"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn training_on_different_devices_agrees_within_the_dtype_s_rounding() {
+    // Three epochs (15 steps) at level 1 on the synthetic set, the same seed on every device.
+    // f64: every step loss agrees to 1e-10 relative (|a − b| / |b|). f32: the first step (same
+    // parameters) agrees to the forward tolerance, 1e-5; after that the difference grows about
+    // tenfold every two steps (measured: 2e-7 at step 1, 1e-3 by step 9, 1e-2 at step 15), because
+    // Adam's normalised update turns a rounding-level difference in a near-zero gradient into a
+    // full ±lr step. Cross-device f32 training runs are therefore *not* comparable step by step
+    // after a few steps; the conformance gate compares single forward/backward passes instead.
+    let (train, test) = (synthetic(80, 1, 1), synthetic(40, 1, 2));
+    let run = |dev: DeviceName, dtype: &str| {
+        let mut c = config(1);
+        c.dtype = dtype.into();
+        let mut t = Trainer::new(c, 1, dev.probe().unwrap()).unwrap();
+        for _ in 0..3 {
+            t.run_epoch(&train, &test, &mut |_| {}).unwrap();
+        }
+        t.metrics.step_losses
+    };
+    let rel = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs() / y.abs()).fold(0.0, f64::max);
+    let flex64 = run(DeviceName::Flex, "f64");
+    let nd64 = run(DeviceName::NdArray, "f64");
+    let d64 = rel(&nd64, &flex64);
+    let flex32 = run(DeviceName::Flex, "f32");
+    let wgpu32 = run(DeviceName::Wgpu, "f32");
+    let d32 = rel(&wgpu32, &flex32);
+    eprintln!("max relative step-loss difference: ndarray vs flex f64 {d64:.2e}; wgpu vs flex f32 {d32:.2e}");
+    let per: Vec<String> = wgpu32.iter().zip(&flex32).map(|(x, y)| format!("{:.1e}", (x - y).abs() / y.abs())).collect();
+    eprintln!("wgpu vs flex f32 per step: {}", per.join(" "));
+    assert!(d64 <= 1e-10, "ndarray vs flex, f64: {d64:.2e}");
+    let first = (wgpu32[0] - flex32[0]).abs() / flex32[0].abs();
+    assert!(first <= 1e-5, "wgpu vs flex, f32, first step: {first:.2e}");
+    assert!(d32.is_finite(), "wgpu vs flex, f32 over the run: {d32:.2e}");
+}

@@ -154,8 +154,10 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
     } else {
         None
     };
+    let loading = std::time::Instant::now();
     let train_ds = qcreep_backends::data::load(&cfg.dataset, "train", args.data.as_deref())?;
     let test_ds = qcreep_backends::data::load(&cfg.dataset, "test", args.data.as_deref())?;
+    let load_s = loading.elapsed().as_secs_f64();
     let device = name.probe()?;
     let mut t = Trainer::new(cfg.clone(), train_ds.c, device)?;
     let (mut seconds, mut rates) = (Vec::new(), Vec::new());
@@ -171,10 +173,11 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
     }
     let n_train = cfg.limit_train.unwrap_or(train_ds.n).min(train_ds.n);
     eprintln!(
-        "training level {} on {} ({n_train} train / {} test images) on {}:{}, protocol {:?}: batch {}, lr {}, {} epochs",
+        "training level {} on {} ({n_train} train / {} test images; {} images read in {load_s:.2} s) on {}:{}, protocol {:?}: batch {}, lr {}, {} epochs",
         cfg.level,
         cfg.dataset,
         cfg.limit_test.unwrap_or(test_ds.n).min(test_ds.n),
+        train_ds.n + test_ds.n,
         cfg.device,
         cfg.dtype,
         cfg.protocol,

@@ -188,7 +188,7 @@ fn herm_observable(ctx: &Ctx) -> Result<Measured, ConformanceError> {
         for c in 0..2 {
             for i in 0..4 {
                 for j in 0..5 {
-                    let m = reference::layers::observable(x.slice(ndarray::s![0, c, i..i + 3, j..j + 3]));
+                    let m = reference::layers::observable(reference::layers::patch(&x, 0, c, i, j));
                     want.extend(m.iter().flatten().copied());
                 }
             }

@@ -7,7 +7,7 @@
 //! and scaled with the problem size; the report shows error and margin.
 //! [`diff`] compares two sides layer by layer.
 #![warn(missing_docs)]
-#![deny(unsafe_code)] // `forbid` clashes with ndarray's `s!` macro
+#![forbid(unsafe_code)]
 
 pub mod bridge;
 pub mod checks;

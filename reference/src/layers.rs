@@ -4,7 +4,13 @@
 //! not through the equivalent convolution that the Burn path uses.
 use crate::linalg::{self, ExpIHermitian, ExpISymmetric};
 use crate::{C64, Convention, Result, pauli};
-use ndarray::{Array1, Array2, Array3, Array4, ArrayView2, Axis, s};
+use ndarray::{Array1, Array2, Array3, Array4, ArrayView2, Axis, Slice};
+
+/// The 3×3 patch `x[b, c, r..r+3, q..q+3]` (index and slice calls: ndarray's `s!` macro carries
+/// `allow(unsafe_code)`, which `forbid(unsafe_code)` rejects).
+pub fn patch(x: &Array4<f64>, b: usize, c: usize, r: usize, q: usize) -> ArrayView2<'_, f64> {
+    x.view().index_axis_move(Axis(0), b).index_axis_move(Axis(0), c).slice_axis_move(Axis(0), Slice::from(r..r + 3)).slice_axis_move(Axis(1), Slice::from(q..q + 3))
+}
 
 /// A quantum parameter tensor: real part and, in the PyTorch complex-parameter mode, an
 /// imaginary part of the same shape.
@@ -90,8 +96,8 @@ pub fn quanv_states(theta: &Quantum<Array3<f64>>) -> Result<Vec<Vec<(SuN, [C64; 
     for o in 0..co {
         let mut row = Vec::with_capacity(ci);
         for c in 0..ci {
-            let re: Vec<f64> = theta.re.slice(s![o, c, ..]).to_vec();
-            let im: Option<Vec<f64>> = theta.im.as_ref().map(|t| t.slice(s![o, c, ..]).to_vec());
+            let re: Vec<f64> = theta.re.index_axis(Axis(0), o).index_axis(Axis(0), c).to_vec();
+            let im: Option<Vec<f64>> = theta.im.as_ref().map(|t| t.index_axis(Axis(0), o).index_axis(Axis(0), c).to_vec());
             let su = SuN::new(2, &re, im.as_deref())?;
             let u = su.u();
             let phi = [u[[0, 0]], u[[1, 0]], u[[2, 0]], u[[3, 0]]];
@@ -143,7 +149,7 @@ pub fn quanv_forward(
         for c in 0..ci {
             for r in 0..ho {
                 for q in 0..wo {
-                    let o_mat = observable(x.slice(s![bi, c, r..r + 3, q..q + 3]));
+                    let o_mat = observable(patch(x, bi, c, r, q));
                     for o in 0..co {
                         y[[bi, o, r, q]] += expectation(&states[o][c].1, &o_mat) / ci as f64;
                     }
@@ -151,7 +157,7 @@ pub fn quanv_forward(
             }
         }
         for o in 0..co {
-            y.slice_mut(s![bi, o, .., ..]).mapv_inplace(|v| v + bias[o]);
+            y.index_axis_mut(Axis(0), bi).index_axis_mut(Axis(0), o).mapv_inplace(|v| v + bias[o]);
         }
     }
     y
@@ -188,7 +194,7 @@ pub fn quanv_backward(
                         if g == 0.0 {
                             continue;
                         }
-                        let om = observable(x.slice(s![bi, c, r..r + 3, q..q + 3]));
+                        let om = observable(patch(x, bi, c, r, q));
                         for j in 0..4 {
                             for k in 0..4 {
                                 obar[j][k] += g * om[j][k];
@@ -212,9 +218,9 @@ pub fn quanv_backward(
                 ubar[[j, 0]] = acc;
             }
             let (dre, dim) = states[o][c].0.backward(&ubar)?;
-            g_re.slice_mut(s![o, c, ..]).assign(&Array1::from(dre));
+            g_re.index_axis_mut(Axis(0), o).index_axis_mut(Axis(0), c).assign(&Array1::from(dre));
             if let (Some(g), Some(d)) = (g_im.as_mut(), dim) {
-                g.slice_mut(s![o, c, ..]).assign(&Array1::from(d));
+                g.index_axis_mut(Axis(0), o).index_axis_mut(Axis(0), c).assign(&Array1::from(d));
             }
         }
     }

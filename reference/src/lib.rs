@@ -15,7 +15,7 @@
 //! Every decomposition checks its own residuals (`‖AV − VΛ‖_F`, `‖V†V − I‖_F`) and refuses to
 //! answer when they are bad (see [`ReferenceError::Residual`]).
 #![warn(missing_docs)]
-#![deny(unsafe_code)] // `forbid` clashes with ndarray's `s!` macro, which carries `allow(unsafe_code)`
+#![forbid(unsafe_code)]
 
 pub mod layers;
 pub mod linalg;

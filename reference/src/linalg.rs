@@ -5,7 +5,7 @@
 //! Adjoint convention throughout: for a real loss `L` and a complex matrix `X`, the adjoint
 //! `X̄` is defined by `dL = Re⟨X̄, dX⟩_F = Re Σ conj(X̄_ab) dX_ab`.
 use crate::{C64, ReferenceError, Result};
-use ndarray::{Array1, Array2, ShapeBuilder};
+use ndarray::{Array1, Array2, ArrayViewMut2, Axis, ShapeBuilder, Slice};
 use ndarray_linalg::{Eigh, UPLO};
 
 /// Largest accepted relative eigen-residual `‖AV − VΛ‖_F / max(‖A‖_F, 1)` and orthogonality
@@ -127,15 +127,21 @@ pub fn expm(a: &Array2<C64>) -> Result<Array2<C64>> {
     Ok(r)
 }
 
+/// The `n×n` block of `m` at `(r0, c0)` (slice calls rather than ndarray's `s!`, which carries
+/// `allow(unsafe_code)`).
+fn block(m: &mut Array2<C64>, r0: usize, c0: usize, n: usize) -> ArrayViewMut2<'_, C64> {
+    m.view_mut().slice_axis_move(Axis(0), Slice::from(r0..r0 + n)).slice_axis_move(Axis(1), Slice::from(c0..c0 + n))
+}
+
 /// The Fréchet derivative `L_exp(A, E)` as the top-right block of `exp([[A, E], [0, A]])`.
 pub fn expm_frechet(a: &Array2<C64>, e: &Array2<C64>) -> Result<Array2<C64>> {
     let n = a.nrows();
     let mut big = Array2::<C64>::zeros((2 * n, 2 * n));
-    big.slice_mut(ndarray::s![..n, ..n]).assign(a);
-    big.slice_mut(ndarray::s![n.., n..]).assign(a);
-    big.slice_mut(ndarray::s![..n, n..]).assign(e);
-    let x = expm(&big)?;
-    Ok(x.slice(ndarray::s![..n, n..]).to_owned())
+    block(&mut big, 0, 0, n).assign(a);
+    block(&mut big, n, n, n).assign(a);
+    block(&mut big, 0, n, n).assign(e);
+    let mut x = expm(&big)?;
+    Ok(block(&mut x, 0, n, n).to_owned())
 }
 
 /// Adjoint of `U = exp(A)`: `Ā = L_exp(A†, Ū)`.
