@@ -94,7 +94,12 @@ pub fn parse_npy(bytes: &[u8], path: &str) -> Result<(NpyArray, usize), BackendE
         .try_fold(1usize, |a, &d| a.checked_mul(d))
         .filter(|&n| n <= MAX_ELEMENTS)
         .ok_or_else(|| BackendError::format(path, format!("shape {shape:?} has more than {MAX_ELEMENTS} elements")))?;
-    let (order, kind) = descr.split_at(1.min(descr.len()));
+    // The descr starts with an ASCII byte-order character; anything else (a multi-byte first
+    // character made `split_at(1)` panic, found by fuzzing) is an unsupported dtype.
+    let (order, kind) = match descr.as_bytes().first() {
+        Some(b'<' | b'>' | b'|' | b'=') => descr.split_at(1),
+        _ => ("?", ""),
+    };
     if order == ">" && kind != "u1" && kind != "b1" {
         return Err(BackendError::format(path, format!("big-endian dtype {descr:?} is not supported (expected '<' or '|')")));
     }
@@ -284,12 +289,16 @@ pub fn write_npz(path: &Path, arrays: &BTreeMap<String, NpyArray>) -> Result<(),
 /// [`write_npz`] with floats of the given width.
 pub fn write_npz_as(path: &Path, arrays: &BTreeMap<String, NpyArray>, width: Width) -> Result<(), BackendError> {
     let p = path.display().to_string();
+    Ok(qcreep_reports::write_atomic(path, &encode_npz(arrays, width, &p)?)?)
+}
+
+/// The bytes of a `.npz` archive (stored, uncompressed) holding `arrays` (`p` names it in errors).
+pub fn encode_npz(arrays: &BTreeMap<String, NpyArray>, width: Width, p: &str) -> Result<Vec<u8>, BackendError> {
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
     for (k, a) in arrays {
-        zip.start_file(format!("{k}.npy"), opts).map_err(|e| BackendError::format(&p, e.to_string()))?;
-        zip.write_all(&encode_npy_as(a, width)).map_err(|e| BackendError::io(&p, e))?;
+        zip.start_file(format!("{k}.npy"), opts).map_err(|e| BackendError::format(p, e.to_string()))?;
+        zip.write_all(&encode_npy_as(a, width)).map_err(|e| BackendError::io(p, e))?;
     }
-    let bytes = zip.finish().map_err(|e| BackendError::format(&p, e.to_string()))?.into_inner();
-    Ok(qcreep_reports::write_atomic(path, &bytes)?)
+    Ok(zip.finish().map_err(|e| BackendError::format(p, e.to_string()))?.into_inner())
 }

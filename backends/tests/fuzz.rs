@@ -9,7 +9,7 @@
 use proptest::prelude::*;
 use qcreep_backends::data::{gunzip_maybe, parse_cifar, parse_csv, parse_idx_u8};
 use qcreep_backends::interop::parse_eqx;
-use qcreep_backends::npz::{NpyArray, NpyData, encode_npy, parse_npy, parse_npz, write_npz};
+use qcreep_backends::npz::{NpyArray, NpyData, Width, encode_npy, encode_npz, parse_npy, parse_npz};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
@@ -105,18 +105,20 @@ fn eqx_seed() -> Vec<u8> {
     v
 }
 
-fn npz_seed() -> Vec<u8> {
-    let dir = std::env::temp_dir().join(format!("qcreep-fuzz-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join("seed.npz");
-    let mut a = BTreeMap::new();
-    a.insert("images".to_string(), npy(vec![2, 1, 4], NpyData::Real(vec![0.5; 8])));
-    a.insert("labels".to_string(), npy(vec![2], NpyData::Int(vec![3, 9])));
-    a.insert("z".to_string(), npy(vec![3], NpyData::Complex(vec![1.0; 3], vec![-1.0; 3])));
-    write_npz(&p, &a).unwrap();
-    let b = std::fs::read(&p).unwrap();
-    std::fs::remove_dir_all(&dir).unwrap();
-    b
+fn npz_seed() -> &'static [u8] {
+    static SEED: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    SEED.get_or_init(|| {
+        let mut a = BTreeMap::new();
+        a.insert("images".to_string(), npy(vec![2, 1, 4], NpyData::Real(vec![0.5; 8])));
+        a.insert("labels".to_string(), npy(vec![2], NpyData::Int(vec![3, 9])));
+        a.insert("z".to_string(), npy(vec![3], NpyData::Complex(vec![1.0; 3], vec![-1.0; 3])));
+        encode_npz(&a, Width::F64, "seed").unwrap()
+    })
+}
+
+fn eqx_seed_cached() -> &'static [u8] {
+    static SEED: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    SEED.get_or_init(eqx_seed)
 }
 
 fn gz(bytes: &[u8]) -> Vec<u8> {
@@ -164,12 +166,12 @@ proptest! {
 
     #[test]
     fn npz(ms in mutation()) {
-        names_file(parse_npz(&apply(&npz_seed(), &ms), NAME))?;
+        names_file(parse_npz(&apply(npz_seed(), &ms), NAME))?;
     }
 
     #[test]
     fn eqx(ms in mutation()) {
-        names_file(parse_eqx(&apply(&eqx_seed(), &ms), Path::new(NAME)))?;
+        names_file(parse_eqx(&apply(eqx_seed_cached(), &ms), Path::new(NAME)))?;
     }
 
     #[test]
@@ -191,7 +193,7 @@ fn the_seeds_themselves_parse() {
     let p = Path::new(NAME);
     assert!(parse_idx_u8(&idx_seed(&[3, 28, 28]), 3, p).is_ok());
     assert!(parse_csv(&csv_seed(), false, p).is_ok());
-    assert!(parse_npz(&npz_seed(), NAME).is_ok());
-    assert_eq!(parse_eqx(&eqx_seed(), p).unwrap().0, 0);
+    assert!(parse_npz(npz_seed(), NAME).is_ok());
+    assert_eq!(parse_eqx(eqx_seed_cached(), p).unwrap().0, 0);
     assert!(gunzip_maybe(gz(b"abc"), p).is_ok());
 }

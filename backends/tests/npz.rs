@@ -67,3 +67,16 @@ fn malformed_records_are_errors_naming_the_problem() {
     }
     assert!(failures.is_empty(), "{} of {n}: {failures:#?}", failures.len());
 }
+
+#[test]
+fn a_descr_starting_with_a_multibyte_character_is_an_error_not_a_panic() {
+    // Found by `tests/fuzz.rs` (npy_records, 300,000 cases): `'descr': '\u{80}<i8'` used to
+    // panic in `str::split_at(1)`.
+    let h = "{'descr': '\u{80}<i8', 'fortran_order': False, 'shape': (), }";
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+    b.extend_from_slice(h.as_bytes());
+    b.extend_from_slice(&7i64.to_le_bytes());
+    let e = qcreep_backends::npz::parse_npy(&b, "x.npy").unwrap_err().to_string();
+    assert!(e.contains("x.npy") && e.contains("not supported"), "{e}");
+}
