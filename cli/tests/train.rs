@@ -114,7 +114,7 @@ fn kill_9_mid_epoch_then_resume_ends_with_identical_metrics() {
     ok(&run(&args, &whole), "uninterrupted run");
     let cut = d.join("cut");
     let mut child = bin().args(args).arg("--out").arg(&cut).stderr(std::process::Stdio::piped()).spawn().unwrap();
-    // Wait for the first epoch's line, then kill in the middle of the second epoch.
+    // Wait for the first epoch's line (printed after its checkpoint), then kill during epoch 2.
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let mut line = String::new();
     loop {
@@ -126,7 +126,10 @@ fn kill_9_mid_epoch_then_resume_ends_with_identical_metrics() {
             break;
         }
     }
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // The line ends "| 4.5s, 336 samples/s": sleep 40% of the first epoch's time, so the kill lands
+    // in the middle of epoch 2 on a slow or a fast machine alike.
+    let secs: f64 = line.rsplit('|').next().and_then(|t| t.trim().split('s').next()).and_then(|t| t.parse().ok()).unwrap_or_else(|| panic!("epoch time in {line:?}"));
+    std::thread::sleep(std::time::Duration::from_secs_f64(0.4 * secs));
     child.kill().unwrap(); // SIGKILL
     let status = child.wait().unwrap();
     assert!(!status.success(), "killed, not finished");
