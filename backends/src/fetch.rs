@@ -57,6 +57,14 @@ pub fn catalogue(name: &str) -> Result<Vec<Resource>, BackendError> {
     }
 }
 
+/// `qcreep data fetch NAME`: the dataset's official files into `root/NAME`, verified; for
+/// CIFAR-10 the extracted batches. Returns the final paths.
+pub fn fetch_dataset(name: &str, root: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, BackendError> {
+    let dir = root.join(name);
+    let paths = fetch(&catalogue(name)?, &dir, mirror, progress)?;
+    if name == "cifar10" { extract_cifar(&paths[0], &dir) } else { Ok(paths) }
+}
+
 /// SHA-256 of a file, lowercase hex.
 pub fn sha256_file(path: &Path) -> Result<String, BackendError> {
     let mut f = std::fs::File::open(path).map_err(|e| BackendError::io(path.display(), e))?;

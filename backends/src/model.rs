@@ -68,7 +68,8 @@ fn param<const D: usize>(a: &[f64], shape: &[usize], device: &Device, p: Precisi
     Param::from_tensor(tensor(a, shape, device, p))
 }
 
-fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
+/// The values of a tensor on the host, as f64, C order.
+pub fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
     t.to_data().iter::<f64>().collect()
 }
 

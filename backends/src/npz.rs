@@ -44,6 +44,15 @@ impl From<crate::state::HostArray> for NpyArray {
 }
 
 impl NpyArray {
+    /// As a state-dict array (complex when complex); `None` for integers.
+    pub fn into_host(self) -> Option<crate::state::HostArray> {
+        let (re, im) = match self.data {
+            NpyData::Real(v) => (v, None),
+            NpyData::Complex(re, im) => (re, Some(im)),
+            NpyData::Int(_) => return None,
+        };
+        Some(crate::state::HostArray { shape: self.shape, re, im })
+    }
     /// Number of elements.
     pub fn len(&self) -> usize {
         self.shape.iter().product()

@@ -22,7 +22,7 @@
 //! `metrics.<name>` (float64, one value an epoch; `metrics.step_losses` one a step).
 use crate::data::Dataset;
 use crate::layers::Convention;
-use crate::model::{HybridNet, ModelOptions};
+use crate::model::{HybridNet, ModelOptions, host};
 use crate::npz::{NpyArray, NpyData, read_npz, write_npz};
 use crate::rng::{Key, SplitMix64};
 use crate::state::{HostArray, StateDict, expected_keys};
@@ -259,10 +259,10 @@ fn argmax(row: &[f64]) -> usize {
 /// differentiates `Σ seed ⊙ logits`. Returns the host logits too.
 pub fn backward_cross_entropy(logits: Tensor<2>, labels: &[usize], device: &Device, p: Precision) -> (f64, Vec<f64>, burn::tensor::Gradients) {
     let [b, k] = logits.dims();
-    let host: Vec<f64> = logits.to_data().iter::<f64>().collect();
-    let (loss, seed) = cross_entropy_host(&host, labels);
+    let h = host(&logits);
+    let (loss, seed) = cross_entropy_host(&h, labels);
     let seed = Tensor::<2>::from_data(TensorData::new(seed, [b, k]), (device, p.dtype()));
-    (loss, host, (logits * seed).sum().backward())
+    (loss, h, (logits * seed).sum().backward())
 }
 
 /// Initial parameters (SPEC §6): classical weights and biases U(−1/√fan_in, 1/√fan_in), quantum
@@ -378,7 +378,7 @@ pub fn evaluate(model: &HybridNet, ds: &Dataset, n: usize, batch: usize, device:
     for lo in (0..n).step_by(batch.max(1)) {
         let hi = (lo + batch).min(n);
         let idx: Vec<usize> = (lo..hi).collect();
-        let logits: Vec<f64> = model.forward(batch_tensor(ds, &idx, device, p)).to_data().iter::<f64>().collect();
+        let logits = host(&model.forward(batch_tensor(ds, &idx, device, p)));
         let labels: Vec<usize> = ds.labels[lo..hi].iter().map(|&l| l as usize).collect();
         let (l, _) = cross_entropy_host(&logits, &labels);
         if !l.is_finite() {
@@ -485,7 +485,7 @@ impl Trainer {
                 AccTiming::Before => correct(&logits, &labels),
                 AccTiming::After => {
                     let m = self.model()?;
-                    let after: Vec<f64> = m.forward(batch_tensor(train, idx, &self.device, self.precision)).to_data().iter::<f64>().collect();
+                    let after = host(&m.forward(batch_tensor(train, idx, &self.device, self.precision)));
                     correct(&after, &labels)
                 }
             } as f64
@@ -576,13 +576,7 @@ pub fn first_non_finite(sd: &StateDict) -> Option<(String, usize)> {
 pub fn read_checkpoint(path: &Path, level: Option<u8>) -> Result<(StateDict, Adam, usize, Metrics), BackendError> {
     let arrays = read_npz(path)?;
     let bad = |what: String| BackendError::format(path.display(), what);
-    let host = |k: &str, a: &NpyArray| -> Result<HostArray, BackendError> {
-        match &a.data {
-            NpyData::Real(v) => Ok(HostArray { shape: a.shape.clone(), re: v.clone(), im: None }),
-            NpyData::Complex(re, im) => Ok(HostArray { shape: a.shape.clone(), re: re.clone(), im: Some(im.clone()) }),
-            NpyData::Int(_) => Err(bad(format!("{k}: expected a float array, found integers"))),
-        }
-    };
+    let host = |k: &str, a: &NpyArray| a.clone().into_host().ok_or_else(|| bad(format!("{k}: expected a float array, found integers")));
     let int = |k: &str| -> Result<i64, BackendError> {
         match arrays.get(k).map(|a| (&a.shape[..], &a.data)) {
             Some(([], NpyData::Int(v))) if v[0] >= 0 => Ok(v[0]),

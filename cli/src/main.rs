@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use ndarray::Array4;
 use qcreep_backends::layers::Convention;
 use qcreep_backends::npz::{NpyArray, NpyData, read_npz, write_npz};
-use qcreep_backends::state::{HostArray, StateDict};
+use qcreep_backends::state::StateDict;
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_conformance::diff::{self, Inputs, Side};
 use qcreep_conformance::gate::{self, GateConfig};
@@ -219,12 +219,8 @@ fn state_from_npz(path: &Path) -> Result<StateDict> {
     let arrays = read_npz(path)?;
     let mut sd = StateDict::new();
     for (k, a) in arrays {
-        let (re, im) = match a.data {
-            NpyData::Real(v) => (v, None),
-            NpyData::Complex(re, im) => (re, Some(im)),
-            NpyData::Int(_) => bail!("{}: {k}: expected a floating-point array, found integers", path.display()),
-        };
-        sd.insert(k, HostArray { shape: a.shape, re, im });
+        let h = a.into_host().ok_or_else(|| anyhow!("{}: {k}: expected a floating-point array, found integers", path.display()))?;
+        sd.insert(k, h);
     }
     Ok(sd)
 }
@@ -357,21 +353,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Cmd::Train(args) => train::train(args),
         Cmd::Export { checkpoint, out, dtype } => train::export(&checkpoint, &out, &dtype),
         Cmd::Data { cmd: DataCmd::Fetch { name, data, mirror } } => {
-            let res = qcreep_backends::fetch::catalogue(&name)?;
-            let dir = data.join(&name);
             let bar = indicatif::ProgressBar::new(0);
             bar.set_style(indicatif::ProgressStyle::with_template("{prefix:30} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}").expect("template").progress_chars("=> "));
-            let paths = qcreep_backends::fetch::fetch(&res, &dir, mirror.as_deref(), &mut |file, done, total| {
+            let paths = qcreep_backends::fetch::fetch_dataset(&name, &data, mirror.as_deref(), &mut |file, done, total| {
                 bar.set_prefix(file.to_string());
                 bar.set_length(total);
                 bar.set_position(done);
             });
             bar.finish_and_clear();
-            let mut paths = paths?;
-            if name == "cifar10" {
-                paths = qcreep_backends::fetch::extract_cifar(&paths[0], &dir)?;
-            }
-            for p in &paths {
+            for p in &paths? {
                 println!("{} (SHA-256 verified)", p.display());
             }
             Ok(ExitCode::SUCCESS)
