@@ -39,11 +39,42 @@ pub trait MatrixExp: Debug + Send + Sync {
 
 /// `exp(i s H)` for a batch `H (B, N, N)` of real symmetric matrices.
 pub trait DataEmbedding: Debug + Send + Sync {
+    /// `W = exp(i s H)` formed.
+    ///
     /// # Shapes
     /// `h (B, N, N)` → `(B, N, N)` complex.
     fn exp_i(&self, h: Tensor<3>, s: f64) -> CTensor<3>;
+    /// `W` ready to be applied to states (as many times as needed); by default `W` formed.
+    ///
+    /// # Shapes
+    /// `h (B, N, N)`.
+    fn embed(&self, h: Tensor<3>, s: f64) -> Embedded {
+        Embedded::Dense(self.exp_i(h, s))
+    }
     /// A short name for reports.
     fn name(&self) -> String;
+}
+
+/// `W = exp(i s H)` in a form that can be applied to states.
+#[derive(Debug, Clone)]
+pub enum Embedded {
+    /// `W` as a matrix.
+    Dense(CTensor<3>),
+    /// `W = V e^{isΛ} Vᵀ` in factors, never formed.
+    Eigen(crate::eigen::EigenEmbedded),
+}
+
+impl Embedded {
+    /// `W ψ` for every sample.
+    ///
+    /// # Shapes
+    /// `psi (B, N, 1)` → `(B, N, 1)`.
+    pub fn apply(&self, psi: CTensor<3>) -> CTensor<3> {
+        match self {
+            Embedded::Dense(w) => w.clone().matmul(psi),
+            Embedded::Eigen(e) => e.apply(psi),
+        }
+    }
 }
 
 /// A Taylor plan: degree and number of squarings.

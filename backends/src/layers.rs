@@ -58,15 +58,83 @@ pub struct Primitives {
     pub embed: Arc<dyn DataEmbedding>,
     /// How quanv is evaluated.
     pub quanv: QuanvPath,
+    /// How the 3×3 convolutions are computed.
+    pub conv: ConvPath,
 }
+
+/// The data embeddings by name (`--embedding`): `eigh` (host eigendecomposition, analytic
+/// backward; the default) and `taylor` (device-resident Taylor series, float64 on the device
+/// for float32 models).
+pub const EMBEDDINGS: [&str; 2] = ["eigh", "taylor"];
+
+/// The SU(N) exponentials by name (`--expm`): `eigh` (Hermitian eigendecomposition on the host
+/// for real parameters, Taylor for drifted complex ones; the default) and `taylor`.
+pub const EXPMS: [&str; 2] = ["eigh", "taylor"];
 
 impl Default for Primitives {
     fn default() -> Self {
-        Self {
-            expm: Arc::new(TaylorExp { precision: ExpPrecision::PromoteF64 }),
-            pauli: Arc::new(ButterflyWht),
-            embed: Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
-            quanv: QuanvPath::Fast,
+        Self::named("eigh", "eigh").expect("the default names exist")
+    }
+}
+
+impl Primitives {
+    /// The Taylor-series primitives everywhere (the device-resident path: wgpu, cuda).
+    pub fn taylor() -> Self {
+        Self::named("taylor", "taylor").expect("the names exist")
+    }
+
+    /// The primitives by name (see [`EMBEDDINGS`], [`EXPMS`]).
+    pub fn named(embedding: &str, expm: &str) -> Result<Self, crate::BackendError> {
+        let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };
+        let embed: Arc<dyn DataEmbedding> = match embedding {
+            "eigh" => Arc::new(crate::eigen::EighEmbedding),
+            "taylor" => Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
+            e => return Err(crate::BackendError::format("--embedding", format!("expected one of {}, found {e:?}", EMBEDDINGS.join(", ")))),
+        };
+        let expm: Arc<dyn MatrixExp> = match expm {
+            "eigh" => Arc::new(crate::eigen::EighExp { fallback: taylor }),
+            "taylor" => Arc::new(taylor),
+            e => return Err(crate::BackendError::format("--expm", format!("expected one of {}, found {e:?}", EXPMS.join(", ")))),
+        };
+        Ok(Self { expm, pauli: Arc::new(ButterflyWht), embed, quanv: QuanvPath::Fast, conv: ConvPath::Gemm })
+    }
+}
+
+/// How a 3×3 convolution (Conv2d, and FlippedQuanv3x3 with its derived kernel) is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ConvPath {
+    /// Burn's `conv2d` of the device.
+    Burn,
+    /// The 9 shifted views stacked (im2col, `(B, 9·C_in, L)`) and one batched matrix product with
+    /// the kernel `(C_out, 9·C_in)`: the device's GEMM does the work, forward and backward.
+    Gemm,
+}
+
+/// The convolution paths by name (`--conv`).
+pub const CONVS: [&str; 2] = ["gemm", "burn"];
+
+/// 3×3 cross-correlation, stride 1, no padding.
+///
+/// # Shapes
+/// `x (B, C_in, H, W)`, `w (C_out, C_in, 3, 3)`, `bias (C_out)` → `(B, C_out, H−2, W−2)`.
+pub fn conv3x3(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
+    match path {
+        ConvPath::Burn => conv2d(x, w, Some(bias), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)),
+        ConvPath::Gemm => {
+            let [b, c, h, wd] = x.dims();
+            let [co, _, _, _] = w.dims();
+            let (ho, wo) = (h - 2, wd - 2);
+            let mut views = Vec::with_capacity(9);
+            for j in 0..3 {
+                for k in 0..3 {
+                    views.push(x.clone().slice([0..b, 0..c, j..j + ho, k..k + wo]));
+                }
+            }
+            // (B, C, 9, Ho, Wo): row (c, j, k) matches the kernel's (C_in, 3, 3) flattening.
+            let cols = Tensor::stack::<5>(views, 2).reshape([b, c * 9, ho * wo]);
+            let k = w.reshape([1, co, c * 9]).expand([b, co, c * 9]);
+            let y = k.matmul(cols).reshape([b, co, ho, wo]);
+            y + bias.reshape([1, co, 1, 1])
         }
     }
 }
@@ -78,13 +146,16 @@ pub struct Conv3x3 {
     pub weight: Param<Tensor<4>>,
     /// `(C_out,)`.
     pub bias: Param<Tensor<1>>,
+    /// How it is computed.
+    #[module(skip)]
+    pub path: ConvPath,
 }
 
 impl Conv3x3 {
     /// # Shapes
     /// `(B, C_in, H, W)` → `(B, C_out, H−2, W−2)`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        conv2d(x, self.weight.val(), Some(self.bias.val()), ConvOptions::new([1, 1], [0, 0], [1, 1], 1))
+        conv3x3(self.path, x, self.weight.val(), self.bias.val())
     }
 }
 
@@ -167,7 +238,7 @@ impl FlippedQuanv3x3 {
     /// conv2d with the derived kernel.
     pub fn forward_fast(&self, x: Tensor<4>) -> Tensor<4> {
         let [co, _] = self.bias_re.dims();
-        conv2d(x, self.kernel(), Some(self.bias_re.val().reshape([co])), ConvOptions::new([1, 1], [0, 0], [1, 1], 1))
+        conv3x3(self.prims.conv, x, self.kernel(), self.bias_re.val().reshape([co]))
     }
 
     /// The observable `O(x) = (M + Mᵀ)/2` of every 3×3 patch, `M` zero-padded to 4×4.
@@ -277,11 +348,11 @@ impl DataReUploadingLinear {
         let [layers, _] = self.omega_re.dims();
         let dev = v.device();
         let dtype = v.dtype();
-        let w = self.prims.embed.exp_i(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
+        let w = self.prims.embed.embed(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
         let us = self.unitaries();
         let mut psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).mul_scalar(1.0 / (d as f64).sqrt()));
         for i in 0..layers {
-            let u = w.clone().matmul(psi); // (B, d, 1)
+            let u = w.apply(psi); // (B, d, 1)
             let ui = us.clone().map(|t| t.slice([i..i + 1, 0..d, 0..d]).reshape([d, d]));
             // ψ_b ← U_i u_b for every b: (B, d) · U_iᵀ.
             let row = u.map(|t| t.reshape([b, d]));

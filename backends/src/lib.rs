@@ -6,6 +6,7 @@
 //!
 //! - [`complex`]: complex tensors as `(re, im)` pairs;
 //! - [`expm`]: the matrix exponential and the data embedding (traits + Taylor implementations);
+//! - [`eigen`]: the same two by eigendecomposition, with a Daleckii–Krein backward;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
 //! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
 //! - [`state`], [`npz`]: parameters by the authors' PyTorch `state_dict` names, `.npy`/`.npz` I/O;
@@ -18,6 +19,7 @@
 pub mod complex;
 pub mod data;
 pub mod device;
+pub mod eigen;
 pub mod expm;
 pub mod fetch;
 pub mod interop;

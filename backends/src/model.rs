@@ -103,6 +103,7 @@ impl HybridNet {
                 Feature::Conv(Conv3x3 {
                     weight: param(&w.re, &w.shape, device, precision),
                     bias: param(&b.re, &b.shape, device, precision),
+                    path: opts.prims.conv,
                 })
             } else {
                 Feature::Quanv(FlippedQuanv3x3 {

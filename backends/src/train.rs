@@ -20,7 +20,7 @@
 //! The parameters under their state-dict names (P.npz layout), `adam.m.<key>`, `adam.v.<key>`
 //! (complex where the parameter is), `adam.t` (int64 steps), `epoch` (int64 epochs completed),
 //! `metrics.<name>` (float64, one value an epoch; `metrics.step_losses` one a step).
-use crate::data::Dataset;
+use crate::data::{Dataset, balanced_subset};
 use crate::layers::Convention;
 use crate::model::{HybridNet, ModelOptions, host};
 use crate::npz::{NpyArray, NpyData, read_npz, write_npz};
@@ -116,14 +116,27 @@ pub struct TrainConfig {
     pub convention: String,
     /// When the train accuracy is measured.
     pub train_acc: AccTiming,
-    /// Only the first N training images (all when `None`).
+    /// A seeded, class-balanced sample of N training images ([`balanced_subset`]; all when `None`).
     pub limit_train: Option<usize>,
-    /// Only the first N test images (all when `None`).
+    /// A seeded, class-balanced sample of N test images (all when `None`).
     pub limit_test: Option<usize>,
+    /// Seed of the `limit_train` / `limit_test` samples (`seed` when `None`).
+    #[serde(default)]
+    pub subset_seed: Option<u64>,
     /// Device name.
     pub device: String,
     /// Model dtype (`f32`, `f64`).
     pub dtype: String,
+    /// Data embedding ([`crate::layers::EMBEDDINGS`]).
+    #[serde(default = "default_primitive")]
+    pub embedding: String,
+    /// SU(N) exponential ([`crate::layers::EXPMS`]).
+    #[serde(default = "default_primitive")]
+    pub expm: String,
+}
+
+fn default_primitive() -> String {
+    "eigh".into()
 }
 
 impl TrainConfig {
@@ -153,8 +166,11 @@ impl TrainConfig {
             },
             limit_train: None,
             limit_test: None,
+            subset_seed: None,
             device: "flex".into(),
             dtype: "f32".into(),
+            embedding: default_primitive(),
+            expm: default_primitive(),
         }
     }
 
@@ -165,6 +181,23 @@ impl TrainConfig {
             "paper" => Ok(Convention::Paper),
             c => Err(BackendError::format("convention", format!("expected code or paper, found {c:?}"))),
         }
+    }
+
+    /// The seed of the training and test subsets.
+    pub fn subset_seed(&self) -> u64 {
+        self.subset_seed.unwrap_or(self.seed)
+    }
+
+    /// The training images of the run: a seeded class-balanced sample of `limit_train` of them,
+    /// or all (ascending indices into `train`).
+    pub fn train_subset(&self, train: &Dataset) -> Vec<usize> {
+        balanced_subset(&train.labels, self.limit_train, self.subset_seed())
+    }
+
+    /// The test images scored after each epoch (the same sample every epoch; the same images as
+    /// `qcreep evaluate --limit N --subset-seed S` picks from the same file).
+    pub fn test_subset(&self, test: &Dataset) -> Vec<usize> {
+        balanced_subset(&test.labels, self.limit_test, self.subset_seed())
     }
 
     /// Check the values before any work starts.
@@ -195,6 +228,7 @@ impl TrainConfig {
         }
         self.convention()?;
         Precision::parse(&self.dtype)?;
+        crate::layers::Primitives::named(&self.embedding, &self.expm)?;
         Ok(())
     }
 }
@@ -357,6 +391,13 @@ pub struct Evaluation {
     pub per_class: [(usize, usize); 10],
 }
 
+impl Evaluation {
+    /// The accuracy of each class; `None` for a class with no image in the sample.
+    pub fn per_class_accuracy(&self) -> [Option<f64>; 10] {
+        self.per_class.map(|(ok, all)| (all > 0).then(|| ok as f64 / all as f64))
+    }
+}
+
 /// A batch of images as a tensor.
 ///
 /// # Shapes
@@ -370,16 +411,15 @@ pub fn batch_tensor(ds: &Dataset, idx: &[usize], device: &Device, p: Precision) 
     Tensor::from_data(TensorData::new(x, [idx.len(), ds.c, 32, 32]), (device, p.dtype()))
 }
 
-/// Score the first `n` images of `ds` in batches; `progress(done, n, correct)` after each batch.
-pub fn evaluate(model: &HybridNet, ds: &Dataset, n: usize, batch: usize, device: &Device, p: Precision, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, BackendError> {
-    let n = n.min(ds.n);
+/// Score the images `idx` of `ds` in batches; `progress(done, n, correct)` after each batch.
+pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, device: &Device, p: Precision, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, BackendError> {
+    let n = idx.len();
     let (mut loss, mut ok) = (0.0, 0usize);
     let mut per_class = [(0usize, 0usize); 10];
-    for lo in (0..n).step_by(batch.max(1)) {
-        let hi = (lo + batch).min(n);
-        let idx: Vec<usize> = (lo..hi).collect();
-        let logits = host(&model.forward(batch_tensor(ds, &idx, device, p)));
-        let labels: Vec<usize> = ds.labels[lo..hi].iter().map(|&l| l as usize).collect();
+    for (c, chunk) in idx.chunks(batch.max(1)).enumerate() {
+        let (lo, hi) = (c * batch.max(1), c * batch.max(1) + chunk.len());
+        let logits = host(&model.forward(batch_tensor(ds, chunk, device, p)));
+        let labels: Vec<usize> = chunk.iter().map(|&i| ds.labels[i] as usize).collect();
         let (l, _) = cross_entropy_host(&logits, &labels);
         if !l.is_finite() {
             return Err(BackendError::NonFiniteLoss { lo, hi, loss: l });
@@ -442,7 +482,7 @@ impl Trainer {
             return Err(BackendError::DtypeUnsupported { dtype: precision.name() });
         }
         let params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
-        let opts = ModelOptions { convention: cfg.convention()?, ..Default::default() };
+        let opts = ModelOptions { convention: cfg.convention()?, prims: crate::layers::Primitives::named(&cfg.embedding, &cfg.expm)? };
         Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), precision, opts, device, cfg })
     }
 
@@ -459,28 +499,17 @@ impl Trainer {
     /// Train one epoch and score the test set; appends to [`Trainer::metrics`].
     pub fn run_epoch(&mut self, train: &Dataset, test: &Dataset, progress: &mut dyn FnMut(&Progress)) -> Result<(), BackendError> {
         let e = self.epoch;
-        let n = self.cfg.limit_train.unwrap_or(train.n).min(train.n);
-        let order = self.order(e, n);
+        let subset = self.cfg.train_subset(train);
+        let n = subset.len();
+        let order: Vec<usize> = self.order(e, n).into_iter().map(|j| subset[j]).collect();
         let steps = n.div_ceil(self.cfg.batch);
         let ad = self.device.clone().autodiff();
         let (mut sum_loss, mut sum_acc) = (0.0, 0.0);
         let start = std::time::Instant::now();
         for (s, idx) in order.chunks(self.cfg.batch).enumerate() {
             let labels: Vec<usize> = idx.iter().map(|&i| train.labels[i] as usize).collect();
-            let model = HybridNet::from_state(self.cfg.level, &self.params, &ad, self.precision, &self.opts)?;
             let x = batch_tensor(train, idx, &ad, self.precision);
-            let (loss, logits, grads) = backward_cross_entropy(model.forward(x.clone()), &labels, &ad, self.precision);
-            if !loss.is_finite() {
-                return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
-            }
-            let g = model.grads_state(&grads);
-            if let Some((k, i)) = first_non_finite(&g) {
-                return Err(BackendError::Fault { epoch: e + 1, step: s + 1, what: format!("gradient of {k} is non-finite at flat index {i}") });
-            }
-            self.adam.step(&mut self.params, &g, &self.cfg, self.precision);
-            if let Some((k, i)) = first_non_finite(&self.params) {
-                return Err(BackendError::Fault { epoch: e + 1, step: s + 1, what: format!("parameter {k} became non-finite at flat index {i} after the update") });
-            }
+            let (loss, logits) = self.step(x, &labels, (e, s))?;
             let acc = match self.cfg.train_acc {
                 AccTiming::Before => correct(&logits, &labels),
                 AccTiming::After => {
@@ -504,8 +533,7 @@ impl Trainer {
                 samples_per_s: done as f64 / start.elapsed().as_secs_f64().max(1e-9),
             });
         }
-        let nt = self.cfg.limit_test.unwrap_or(test.n).min(test.n);
-        let ev = evaluate(&self.model()?, test, nt, self.cfg.batch.clamp(1, 500), &self.device, self.precision, &mut |_, _, _| {})
+        let ev = evaluate(&self.model()?, test, &self.cfg.test_subset(test), self.cfg.batch.clamp(1, 500), &self.device, self.precision, &mut |_, _, _| {})
             .map_err(|err| BackendError::Fault { epoch: e + 1, step: steps, what: format!("test evaluation: {err}") })?;
         self.metrics.train_losses.push(sum_loss / steps as f64);
         self.metrics.train_accs.push(sum_acc / steps as f64);
@@ -513,6 +541,31 @@ impl Trainer {
         self.metrics.test_accs.push(ev.accuracy);
         self.epoch += 1;
         Ok(())
+    }
+
+    /// One training step on a batch already on the autodiff device: forward, loss and seed on the
+    /// host, backward, Adam. Returns the loss and the host logits (before the update). `at` is
+    /// `(epoch, step)`, 0-based, for the fault message.
+    ///
+    /// # Shapes
+    /// `x (B, C, 32, 32)`, `labels (B)`.
+    pub fn step(&mut self, x: Tensor<4>, labels: &[usize], at: (usize, usize)) -> Result<(f64, Vec<f64>), BackendError> {
+        let (e, s) = at;
+        let device = x.device();
+        let model = HybridNet::from_state(self.cfg.level, &self.params, &device, self.precision, &self.opts)?;
+        let (loss, logits, grads) = backward_cross_entropy(model.forward(x.clone()), labels, &device, self.precision);
+        if !loss.is_finite() {
+            return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
+        }
+        let g = model.grads_state(&grads);
+        if let Some((k, i)) = first_non_finite(&g) {
+            return Err(BackendError::Fault { epoch: e + 1, step: s + 1, what: format!("gradient of {k} is non-finite at flat index {i}") });
+        }
+        self.adam.step(&mut self.params, &g, &self.cfg, self.precision);
+        if let Some((k, i)) = first_non_finite(&self.params) {
+            return Err(BackendError::Fault { epoch: e + 1, step: s + 1, what: format!("parameter {k} became non-finite at flat index {i} after the update") });
+        }
+        Ok((loss, logits))
     }
 
     /// Name the first layer whose output is non-finite.
@@ -641,7 +694,9 @@ pub fn read_checkpoint(path: &Path, level: Option<u8>) -> Result<(StateDict, Ada
 ///   "step_losses": [f64],                 // one a step
 ///   "epoch_seconds": [f64],               // wall time of each epoch (not part of the identity
 ///                                         // of a run: everything else is bit-identical on resume)
-///   "train_samples_per_s": [f64] }
+///   "train_samples_per_s": [f64],
+///   "data": [ { "split": "train"|"test", "files": [{ "path", "bytes", "sha256_prefix" }],
+///               "images_available", "images_used", "subset_seed": u64|null } ] }
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MetricsFile {
@@ -664,6 +719,51 @@ pub struct MetricsFile {
     pub epoch_seconds: Vec<f64>,
     /// Training throughput of each epoch.
     pub train_samples_per_s: Vec<f64>,
+    /// The data the run used: files, counts, subset seeds (train, then test).
+    #[serde(default)]
+    pub data: Vec<SplitRecord>,
+}
+
+/// Which data a split of a run (or an evaluation) really used: the files, how many images they
+/// hold, how many were used and, for a sample, its seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitRecord {
+    /// `train` or `test`.
+    pub split: String,
+    /// The files read.
+    pub files: Vec<crate::data::SourceFile>,
+    /// Images in the files.
+    pub images_available: usize,
+    /// Images used.
+    pub images_used: usize,
+    /// Seed of the class-balanced sample ([`balanced_subset`]); `None` when every image was used.
+    pub subset_seed: Option<u64>,
+}
+
+impl SplitRecord {
+    /// The record of `idx` drawn from `ds` with `seed`.
+    pub fn new(split: &str, ds: &Dataset, idx: &[usize], seed: u64) -> Self {
+        Self {
+            split: split.into(),
+            files: ds.sources.clone(),
+            images_available: ds.n,
+            images_used: idx.len(),
+            subset_seed: (idx.len() < ds.n).then_some(seed),
+        }
+    }
+}
+
+impl std::fmt::Display for SplitRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.subset_seed {
+            Some(s) => write!(f, "{} split: {} of {} images (class-balanced sample, seed {s}) from", self.split, self.images_used, self.images_available)?,
+            None => write!(f, "{} split: all {} images from", self.split, self.images_available)?,
+        }
+        for file in &self.files {
+            write!(f, "\n  {file}")?;
+        }
+        Ok(())
+    }
 }
 
 /// The schema of `metrics.json`.

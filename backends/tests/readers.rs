@@ -127,3 +127,31 @@ fn cifar_records_are_channel_planes_normalised_without_padding() {
     assert!(e.contains("test_batch.bin") && e.contains("found 3072 bytes"), "{e}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn balanced_subset_is_seeded_balanced_sorted_and_takes_all_by_default() {
+    use qcreep_backends::data::balanced_subset;
+    let labels: Vec<u8> = (0..10u8).flat_map(|c| std::iter::repeat_n(c, 50)).collect();
+    assert_eq!(balanced_subset(&labels, None, 1), (0..500).collect::<Vec<_>>());
+    assert_eq!(balanced_subset(&labels, Some(900), 1), (0..500).collect::<Vec<_>>());
+    for (n, seed) in [(10usize, 1u64), (35, 2), (499, 3), (1, 4)] {
+        let s = balanced_subset(&labels, Some(n), seed);
+        assert_eq!(s.len(), n);
+        assert!(s.windows(2).all(|w| w[0] < w[1]), "sorted, no repeats");
+        let mut count = [0usize; 10];
+        for &i in &s {
+            count[labels[i] as usize] += 1;
+        }
+        let (lo, hi) = (count.iter().min().unwrap(), count.iter().max().unwrap());
+        assert!(hi - lo <= 1, "n = {n}: {count:?}");
+        assert_eq!(s, balanced_subset(&labels, Some(n), seed), "deterministic");
+    }
+    assert_ne!(balanced_subset(&labels, Some(20), 1), balanced_subset(&labels, Some(20), 2));
+    // A class smaller than its share gives all it has; the others fill the rest.
+    let mut skew: Vec<u8> = vec![0; 3];
+    skew.extend(std::iter::repeat_n(1, 100));
+    skew.extend(std::iter::repeat_n(2, 100));
+    let s = balanced_subset(&skew, Some(30), 5);
+    let zeros = s.iter().filter(|&&i| skew[i] == 0).count();
+    assert_eq!((s.len(), zeros), (30, 3));
+}

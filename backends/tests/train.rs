@@ -23,7 +23,7 @@ fn synthetic(n: usize, c: usize, seed: u64) -> Dataset {
             }
         }
     }
-    Dataset { n, c, images, labels }
+    Dataset { n, c, images, labels, sources: vec![] }
 }
 
 fn tmpdir(tag: &str) -> std::path::PathBuf {

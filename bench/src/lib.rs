@@ -1,8 +1,11 @@
-//! # qcreep-bench — benchmarks of the quantum primitives
+//! # qcreep-bench — benchmarks of the quantum primitives and of training steps
 //!
-//! Criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
-//! training step, per device, with the device synchronised inside the timed closure (a host
-//! read-back of one element).
+//! - [`step`]: `qcreep bench step`, timed training steps with FLOP counts, peak and memory
+//!   (`qcreep.bench/1`);
+//! - [`compare`]: `qcreep bench compare`, the regression gate for noisy machines;
+//! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
+//!   training step, per device, with the device synchronised inside the timed closure (a host
+//!   read-back of one element).
 //!
 //! FLOP counts (real multiply-adds counted as 2 FLOP):
 //! - data embedding `exp(i s H)`, `N = 128`, Taylor plan `(m, s)`: Paterson–Stockmeyer with
@@ -12,6 +15,39 @@
 #![forbid(unsafe_code)]
 
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
+
+pub mod compare;
+pub mod step;
+
+/// Everything that can go wrong in a benchmark.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A bad option or incomparable reports.
+    #[error("{what}")]
+    Config {
+        /// What is wrong.
+        what: String,
+    },
+    /// A file that could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A malformed report.
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
+    /// From the model or training code.
+    #[error(transparent)]
+    Backend(#[from] qcreep_backends::BackendError),
+}
 
 /// FLOP of one `exp(i s H)` with the real-arithmetic Taylor embedding for an `n × n` matrix.
 pub fn embedding_flop(n: usize, p: TaylorPlan) -> f64 {

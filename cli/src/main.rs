@@ -16,6 +16,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod bench;
 mod train;
 
 #[derive(Parser)]
@@ -150,9 +151,12 @@ enum Cmd {
         /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Only the first N images.
+        /// A seeded, class-balanced sample of N images (default: the whole split).
         #[arg(long)]
         limit: Option<usize>,
+        /// Seed of the --limit sample.
+        #[arg(long, default_value_t = 1701)]
+        subset_seed: u64,
         #[arg(long, default_value = "flex")]
         device: String,
         #[arg(long, default_value = "f32")]
@@ -186,6 +190,11 @@ enum Cmd {
     },
     /// List the devices compiled into this build and whether each is present.
     Devices,
+    /// Benchmarks: `bench step` times training steps, `bench compare` gates on regressions.
+    Bench {
+        #[command(subcommand)]
+        cmd: bench::BenchCmd,
+    },
 }
 
 #[derive(Subcommand)]
@@ -294,7 +303,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eprintln!("{}: level {level}, {} parameters", out.display(), arrays.len());
             Ok(ExitCode::SUCCESS)
         }
-        Cmd::Evaluate { params, dataset, split, data, limit, device, dtype, batch, convention, json } => {
+        Cmd::Evaluate { params, dataset, split, data, limit, subset_seed, device, dtype, batch, convention, json } => {
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
@@ -308,7 +317,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             if ds.c != c {
                 bail!("{}: the parameters take {c} channels, {dataset} has {}", params.display(), ds.c);
             }
-            let n = limit.unwrap_or(ds.n).min(ds.n);
+            if limit == Some(0) {
+                bail!("--limit: expected at least 1, found 0");
+            }
+            let idx = qcreep_backends::data::balanced_subset(&ds.labels, limit, subset_seed);
+            let record = qcreep_backends::train::SplitRecord::new(&split, &ds, &idx, subset_seed);
+            eprintln!("{record}");
+            let n = idx.len();
             let name = DeviceName::parse(&device)?;
             let precision = Precision::parse(&dtype)?;
             let dev = name.probe()?;
@@ -316,7 +331,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let model = qcreep_backends::model::HybridNet::from_state(level, &sd, &dev, precision, &opts)?;
             let start = std::time::Instant::now();
             let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-            let ev = qcreep_backends::train::evaluate(&model, &ds, n, batch, &dev, precision, &mut |done, n, ok| {
+            let ev = qcreep_backends::train::evaluate(&model, &ds, &idx, batch, &dev, precision, &mut |done, n, ok| {
                 if tty || done == n {
                     let rate = done as f64 / start.elapsed().as_secs_f64();
                     eprint!("\r{done}/{n} images, accuracy {:.2}%, {rate:.0} images/s   ", 100.0 * ok as f64 / done as f64);
@@ -333,8 +348,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             };
             let (acc, loss, per_class) = (ev.accuracy, ev.loss, ev.per_class);
             println!("{} on {dataset} {split} ({n} images, level {level}, {}:{}): loss {loss:.4}, accuracy {:.2}%", params.display(), name.as_str(), precision.name(), 100.0 * acc);
-            for (k, (ok, all)) in per_class.iter().enumerate() {
-                println!("  class {k}: {:.2}% of {all}", 100.0 * *ok as f64 / (*all).max(1) as f64);
+            for (k, ((_, all), a)) in per_class.iter().zip(ev.per_class_accuracy()).enumerate() {
+                match a {
+                    Some(a) => println!("  class {k}: {:.2}% of {all}", 100.0 * a),
+                    None => println!("  class {k}: — (no image of this class in the sample)"),
+                }
             }
             if let Some(p) = &json {
                 let v = serde_json::json!({
@@ -343,14 +361,17 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "device": name.as_str(), "dtype": precision.name(),
                     "params": params.display().to_string(), "level": level,
                     "dataset": dataset, "split": split, "images": n,
+                    "data": record,
                     "loss": loss, "accuracy": acc,
-                    "per_class_accuracy": per_class.iter().map(|(ok, all)| *ok as f64 / (*all).max(1) as f64).collect::<Vec<_>>(),
+                    "per_class_accuracy": ev.per_class_accuracy(),
+                    "per_class_images": per_class.iter().map(|(_, all)| *all).collect::<Vec<_>>(),
                 });
                 qcreep_reports::write_json(p, &v)?;
             }
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Train(args) => train::train(args),
+        Cmd::Bench { cmd } => bench::run(cmd),
         Cmd::Export { checkpoint, out, dtype } => train::export(&checkpoint, &out, &dtype),
         Cmd::Data { cmd: DataCmd::Fetch { name, data, mirror } } => {
             let bar = indicatif::ProgressBar::new(0);
@@ -402,6 +423,18 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let (sd, inputs) = run.load()?;
             let side = eval_side(&device, &dtype)?;
             let o = run.evaluate(&side, &sd, &inputs)?;
+            if let Some(i) = o.logits.iter().position(|v| !v.is_finite()) {
+                let layer = o.acts.iter().find(|(_, a)| a.iter().any(|v| !v.is_finite())).map(|(k, _)| k.as_str()).unwrap_or("layers.3");
+                eprintln!(
+                    "qcreep: error: the output overflowed {} on {}: logits[{i}] = {} (first layer with a non-finite output: {layer}); {} was not written{}",
+                    if side.precision() == Precision::F32 { "float32" } else { "float64" },
+                    side.label(),
+                    o.logits[i],
+                    out.display(),
+                    if side.precision() == Precision::F32 { "; --dtype f64 has the range (up to ~1e308)" } else { "" }
+                );
+                return Ok(ExitCode::from(1));
+            }
             let b = inputs.images.dim().0;
             let mut arrays = BTreeMap::new();
             arrays.insert("logits".to_string(), real(vec![b, 10], o.logits.clone()));

@@ -3,7 +3,7 @@
 use anyhow::{Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use qcreep_backends::npz::{NpyArray, Width, write_npz_as};
-use qcreep_backends::train::{MetricsFile, ParamDtype, Protocol, RunFiles, TRAIN_SCHEMA, TrainConfig, Trainer, read_checkpoint};
+use qcreep_backends::train::{MetricsFile, ParamDtype, Protocol, RunFiles, SplitRecord, TRAIN_SCHEMA, TrainConfig, Trainer, read_checkpoint};
 use qcreep_backends::{BackendError, DeviceName};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -44,14 +44,25 @@ pub struct TrainArgs {
     train_acc: Option<TimingArg>,
     #[arg(long, value_enum, default_value = "code")]
     convention: crate::ConventionArg,
-    /// Only the first N training images.
+    /// A seeded, class-balanced sample of N training images (default: all).
     #[arg(long)]
     limit_train: Option<usize>,
-    /// Only the first N test images.
+    /// A seeded, class-balanced sample of N test images (default: all).
     #[arg(long)]
     limit_test: Option<usize>,
+    /// Seed of the --limit-train / --limit-test samples (default: --seed).
+    #[arg(long)]
+    subset_seed: Option<u64>,
     #[arg(long, default_value = "flex")]
     device: String,
+    /// Data embedding of the level-2 head: eigh (host eigendecomposition, analytic backward) or
+    /// taylor (device-resident series).
+    #[arg(long, default_value = "eigh")]
+    embedding: String,
+    /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
+    /// parameters) or taylor.
+    #[arg(long, default_value = "eigh")]
+    expm: String,
     #[arg(long, default_value = "f32")]
     dtype: String,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
@@ -114,8 +125,11 @@ impl TrainArgs {
         c.convention = qcreep_backends::layers::Convention::from(self.convention).name().into();
         c.limit_train = self.limit_train;
         c.limit_test = self.limit_test;
+        c.subset_seed = self.subset_seed;
         c.device = self.device.clone();
         c.dtype = self.dtype.clone();
+        c.embedding = self.embedding.clone();
+        c.expm = self.expm.clone();
         c
     }
 }
@@ -171,12 +185,21 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
     } else if args.resume {
         eprintln!("{}: no checkpoint yet, starting from epoch 1", args.out.display());
     }
-    let n_train = cfg.limit_train.unwrap_or(train_ds.n).min(train_ds.n);
+    let train_idx = cfg.train_subset(&train_ds);
+    let test_idx = cfg.test_subset(&test_ds);
+    let data = vec![
+        SplitRecord::new("train", &train_ds, &train_idx, cfg.subset_seed()),
+        SplitRecord::new("test", &test_ds, &test_idx, cfg.subset_seed()),
+    ];
+    for d in &data {
+        eprintln!("{d}");
+    }
     eprintln!(
-        "training level {} on {} ({n_train} train / {} test images; {} images read in {load_s:.2} s) on {}:{}, protocol {:?}: batch {}, lr {}, {} epochs",
+        "training level {} on {} ({} train / {} test images; {} images read in {load_s:.2} s) on {}:{}, protocol {:?}: batch {}, lr {}, {} epochs",
         cfg.level,
         cfg.dataset,
-        cfg.limit_test.unwrap_or(test_ds.n).min(test_ds.n),
+        train_idx.len(),
+        test_idx.len(),
         train_ds.n + test_ds.n,
         cfg.device,
         cfg.dtype,
@@ -217,6 +240,7 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
             metrics: t.metrics.clone(),
             epoch_seconds: seconds.clone(),
             train_samples_per_s: rates.clone(),
+            data: data.clone(),
         };
         qcreep_reports::write_json(&files.metrics, &m)?;
         let e = t.epoch - 1;

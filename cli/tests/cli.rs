@@ -188,3 +188,32 @@ fn bad_inputs_exit_2_with_one_line_and_no_output() {
     assert_eq!(cases, 14);
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// The drifted PyTorch-mode level-2 model (complex DRU parameters with imaginary parts
+/// 0.3·N(0,1), logits ~1e189): float32 cannot hold its output. `eval` says so and exits 1,
+/// writing nothing; float64 holds it.
+#[test]
+fn eval_that_overflows_float32_exits_1_naming_the_layer() {
+    let d = tmpdir("overflow");
+    let mut r = Rng(21);
+    let mut p = qcreep_reference::model::random_params(2, 1, true, &mut || r.uniform());
+    let om = p.get_mut("layers.3.params").unwrap();
+    om.im = Some(om.re.mapv(|_| 0.3 * r.normal()));
+    let arrays: BTreeMap<String, NpyArray> = bridge::to_state(&p).into_iter().map(|(k, a)| (k, NpyArray::from(a))).collect();
+    let pp = d.join("p.npz");
+    write_npz(&pp, &arrays).unwrap();
+    let x = d.join("x.npz");
+    write_inputs(&x, 2, 1, Some(vec![3, 4]));
+    let y = d.join("y.npz");
+    let o = bin().args(["eval", "--level", "2", "--params"]).arg(&pp).arg("--input").arg(&x).arg("--out").arg(&y).args(["--dtype", "f64"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let logits = real(&read_npz(&y).unwrap()["logits"]);
+    let big = logits.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(big > 1e39 && big.is_finite(), "the case overflows float32 but not float64: max |logit| = {big:e}");
+    let y32 = d.join("y32.npz");
+    let o = bin().args(["eval", "--level", "2", "--params"]).arg(&pp).arg("--input").arg(&x).arg("--out").arg(&y32).args(["--dtype", "f32"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("overflowed float32") && err.contains("first layer with a non-finite output"), "{err}");
+    assert!(!y32.exists(), "no output file");
+}

@@ -57,21 +57,32 @@ pub fn host_cmat(t: &CTensor<3>, i: usize) -> Array2<C64> {
     })
 }
 
-/// `(max |a − b|, ‖a − b‖_F / ‖b‖_F)` for complex matrices.
+/// The 2-norm of a sequence of magnitudes, scaled by the largest one first so that the squares
+/// cannot overflow (values up to f64::MAX) or underflow (LAPACK's `dnrm2` idea).
+pub fn norm2_scaled(v: impl Iterator<Item = f64> + Clone) -> f64 {
+    let m = v.clone().fold(0.0, |m: f64, x| if x.is_nan() { f64::NAN } else { m.max(x.abs()) });
+    if m == 0.0 || !m.is_finite() {
+        return m;
+    }
+    m * v.map(|x| (x / m).powi(2)).sum::<f64>().sqrt()
+}
+
+/// `(max |a − b|, ‖a − b‖_F / ‖b‖_F)` for complex matrices (scaled norms).
 pub fn err_c(a: &Array2<C64>, b: &Array2<C64>) -> (f64, f64) {
     let d = a - b;
     let max = d.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let fro = d.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
-    let nb = b.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    let fro = norm2_scaled(d.iter().map(|z| z.norm()));
+    let nb = norm2_scaled(b.iter().map(|z| z.norm()));
     (max, fro / nb.max(f64::MIN_POSITIVE))
 }
 
-/// `(max |a − b|, ‖a − b‖₂ / ‖b‖₂)` for real vectors.
+/// `(max |a − b|, ‖a − b‖₂ / ‖b‖₂)` for real vectors (scaled norms: no NaN from overflowing
+/// squares when the values exceed ~1e154).
 pub fn err_r(a: &[f64], b: &[f64]) -> (f64, f64) {
     assert_eq!(a.len(), b.len(), "compared arrays have the same length");
     let max = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, |m: f64, v| if v.is_nan() { f64::NAN } else { m.max(v) });
-    let num = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
-    let den = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+    let num = norm2_scaled(a.iter().zip(b).map(|(x, y)| x - y));
+    let den = norm2_scaled(b.iter().copied());
     (max, num / den.max(f64::MIN_POSITIVE))
 }
 

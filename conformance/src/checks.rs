@@ -11,7 +11,8 @@ use burn::tensor::{Device, Tensor};
 use ndarray::{Array2, Array4};
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::expm::{self, DataEmbedding, ExpPrecision, MatrixExp, TaylorExp, TaylorRealEmbedding};
-use qcreep_backends::layers::{DataReUploadingLinear, FlippedQuanv3x3, Primitives, QuanvPath};
+use qcreep_backends::eigen::{EighEmbedding, EighExp};
+use qcreep_backends::layers::{ConvPath, DataReUploadingLinear, FlippedQuanv3x3, Primitives, QuanvPath, conv3x3};
 use qcreep_backends::model::{HybridNet, ModelOptions};
 use qcreep_backends::pauli::{ButterflyWht, DenseHadamard, PauliTransform};
 use qcreep_backends::{DeviceName, Precision};
@@ -242,12 +243,16 @@ fn expm_unitarity(ctx: &Ctx) -> Result<Measured, ConformanceError> {
 }
 
 fn expm_vs_reference(ctx: &Ctx, salt: &str, what: &'static str, mk: &dyn Fn(&mut Rng, usize) -> (Array2<C64>, Array2<C64>)) -> Result<Measured, ConformanceError> {
+    expm_vs_reference_with(ctx, &TaylorExp { precision: ExpPrecision::PromoteF64 }, salt, what, mk)
+}
+
+fn expm_vs_reference_with(ctx: &Ctx, e: &dyn MatrixExp, salt: &str, what: &'static str, mk: &dyn Fn(&mut Rng, usize) -> (Array2<C64>, Array2<C64>)) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, salt);
     let mut acc = Acc::new(what);
     let mut tol = Tolerance::new(0.0, 0.0, "");
     for case in 0..ctx.cases {
         let (a, want) = mk(&mut r, case);
-        let got = host_cmat(&TaylorExp { precision: ExpPrecision::PromoteF64 }.expm(cmat(&a, &ctx.device, ctx.precision)), 0);
+        let got = host_cmat(&e.expm(cmat(&a, &ctx.device, ctx.precision)), 0);
         let (ab, rl) = err_c(&got, &want);
         acc.push(ab, rl, format!("case {case}, ‖A‖₁ = {:.1}", linalg::norm1(&a)));
         tol = max_tol(tol, series_tol(ctx.precision, linalg::norm1(&a), a.nrows()));
@@ -266,10 +271,24 @@ fn expm_random(ctx: &Ctx) -> Result<Measured, ConformanceError> {
 }
 
 fn expm_init_norm(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    init_norm_with(ctx, &TaylorExp { precision: ExpPrecision::PromoteF64 }, "i·Σθ_jG_j, n = 7, θ ~ N(0,1) (‖·‖₁ ≈ 1450), Taylor series vs the reference's Hermitian eigendecomposition; max and F/F")
+}
+
+fn expm_eigh_init_norm(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    let mut m = init_norm_with(ctx, &EighExp::default(), "i·Σθ_jG_j, n = 7, θ ~ N(0,1) (‖·‖₁ ≈ 1450), faer Hermitian eigendecomposition (eigh path) vs the reference's LAPACK one; max and F/F")?;
+    // No squarings: the eigensolver's backward error (≤ 8·N·u_f64·‖A‖₁) replaces the series term.
+    let u = unit(ctx.precision);
+    let input = u * (128.0 * 16383.0f64).sqrt() / 128f64.sqrt();
+    let v = 8.0 * u + 8.0 * 128.0 * unit(Precision::F64) * 1450.0 + input;
+    m.tol = Tolerance::new(v, 0.0, "8·u_out + 8·N·u_f64·‖A‖₁ (eigensolver backward error, ‖A‖₁ ≤ 1450) + u·‖A‖_F/‖U‖_F (input rounding)");
+    Ok(m)
+}
+
+fn init_norm_with(ctx: &Ctx, e: &dyn MatrixExp, what: &'static str) -> Result<Measured, ConformanceError> {
     let p = ctx.precision;
     let mut ctx1 = ctx.clone();
     ctx1.cases = ctx.cases.min(2);
-    let mut m = expm_vs_reference(&ctx1, "expm.init", "i·Σθ_jG_j, n = 7, θ ~ N(0,1) (‖·‖₁ ≈ 1450), vs Hermitian eigendecomposition; max and F/F", &|r, _| {
+    let mut m = expm_vs_reference_with(&ctx1, e, "expm.init", what, &|r, _| {
         let theta = ctheta(r, 7, false, p);
         let h = pauli::generator_fast(7, &theta);
         let want = linalg::ExpIHermitian::new(&h).expect("eigh residuals").u;
@@ -392,6 +411,18 @@ fn expm_goal(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     Ok(m)
 }
 
+fn expm_goal_eigh(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    let mut m = accuracy_goal(ctx, &EighEmbedding, "goal")?;
+    m.tol = match ctx.precision {
+        Precision::F32 => Tolerance::new(1e-6, 1e-6, "the foundation issue's goal: ≤ 1e-6 on both measures, met by the default eigh path too"),
+        Precision::F64 => {
+            let v = 8.0 * unit(Precision::F64) * 128.0 * 10.0;
+            Tolerance::new(v, v, "8·N·u·‖sH‖₁ (eigensolver backward error, N = 128, ‖sH‖₁ = 10)")
+        }
+    };
+    Ok(m)
+}
+
 fn expm_goal_native(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut m = accuracy_goal(ctx, &TaylorRealEmbedding { precision: ExpPrecision::Native }, "goal")?;
     let u = unit(ctx.precision);
@@ -493,6 +524,23 @@ fn quanv_fast_vs_literal(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     acc.done(conv_tol(ctx.precision, 27))
 }
 
+fn conv_gemm_vs_burn(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    let mut r = rng(ctx, "conv.gemm");
+    let mut acc = Acc::new("3×3 convolution, im2col + batched GEMM path vs the device's conv2d (C_in = 3, C_out = 4, 12×12); max and 2/2");
+    for case in 0..ctx.cases {
+        let (_, x) = quanv_input(ctx, &mut r, 2, 3, 12);
+        let w = tensor((0..4 * 27).map(|_| r.normal_in(ctx.precision)).collect(), [4, 3, 3, 3], &ctx.device, ctx.precision);
+        let b = tensor((0..4).map(|_| r.normal_in(ctx.precision)).collect(), [4], &ctx.device, ctx.precision);
+        let gemm = host(&conv3x3(ConvPath::Gemm, x.clone(), w.clone(), b.clone()));
+        let burn = host(&conv3x3(ConvPath::Burn, x, w, b));
+        let (a, rl) = err_r(&gemm, &burn);
+        acc.push(a, rl, format!("case {case}"));
+    }
+    let u = unit(ctx.precision);
+    let v = 2.0 * 8.0 * (27f64).sqrt() * u;
+    acc.done(Tolerance::new(v, 0.0, "2 × 8·√fan·u (fan = 27): two summation orders of the same 27-term sums"))
+}
+
 fn quanv_reference(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, "quanv.ref");
     let mut acc = Acc::new("FlippedQuanv3x3 (default conv path) vs the reference's literal per-patch evaluation; max and 2/2");
@@ -540,10 +588,13 @@ struct ModelCase {
     level: u8,
     complex: bool,
     paper: bool,
+    /// The Taylor primitives (device-resident path) instead of the default eigh ones.
+    taylor: bool,
 }
 
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
+    let prims = if mc.taylor { Primitives::taylor() } else { Primitives::default() };
     let p = ctx.precision;
     let what = if grads {
         "gradients of the mean cross-entropy, Burn autodiff vs the reference's hand-written adjoints; per parameter max and 2/2, worst parameter"
@@ -561,7 +612,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
         let net = reference::model::HybridNet { level: mc.level, convention: conv, params: params.clone() };
         let opts = ModelOptions {
             convention: if mc.paper { qcreep_backends::layers::Convention::Paper } else { qcreep_backends::layers::Convention::Code },
-            prims: Primitives::default(),
+            prims: prims.clone(),
         };
         let sd = bridge::to_state(&params);
         let device = if grads { ctx.device.clone().autodiff() } else { ctx.device.clone() };
@@ -608,26 +659,28 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
 pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
-    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $grads:expr;)*) => {
+    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $grads:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor }, $grads)
         })*
     };
 }
 
 model_checks! {
-    fwd_l0, 0, false, false, false;
-    fwd_l1, 1, false, false, false;
-    fwd_l1c, 1, true, false, false;
-    fwd_l2, 2, false, false, false;
-    fwd_l2c, 2, true, false, false;
-    fwd_l2p, 2, false, true, false;
-    grad_l0, 0, false, false, true;
-    grad_l1, 1, false, false, true;
-    grad_l1c, 1, true, false, true;
-    grad_l2, 2, false, false, true;
-    grad_l2c, 2, true, false, true;
-    grad_l2p, 2, false, true, true;
+    fwd_l0, 0, false, false, false, false;
+    fwd_l1, 1, false, false, false, false;
+    fwd_l1c, 1, true, false, false, false;
+    fwd_l2, 2, false, false, false, false;
+    fwd_l2c, 2, true, false, false, false;
+    fwd_l2p, 2, false, true, false, false;
+    fwd_l2t, 2, false, false, true, false;
+    grad_l0, 0, false, false, false, true;
+    grad_l1, 1, false, false, false, true;
+    grad_l1c, 1, true, false, false, true;
+    grad_l2, 2, false, false, false, true;
+    grad_l2c, 2, true, false, false, true;
+    grad_l2p, 2, false, true, false, true;
+    grad_l2t, 2, false, false, true, true;
 }
 
 /// Every check, in report order.
@@ -646,12 +699,15 @@ pub fn catalogue() -> Vec<Check> {
         c("expm.nilpotent", "expm", expm_nilpotent),
         c("expm.diagonal_badly_scaled", "expm", expm_diagonal),
         c("expm.inverse", "expm", expm_inverse),
+        c("expm.eigh.init_norm", "expm", expm_eigh_init_norm),
         c("expm.accuracy_goal", "expm", expm_goal),
+        c("expm.accuracy_goal.eigh", "expm", expm_goal_eigh),
         c("expm.accuracy_goal.native", "expm", expm_goal_native),
         c("kernel.reference", "kernel", kernel_reference),
         c("kernel.invariants", "kernel", kernel_invariants),
         c("quanv.fast_vs_literal", "kernel", quanv_fast_vs_literal),
         c("quanv.reference", "kernel", quanv_reference),
+        c("conv.gemm_vs_burn", "kernel", conv_gemm_vs_burn),
         c("readout.sum", "readout", readout_sum),
         c("forward.level0", "forward", fwd_l0),
         c("forward.level1", "forward", fwd_l1),
@@ -659,11 +715,13 @@ pub fn catalogue() -> Vec<Check> {
         c("forward.level2", "forward", fwd_l2),
         c("forward.level2.complex", "forward", fwd_l2c),
         c("forward.level2.paper", "forward", fwd_l2p),
+        c("forward.level2.taylor", "forward", fwd_l2t),
         c("grad.level0", "grad", grad_l0),
         c("grad.level1", "grad", grad_l1),
         c("grad.level1.complex", "grad", grad_l1c),
         c("grad.level2", "grad", grad_l2),
         c("grad.level2.complex", "grad", grad_l2c),
         c("grad.level2.paper", "grad", grad_l2p),
+        c("grad.level2.taylor", "grad", grad_l2t),
     ]
 }

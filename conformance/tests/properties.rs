@@ -48,3 +48,17 @@ proptest! {
         check_all(seed, &["kernel"])?;
     }
 }
+
+#[test]
+fn relative_errors_of_huge_values_are_finite() {
+    use qcreep_conformance::bridge::err_r;
+    // ~1e189, as the logits of a drifted PyTorch-mode level-2 model: the plain 2-norm's squares
+    // overflow to inf and inf/inf is NaN.
+    let b = vec![3e189, -1e189, 2e188];
+    let a: Vec<f64> = b.iter().map(|x| x * (1.0 + 1e-9)).collect();
+    let (abs, rel) = err_r(&a, &b);
+    assert!(abs.is_finite() && rel.is_finite(), "abs {abs}, rel {rel}");
+    assert!((rel - 1e-9).abs() < 1e-12, "2-norm relative error is 1e-9, found {rel}");
+    let (_, rel) = err_r(&[1e-200, 0.0], &[2e-200, 0.0]);
+    assert!((rel - 0.5).abs() < 1e-12, "tiny values do not underflow: {rel}");
+}

@@ -1,0 +1,281 @@
+//! Exponentials by eigendecomposition, with an analytic (Daleckii–Krein) backward that Burn's
+//! autodiff composes with the rest of the model.
+//!
+//! - [`EighEmbedding`] ([`DataEmbedding`]): `W = exp(i s H)` for real symmetric `H = VΛVᵀ`;
+//!   applied to a state as `W ψ = V (e^{isΛ} ∘ (Vᵀ ψ))`, never formed in the model.
+//! - [`EighExp`] ([`MatrixExp`]): `exp(A)` for anti-Hermitian `A = iG` (SU(N) with real
+//!   parameters) from `G = VΛVᴴ`; any other input (the complex-parameter mode) goes to the
+//!   Taylor fallback.
+//!
+//! # Where it runs
+//! The eigendecomposition runs on the host, in float64, with faer's self-adjoint solver (chosen
+//! by measurement: see `bench/README.md`), one sample a task over the machine's cores; the
+//! factors go back to the device in the model's dtype, and everything else (applying `W`, the
+//! backward) is ordinary Burn tensor arithmetic on the device. So float32 models get factors
+//! accurate to float64 and rounded once, and the result is unitary to the dtype's rounding by
+//! construction (no squarings to amplify it).
+//!
+//! # The backward (Daleckii–Krein)
+//! For `f(H) = V f(Λ) V⁻¹` the Fréchet derivative is `Df(H)[E] = V (F ∘ (V⁻¹ E V)) V⁻¹` with the
+//! divided differences `F_jk = f[λ_j, λ_k]`, for every direction `E`. Here
+//! `f(x) = e^{isx}`, evaluated without cancellation as
+//! `F_jk = i s e^{is(λ_j+λ_k)/2} · sinc(s(λ_j − λ_k)/2)` (the derivative limit `i s e^{isλ}` at
+//! equal eigenvalues comes out of the same formula). The op is written as
+//! `f(H) ≈ V (f(Λ) + F ∘ (V⁻¹ Δ V)) V⁻¹` with `Δ = H − stop_gradient(H)`: its value is exactly
+//! `V f(Λ) V⁻¹` (`Δ` is zero), and since the expression is linear in `Δ`, autodiff's
+//! vector–Jacobian product through it is exactly the adjoint of `Df(H)`:
+//! `H̄ = V⁻ᴴ (F̄ ∘ (Vᴴ W̄ V⁻ᴴ)) Vᴴ`, accumulated over every use of `W` before it is formed once.
+//! `V`, `Λ` and `F` are constants of the graph.
+use crate::complex::CTensor;
+use crate::expm::{DataEmbedding, Embedded, ExpPrecision, MatrixExp, TaylorExp, unit_roundoff};
+use burn::tensor::{Tensor, TensorData};
+
+/// `(λ, V)` of a real symmetric `n × n` matrix (row-major, lower triangle read): eigenvalues
+/// ascending, `V` row-major with the eigenvectors as columns.
+pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
+    let e = m.self_adjoint_eigen(faer::Side::Lower).expect("the self-adjoint eigensolver converges on finite input");
+    let (u, s) = (e.U(), e.S());
+    let lam = (0..n).map(|i| s[i]).collect();
+    let mut v = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            v[i * n + j] = u[(i, j)];
+        }
+    }
+    (lam, v)
+}
+
+/// `(λ, V)` of a complex Hermitian `n × n` matrix given as row-major real and imaginary parts:
+/// `V` as `(re, im)`, row-major, eigenvectors as columns.
+pub fn eigh_hermitian(n: usize, re: &[f64], im: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let m = faer::Mat::<faer::c64>::from_fn(n, n, |i, j| faer::c64::new(re[i * n + j], im[i * n + j]));
+    let e = m.self_adjoint_eigen(faer::Side::Lower).expect("the self-adjoint eigensolver converges on finite input");
+    let (u, s) = (e.U(), e.S());
+    let lam = (0..n).map(|i| s[i].re).collect();
+    let (mut vr, mut vi) = (vec![0.0; n * n], vec![0.0; n * n]);
+    for i in 0..n {
+        for j in 0..n {
+            let z = u[(i, j)];
+            vr[i * n + j] = z.re;
+            vi[i * n + j] = z.im;
+        }
+    }
+    (lam, vr, vi)
+}
+
+/// Run `f` on every item, spread over the machine's cores (scoped threads, order kept).
+pub fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len()).max(1);
+    if threads == 1 {
+        return items.iter().map(f).collect();
+    }
+    let chunk = items.len().div_ceil(threads);
+    let f = &f;
+    std::thread::scope(|sc| {
+        let hs: Vec<_> = items.chunks(chunk).map(|c| sc.spawn(move || c.iter().map(f).collect::<Vec<R>>())).collect();
+        hs.into_iter().flat_map(|h| h.join().expect("an eigendecomposition task panicked")).collect()
+    })
+}
+
+/// `sin(x)/x`, 1 at 0.
+fn sinc(x: f64) -> f64 {
+    if x.abs() < 1e-4 { 1.0 - x * x / 6.0 } else { x.sin() / x }
+}
+
+/// `e^{isλ}` and the divided differences `F_jk = f[λ_j, λ_k]` of `f(x) = e^{isx}` for one
+/// spectrum, as `(e_re, e_im, F_re, F_im)` (F row-major `n × n`).
+pub fn phases_and_divided_differences(lam: &[f64], s: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = lam.len();
+    let er: Vec<f64> = lam.iter().map(|l| (s * l).cos()).collect();
+    let ei: Vec<f64> = lam.iter().map(|l| (s * l).sin()).collect();
+    let (mut fr, mut fi) = (vec![0.0; n * n], vec![0.0; n * n]);
+    for j in 0..n {
+        for k in 0..n {
+            let mid = 0.5 * s * (lam[j] + lam[k]);
+            let g = s * sinc(0.5 * s * (lam[j] - lam[k]));
+            // i·g·e^{i·mid} = g·(−sin mid + i cos mid)
+            fr[j * n + k] = -g * mid.sin();
+            fi[j * n + k] = g * mid.cos();
+        }
+    }
+    (er, ei, fr, fi)
+}
+
+fn upload<const D: usize>(v: Vec<f64>, shape: [usize; D], like: &Tensor<3>) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
+}
+
+/// The factors of `exp(i s H)` for a batch, in the model's dtype on the model's device.
+#[derive(Debug, Clone)]
+pub struct EigenEmbedded {
+    /// `V (B, N, N)`.
+    pub v: Tensor<3>,
+    /// `Vᵀ (B, N, N)`.
+    pub vt: Tensor<3>,
+    /// `e^{isλ} (B, N, 1)`.
+    pub phase: CTensor<3>,
+    /// `F ∘ (Vᵀ Δ V) (B, N, N)`: zero-valued, carries the gradient to `H`.
+    pub k: CTensor<3>,
+}
+
+impl EigenEmbedded {
+    /// `W ψ`.
+    ///
+    /// # Shapes
+    /// `psi (B, N, 1)` → `(B, N, 1)`.
+    pub fn apply(&self, psi: CTensor<3>) -> CTensor<3> {
+        let a = CTensor::new(self.vt.clone().matmul(psi.re), self.vt.clone().matmul(psi.im));
+        let z = self.phase.clone().mul(a.clone()).add(self.k.clone().matmul(a));
+        CTensor::new(self.v.clone().matmul(z.re), self.v.clone().matmul(z.im))
+    }
+
+    /// `W` itself (for checks and benches).
+    ///
+    /// # Shapes
+    /// → `(B, N, N)`.
+    pub fn dense(&self) -> CTensor<3> {
+        let [b, n, _] = self.v.dims();
+        let eye = Tensor::<2>::eye(n, &self.v.device()).cast(self.v.dtype()).unsqueeze::<3>();
+        let diag = self.phase.clone().map(|t| t.reshape([b, n, 1]).expand([b, n, n]) * eye.clone());
+        let mid = diag.add(self.k.clone());
+        CTensor::new(self.v.clone().matmul(mid.re), self.v.clone().matmul(mid.im)).map(|t| t.matmul(self.vt.clone()))
+    }
+}
+
+/// `exp(i s H)` for real symmetric `H` by a host eigendecomposition (see the module docs).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EighEmbedding;
+
+impl EighEmbedding {
+    /// The factors of `exp(i s H)`, differentiable in `H`.
+    ///
+    /// # Shapes
+    /// `h (B, N, N)` real symmetric.
+    pub fn factors(&self, h: Tensor<3>, s: f64) -> EigenEmbedded {
+        let [b, n, _] = h.dims();
+        let host: Vec<f64> = h.to_data().iter::<f64>().collect();
+        let mats: Vec<&[f64]> = host.chunks(n * n).collect();
+        let parts = par_map(&mats, |m| {
+            let (lam, v) = eigh_real(n, m);
+            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, s);
+            (v, er, ei, fr, fi)
+        });
+        let mut cat = [Vec::with_capacity(b * n * n), Vec::with_capacity(b * n * n), Vec::with_capacity(b * n), Vec::with_capacity(b * n), Vec::with_capacity(b * n * n), Vec::with_capacity(b * n * n)];
+        for (v, er, ei, fr, fi) in parts {
+            let mut vt = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    vt[j * n + i] = v[i * n + j];
+                }
+            }
+            cat[0].extend(v);
+            cat[1].extend(vt);
+            cat[2].extend(er);
+            cat[3].extend(ei);
+            cat[4].extend(fr);
+            cat[5].extend(fi);
+        }
+        let [v, vt, er, ei, fr, fi] = cat;
+        let v: Tensor<3> = upload(v, [b, n, n], &h);
+        let vt: Tensor<3> = upload(vt, [b, n, n], &h);
+        let phase = CTensor::new(upload(er, [b, n, 1], &h), upload(ei, [b, n, 1], &h));
+        // Δ = H − stop_gradient(H): zero, but tracked.
+        let delta = h.clone() - h.detach();
+        let m = vt.clone().matmul(delta).matmul(v.clone());
+        let k = CTensor::new(upload::<3>(fr, [b, n, n], &m) * m.clone(), upload::<3>(fi, [b, n, n], &m) * m);
+        EigenEmbedded { v, vt, phase, k }
+    }
+}
+
+impl DataEmbedding for EighEmbedding {
+    fn exp_i(&self, h: Tensor<3>, s: f64) -> CTensor<3> {
+        self.factors(h, s).dense()
+    }
+    fn embed(&self, h: Tensor<3>, s: f64) -> Embedded {
+        Embedded::Eigen(self.factors(h, s))
+    }
+    fn name(&self) -> String {
+        "eigh".into()
+    }
+}
+
+/// `exp(A)` for anti-Hermitian `A = iG` by a host eigendecomposition of the Hermitian `G`, with
+/// the Daleckii–Krein backward (module docs); inputs that are not anti-Hermitian to 64 units in
+/// the last place of their dtype, relative to their largest entry (complex parameters that have
+/// drifted), go to `fallback`. The eigensolver reads the lower triangle of `G`.
+#[derive(Debug, Clone, Copy)]
+pub struct EighExp {
+    /// For non-normal inputs.
+    pub fallback: TaylorExp,
+}
+
+impl Default for EighExp {
+    fn default() -> Self {
+        Self { fallback: TaylorExp { precision: ExpPrecision::PromoteF64 } }
+    }
+}
+
+/// `max |A + Aᴴ| / max |A|` over a batch of host matrices (row-major re, im).
+fn anti_hermitian_defect(n: usize, re: &[f64], im: &[f64]) -> f64 {
+    let (mut d, mut a) = (0.0f64, 0.0f64);
+    for g in 0..re.len() / (n * n) {
+        let o = g * n * n;
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (o + i * n + j, o + j * n + i);
+                d = d.max((re[x] + re[y]).abs()).max((im[x] - im[y]).abs());
+                a = a.max(re[x].abs()).max(im[x].abs());
+            }
+        }
+    }
+    if a == 0.0 { 0.0 } else { d / a }
+}
+
+impl MatrixExp for EighExp {
+    fn expm(&self, a: CTensor<3>) -> CTensor<3> {
+        let [b, n, _] = a.re.dims();
+        let re: Vec<f64> = a.re.to_data().iter::<f64>().collect();
+        let im: Vec<f64> = a.im.to_data().iter::<f64>().collect();
+        // Rounding leaves a defect of a few units in the last place (the butterfly computes
+        // H[r, c] and H[c, r] by different sums); anything larger is a non-normal generator.
+        if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
+            return self.fallback.expm(a);
+        }
+        // G = −iA: re(G) = im(A), im(G) = −re(A).
+        let gre = im;
+        let gim: Vec<f64> = re.iter().map(|x| -x).collect();
+        let idx: Vec<usize> = (0..b).collect();
+        let parts = par_map(&idx, |&g| {
+            let o = g * n * n;
+            let (lam, vr, vi) = eigh_hermitian(n, &gre[o..o + n * n], &gim[o..o + n * n]);
+            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
+            (vr, vi, er, ei, fr, fi)
+        });
+        let mut cat: [Vec<f64>; 6] = Default::default();
+        for (vr, vi, er, ei, fr, fi) in parts {
+            cat[0].extend(vr);
+            cat[1].extend(vi);
+            cat[2].extend(er);
+            cat[3].extend(ei);
+            cat[4].extend(fr);
+            cat[5].extend(fi);
+        }
+        let [vr, vi, er, ei, fr, fi] = cat;
+        let like = &a.re;
+        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
+        let vh = v.clone().adjoint();
+        // Δ = G − stop_gradient(G) with G = −iA.
+        let g = CTensor::new(a.im.clone(), a.re.clone().neg());
+        let delta = CTensor::new(g.re.clone() - g.re.detach(), g.im.clone() - g.im.detach());
+        let m = vh.clone().matmul(delta).matmul(v.clone());
+        let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
+        let eye = Tensor::<2>::eye(n, &like.device()).cast(like.dtype()).unsqueeze::<3>();
+        let diag = CTensor::new(upload::<3>(er, [b, n, 1], like).expand([b, n, n]) * eye.clone(), upload::<3>(ei, [b, n, 1], like).expand([b, n, n]) * eye);
+        let mid = diag.add(f.mul(m));
+        v.matmul(mid).matmul(vh)
+    }
+    fn name(&self) -> String {
+        "eigh-hermitian".into()
+    }
+}

@@ -1,0 +1,48 @@
+//! DataReUploadingLinear (12544 → 10, 7 qubits, L = 10), forward and forward + backward, with the
+//! default (eigh) and the Taylor primitives.
+use super::{devices, full, sync, uniform};
+use burn::module::Param;
+use criterion::{BenchmarkId, Criterion, criterion_group};
+use qcreep_backends::layers::{Convention, DataReUploadingLinear, Primitives};
+
+fn layer(device: &burn::tensor::Device, prims: Primitives) -> DataReUploadingLinear {
+    DataReUploadingLinear {
+        omega_re: Param::from_tensor(uniform([10, 16383], 1, device)),
+        omega_im: None,
+        bias_re: Param::from_tensor(uniform([10], 2, device)),
+        bias_im: None,
+        qubits: 7,
+        convention: Convention::Code,
+        prims,
+    }
+}
+
+fn dru(c: &mut Criterion) {
+    let mut g = c.benchmark_group("dru");
+    g.sample_size(10);
+    let batches: Vec<usize> = if full() { vec![8, 200] } else { vec![1] };
+    for (dev, device) in devices("dru") {
+        for &b in &batches {
+            for (name, prims) in [("eigh", Primitives::default()), ("taylor", Primitives::taylor())] {
+                if name == "taylor" && b > 8 {
+                    continue;
+                }
+                let v = uniform([b, 12544], 3, &device);
+                let l = layer(&device, prims.clone());
+                g.bench_with_input(BenchmarkId::new(format!("{}/{name}/forward", dev.as_str()), b), &v, |bn, v| bn.iter(|| sync(l.forward(v.clone()))));
+                let ad = device.clone().autodiff();
+                let la = layer(&ad, prims);
+                let va = uniform([b, 12544], 3, &ad).require_grad();
+                g.bench_with_input(BenchmarkId::new(format!("{}/{name}/backward", dev.as_str()), b), &va, |bn, v| {
+                    bn.iter(|| {
+                        let grads = la.forward(v.clone()).sum().backward();
+                        sync(la.omega_re.grad(&grads).expect("ω has a gradient"))
+                    })
+                });
+            }
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(group, dru);

@@ -1,0 +1,275 @@
+//! `qcreep bench step`: timed training steps (forward + backward + Adam) of one level on one
+//! device, with the FLOP count of the step, the achieved rate, the machine's measured peak and
+//! the peak resident memory, written as `qcreep.bench/1`.
+//!
+//! # `qcreep.bench/1` (written atomically by `qcreep bench step --json FILE`)
+//! ```text
+//! { "schema": "qcreep.bench/1", "revision": String, "machine": String,
+//!   "level": u8, "batch": usize, "device": String, "dtype": String,
+//!   "embedding": String, "expm": String,           // the primitives timed
+//!   "steps": usize, "warmup": usize,
+//!   "step_seconds": [f64],                          // every timed step, in order
+//!   "median_s", "p10_s", "p90_s": f64,              // of step_seconds
+//!   "samples_per_s": f64,                           // batch / median
+//!   "flops_per_step": f64,                          // [`step_flops`], formula documented there
+//!   "achieved_gflops": f64,                         // flops_per_step / median / 1e9
+//!   "peak_gflops": f64,                             // a 1024² f32 GEMM on the same device, same process
+//!   "fraction_of_peak": f64,
+//!   "calibration_s": f64,                           // median of the calibration kernel (see compare)
+//!   "normalised_step": f64,                         // median_s / calibration_s
+//!   "peak_rss_bytes": u64 }                         // VmHWM of the process after the steps
+//! ```
+use crate::BenchError;
+use burn::tensor::{Device, Tensor, TensorData};
+use qcreep_backends::data::Dataset;
+use qcreep_backends::train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_backends::{DeviceName, Precision};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The schema name.
+pub const BENCH_SCHEMA: &str = "qcreep.bench/1";
+
+/// What to time.
+#[derive(Debug, Clone)]
+pub struct StepConfig {
+    /// Replacement level.
+    pub level: u8,
+    /// Batch size.
+    pub batch: usize,
+    /// Device.
+    pub device: DeviceName,
+    /// Model dtype.
+    pub precision: Precision,
+    /// Timed steps.
+    pub steps: usize,
+    /// Untimed steps first.
+    pub warmup: usize,
+    /// Data embedding name (`eigh`, `taylor`).
+    pub embedding: String,
+    /// SU(N) exponential name (`eigh`, `taylor`).
+    pub expm: String,
+}
+
+/// A `qcreep.bench/1` report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    /// `qcreep.bench/1`.
+    pub schema: String,
+    /// Git revision.
+    pub revision: String,
+    /// CPU model and core count.
+    pub machine: String,
+    /// Replacement level.
+    pub level: u8,
+    /// Batch size.
+    pub batch: usize,
+    /// Device.
+    pub device: String,
+    /// Dtype.
+    pub dtype: String,
+    /// Data embedding.
+    pub embedding: String,
+    /// SU(N) exponential.
+    pub expm: String,
+    /// Timed steps.
+    pub steps: usize,
+    /// Warm-up steps.
+    pub warmup: usize,
+    /// Every timed step.
+    pub step_seconds: Vec<f64>,
+    /// Median step.
+    pub median_s: f64,
+    /// 10th percentile.
+    pub p10_s: f64,
+    /// 90th percentile.
+    pub p90_s: f64,
+    /// Samples a second at the median.
+    pub samples_per_s: f64,
+    /// FLOP of one step ([`step_flops`]).
+    pub flops_per_step: f64,
+    /// Achieved GFLOP/s at the median.
+    pub achieved_gflops: f64,
+    /// Measured peak GFLOP/s (f32 GEMM on the device).
+    pub peak_gflops: f64,
+    /// `achieved / peak`.
+    pub fraction_of_peak: f64,
+    /// Median seconds of the calibration kernel, timed in the same process.
+    pub calibration_s: f64,
+    /// `median_s / calibration_s`: what `bench compare` gates on.
+    pub normalised_step: f64,
+    /// Peak resident memory of the process.
+    pub peak_rss_bytes: u64,
+}
+
+/// Quantile `q ∈ [0, 1]` of a sample (linear interpolation).
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let x = q * (s.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
+}
+
+/// FLOP of one training step (forward + backward + Adam) at `level` with `batch` images, real
+/// multiply-adds counted as 2 FLOP:
+/// - conv / quanv layers as convolutions: forward `2·B·Ho·Wo·C_out·9·C_in` each
+///   (30²·32·9·1 and 28²·16·9·32); backward twice the forward for the second layer (input and
+///   weight gradients) and once for the first (weight gradient only): `3·F₂ + 2·F₁`;
+/// - Linear head (levels 0, 1): `2·B·12544·10` forward, ×3 with the backward;
+/// - DataReUploadingLinear (level 2, eigh primitives): per sample one 128×128 symmetric
+///   eigendecomposition (`9N³`, the usual estimate for tridiagonalisation + divide and conquer +
+///   back-transformation), the zero-valued Daleckii–Krein factor `Vᵀ Δ V` (`2·2N³`), its
+///   backward (`2·2N³`), and per re-upload 8 real matrix–vector products for `V e^{iΛ} Vᵀ ψ`
+///   plus 4 for `(F∘M)a` and 8 for `U_i ψ` (`20·2N²`), ×3 with the backward; per step
+///   `L = 10` Hermitian eigendecompositions (`4·9N³`) and, for each, 4 complex matrix products
+///   (`4·8N³`) forward and 4 backward. The `taylor` embedding instead costs the series of
+///   [`crate::embedding_flop`] per sample, ×3.
+/// - Adam: ~10 FLOP per parameter.
+pub fn step_flops(level: u8, batch: usize, embedding: &str) -> f64 {
+    let b = batch as f64;
+    let f1 = 2.0 * b * 900.0 * 32.0 * 9.0;
+    let f2 = 2.0 * b * 784.0 * 16.0 * 9.0 * 32.0;
+    let convs = 3.0 * f2 + 2.0 * f1;
+    let n = 128f64;
+    let (head, params) = if level < 2 {
+        (3.0 * 2.0 * b * 12544.0 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)
+    } else {
+        let per_sample = match embedding {
+            "taylor" => 3.0 * crate::embedding_flop(128, crate::plan_f64(10.0)),
+            _ => 9.0 * n.powi(3) + 2.0 * 2.0 * 2.0 * n.powi(3) + 3.0 * 10.0 * 20.0 * 2.0 * n * n,
+        };
+        let su = 10.0 * (4.0 * 9.0 * n.powi(3) + 8.0 * 8.0 * n.powi(3));
+        (b * per_sample + su, 163_830.0 + 10.0 + 32.0 * 15.0 + 512.0 * 15.0)
+    };
+    convs + head + 10.0 * params
+}
+
+/// Synthetic training data like `torch_fast.py`'s: uniform images in [−1, 1], labels 0..10.
+pub fn synthetic(n: usize, seed: u64) -> Dataset {
+    let mut r = qcreep_backends::rng::SplitMix64(seed);
+    let images = (0..n * 1024).map(|_| (2.0 * r.uniform() - 1.0) as f32).collect();
+    let labels = (0..n).map(|_| r.below(10) as u8).collect();
+    Dataset { n, c: 1, images, labels, sources: vec![] }
+}
+
+/// Median seconds of an `n × n` f32 GEMM on `device` (read back inside the timed region).
+pub fn time_gemm(device: &Device, n: usize, reps: usize) -> f64 {
+    let mut r = qcreep_backends::rng::SplitMix64(7);
+    let v: Vec<f64> = (0..n * n).map(|_| r.uniform()).collect();
+    let a = Tensor::<2>::from_data(TensorData::new(v.clone(), [n, n]), (device, Precision::F32.dtype()));
+    let b = Tensor::<2>::from_data(TensorData::new(v, [n, n]), (device, Precision::F32.dtype()));
+    let mut t = Vec::new();
+    for _ in 0..reps + 1 {
+        let s = Instant::now();
+        let c = a.clone().matmul(b.clone());
+        let _ = c.slice([0..1, 0..1]).into_data();
+        t.push(s.elapsed().as_secs_f64());
+    }
+    quantile(&t[1..], 0.5)
+}
+
+/// The calibration kernel `bench compare` normalises by: a 256² f32 GEMM repeated 8 times (about
+/// 0.27 GFLOP), timed in the same process as the steps, so that a machine that is slower today (a
+/// busy neighbour, a lower clock) slows both alike.
+pub fn calibration(device: &Device) -> f64 {
+    let mut t = Vec::new();
+    for _ in 0..7 {
+        let s = Instant::now();
+        for _ in 0..8 {
+            let _ = time_gemm_once(device, 256);
+        }
+        t.push(s.elapsed().as_secs_f64());
+    }
+    quantile(&t, 0.5)
+}
+
+fn time_gemm_once(device: &Device, n: usize) -> f64 {
+    let a = Tensor::<2>::ones([n, n], (device, Precision::F32.dtype()));
+    let c = a.clone().matmul(a);
+    c.slice([0..1, 0..1]).into_data().iter::<f64>().next().unwrap_or(0.0)
+}
+
+/// Peak resident memory of this process (`VmHWM`), 0 where `/proc` is not there.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok()))
+        .map(|kb| kb * 1024)
+        .unwrap_or(0)
+}
+
+/// The CPU model and core count.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!("{cpu}, {cores} cores")
+}
+
+/// Time `cfg.warmup + cfg.steps` training steps; `progress(done, total)` after each.
+pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<BenchReport, BenchError> {
+    if cfg.batch == 0 || cfg.steps == 0 {
+        return Err(BenchError::Config { what: format!("--batch and --steps must be at least 1 (found {} and {})", cfg.batch, cfg.steps) });
+    }
+    let device = cfg.device.probe()?;
+    let mut tc = TrainConfig::new("synthetic", cfg.level, Protocol::Torch);
+    tc.batch = cfg.batch;
+    tc.device = cfg.device.as_str().into();
+    tc.dtype = cfg.precision.name().into();
+    tc.embedding = cfg.embedding.clone();
+    tc.expm = cfg.expm.clone();
+    let mut trainer = Trainer::new(tc, 1, device.clone())?;
+    let data = synthetic(cfg.batch, 0);
+    let idx: Vec<usize> = (0..cfg.batch).collect();
+    let labels: Vec<usize> = data.labels.iter().map(|&l| l as usize).collect();
+    let ad = device.clone().autodiff();
+    let total = cfg.warmup + cfg.steps;
+    let mut times = Vec::with_capacity(cfg.steps);
+    for i in 0..total {
+        let start = Instant::now();
+        let x = batch_tensor(&data, &idx, &ad, cfg.precision);
+        // `step` reads the loss and gradients back to the host: the device is synchronised.
+        trainer.step(x, &labels, (0, i))?;
+        if i >= cfg.warmup {
+            times.push(start.elapsed().as_secs_f64());
+        }
+        progress(i + 1, total);
+    }
+    let median = quantile(&times, 0.5);
+    let flops = step_flops(cfg.level, cfg.batch, &cfg.embedding);
+    let gemm_n = 1024;
+    let peak = 2.0 * (gemm_n as f64).powi(3) / time_gemm(&device, gemm_n, 5) / 1e9;
+    let cal = calibration(&device);
+    let achieved = flops / median / 1e9;
+    Ok(BenchReport {
+        schema: BENCH_SCHEMA.into(),
+        revision: qcreep_reports::revision(),
+        machine: machine(),
+        level: cfg.level,
+        batch: cfg.batch,
+        device: cfg.device.as_str().into(),
+        dtype: cfg.precision.name().into(),
+        embedding: cfg.embedding.clone(),
+        expm: cfg.expm.clone(),
+        steps: cfg.steps,
+        warmup: cfg.warmup,
+        median_s: median,
+        p10_s: quantile(&times, 0.1),
+        p90_s: quantile(&times, 0.9),
+        step_seconds: times,
+        samples_per_s: cfg.batch as f64 / median,
+        flops_per_step: flops,
+        achieved_gflops: achieved,
+        peak_gflops: peak,
+        fraction_of_peak: achieved / peak,
+        calibration_s: cal,
+        normalised_step: median / cal,
+        peak_rss_bytes: peak_rss_bytes(),
+    })
+}
