@@ -30,13 +30,32 @@ use crate::complex::CTensor;
 use crate::expm::{DataEmbedding, Embedded, ExpPrecision, MatrixExp, TaylorExp, unit_roundoff};
 use burn::tensor::{Tensor, TensorData};
 
+/// The divide-and-conquer cut-over of faer's tridiagonal eigensolver: below this size it uses the
+/// implicit QR algorithm. 32 instead of faer's 128 is ~20% faster for the 128×128 matrices here
+/// (measured in `bench/README.md`).
+const RECURSION_THRESHOLD: usize = 32;
+
+fn evd<T: faer::traits::ComplexField>(a: faer::MatRef<'_, T>) -> (faer::Mat<T>, Vec<T>) {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::evd::{self, ComputeEigenvectors, SelfAdjointEvdParams};
+    let n = a.nrows();
+    let mut params: SelfAdjointEvdParams = faer::Auto::<T>::auto();
+    params.recursion_threshold = RECURSION_THRESHOLD;
+    let par = faer::Par::Seq;
+    let mut mem = MemBuffer::new(evd::self_adjoint_evd_scratch::<T>(n, ComputeEigenvectors::Yes, par, params.into()));
+    let mut u = faer::Mat::<T>::zeros(n, n);
+    let mut s = faer::diag::Diag::<T>::zeros(n);
+    evd::self_adjoint_evd(a, s.as_mut(), Some(u.as_mut()), par, MemStack::new(&mut mem), params.into())
+        .expect("the self-adjoint eigensolver converges on finite input");
+    let lam = (0..n).map(|i| s[i].clone()).collect();
+    (u, lam)
+}
+
 /// `(λ, V)` of a real symmetric `n × n` matrix (row-major, lower triangle read): eigenvalues
 /// ascending, `V` row-major with the eigenvectors as columns.
 pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
-    let e = m.self_adjoint_eigen(faer::Side::Lower).expect("the self-adjoint eigensolver converges on finite input");
-    let (u, s) = (e.U(), e.S());
-    let lam = (0..n).map(|i| s[i]).collect();
+    let (u, lam) = evd(m.as_ref());
     let mut v = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
@@ -50,9 +69,8 @@ pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
 /// `V` as `(re, im)`, row-major, eigenvectors as columns.
 pub fn eigh_hermitian(n: usize, re: &[f64], im: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let m = faer::Mat::<faer::c64>::from_fn(n, n, |i, j| faer::c64::new(re[i * n + j], im[i * n + j]));
-    let e = m.self_adjoint_eigen(faer::Side::Lower).expect("the self-adjoint eigensolver converges on finite input");
-    let (u, s) = (e.U(), e.S());
-    let lam = (0..n).map(|i| s[i].re).collect();
+    let (u, lam) = evd(m.as_ref());
+    let lam = lam.iter().map(|z| z.re).collect();
     let (mut vr, mut vi) = (vec![0.0; n * n], vec![0.0; n * n]);
     for i in 0..n {
         for j in 0..n {
@@ -78,25 +96,35 @@ pub fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec
     })
 }
 
-/// `sin(x)/x`, 1 at 0.
-fn sinc(x: f64) -> f64 {
-    if x.abs() < 1e-4 { 1.0 - x * x / 6.0 } else { x.sin() / x }
-}
-
 /// `e^{isλ}` and the divided differences `F_jk = f[λ_j, λ_k]` of `f(x) = e^{isx}` for one
 /// spectrum, as `(e_re, e_im, F_re, F_im)` (F row-major `n × n`).
+///
+/// `F_jk = i s · h_j h_k · sinc(a_j − a_k)` with `a = sλ/2`, `h = e^{ia}`: no transcendental
+/// function in the `n²` loop. `sin(a_j − a_k) = sin a_j cos a_k − cos a_j sin a_k` loses nothing
+/// while `|a_j − a_k| ≥ 1/8` (absolute error ~u on a value ≥ 0.12); closer pairs use the series
+/// `sinc x = 1 − x²/6 + x⁴/120 − x⁶/5040 + x⁸/362880` (truncation < 1e-16 there).
 pub fn phases_and_divided_differences(lam: &[f64], s: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
     let n = lam.len();
+    let a: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
+    let (sa, ca): (Vec<f64>, Vec<f64>) = a.iter().map(|x| x.sin_cos()).unzip();
     let er: Vec<f64> = lam.iter().map(|l| (s * l).cos()).collect();
     let ei: Vec<f64> = lam.iter().map(|l| (s * l).sin()).collect();
     let (mut fr, mut fi) = (vec![0.0; n * n], vec![0.0; n * n]);
     for j in 0..n {
         for k in 0..n {
-            let mid = 0.5 * s * (lam[j] + lam[k]);
-            let g = s * sinc(0.5 * s * (lam[j] - lam[k]));
-            // i·g·e^{i·mid} = g·(−sin mid + i cos mid)
-            fr[j * n + k] = -g * mid.sin();
-            fi[j * n + k] = g * mid.cos();
+            let x = a[j] - a[k];
+            let sinc = if x.abs() >= 0.125 {
+                (sa[j] * ca[k] - ca[j] * sa[k]) / x
+            } else {
+                let x2 = x * x;
+                1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))
+            };
+            // h_j h_k = e^{i(a_j + a_k)}
+            let (hr, hi) = (ca[j] * ca[k] - sa[j] * sa[k], sa[j] * ca[k] + ca[j] * sa[k]);
+            let g = s * sinc;
+            // i·g·(hr + i hi) = g·(−hi + i hr)
+            fr[j * n + k] = -g * hi;
+            fi[j * n + k] = g * hr;
         }
     }
     (er, ei, fr, fi)
@@ -125,9 +153,18 @@ impl EigenEmbedded {
     /// # Shapes
     /// `psi (B, N, 1)` → `(B, N, 1)`.
     pub fn apply(&self, psi: CTensor<3>) -> CTensor<3> {
-        let a = CTensor::new(self.vt.clone().matmul(psi.re), self.vt.clone().matmul(psi.im));
-        let z = self.phase.clone().mul(a.clone()).add(self.k.clone().matmul(a));
-        CTensor::new(self.v.clone().matmul(z.re), self.v.clone().matmul(z.im))
+        // Real and imaginary parts side by side, `(B, N, 2)`: every per-sample matrix is read
+        // once per product instead of once per part (the products are memory-bound).
+        let [b, n, _] = psi.re.dims();
+        let split = |t: Tensor<3>| CTensor::new(t.clone().slice([0..b, 0..n, 0..1]), t.slice([0..b, 0..n, 1..2]));
+        let a2 = self.vt.clone().matmul(Tensor::cat(vec![psi.re, psi.im], 2));
+        let a = split(a2.clone());
+        let kr = split(self.k.re.clone().matmul(a2.clone()));
+        let ki = split(self.k.im.clone().matmul(a2));
+        // K a = (K_re a_re − K_im a_im) + i (K_re a_im + K_im a_re)
+        let ka = CTensor::new(kr.re - ki.im, kr.im + ki.re);
+        let z = self.phase.clone().mul(a).add(ka);
+        split(self.v.clone().matmul(Tensor::cat(vec![z.re, z.im], 2)))
     }
 
     /// `W` itself (for checks and benches).

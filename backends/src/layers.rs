@@ -73,18 +73,26 @@ pub const EXPMS: [&str; 2] = ["eigh", "taylor"];
 
 impl Default for Primitives {
     fn default() -> Self {
-        Self::named("eigh", "eigh").expect("the default names exist")
+        Self::named("eigh", "eigh", DEFAULT_CONV).expect("the default names exist")
     }
 }
+
+/// The default convolution path (chosen by `qcreep bench step`, see bench/README.md).
+pub const DEFAULT_CONV: &str = "burn";
 
 impl Primitives {
     /// The Taylor-series primitives everywhere (the device-resident path: wgpu, cuda).
     pub fn taylor() -> Self {
-        Self::named("taylor", "taylor").expect("the names exist")
+        Self::named("taylor", "taylor", DEFAULT_CONV).expect("the names exist")
     }
 
-    /// The primitives by name (see [`EMBEDDINGS`], [`EXPMS`]).
-    pub fn named(embedding: &str, expm: &str) -> Result<Self, crate::BackendError> {
+    /// The primitives by name (see [`EMBEDDINGS`], [`EXPMS`], [`CONVS`]).
+    pub fn named(embedding: &str, expm: &str, conv: &str) -> Result<Self, crate::BackendError> {
+        let conv = match conv {
+            "gemm" => ConvPath::Gemm,
+            "burn" => ConvPath::Burn,
+            c => return Err(crate::BackendError::format("--conv", format!("expected one of {}, found {c:?}", CONVS.join(", ")))),
+        };
         let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };
         let embed: Arc<dyn DataEmbedding> = match embedding {
             "eigh" => Arc::new(crate::eigen::EighEmbedding),
@@ -96,7 +104,7 @@ impl Primitives {
             "taylor" => Arc::new(taylor),
             e => return Err(crate::BackendError::format("--expm", format!("expected one of {}, found {e:?}", EXPMS.join(", ")))),
         };
-        Ok(Self { expm, pauli: Arc::new(ButterflyWht), embed, quanv: QuanvPath::Fast, conv: ConvPath::Gemm })
+        Ok(Self { expm, pauli: Arc::new(ButterflyWht), embed, quanv: QuanvPath::Fast, conv })
     }
 }
 

@@ -133,6 +133,13 @@ pub struct TrainConfig {
     /// SU(N) exponential ([`crate::layers::EXPMS`]).
     #[serde(default = "default_primitive")]
     pub expm: String,
+    /// Convolution path ([`crate::layers::CONVS`]).
+    #[serde(default = "default_conv")]
+    pub conv: String,
+}
+
+fn default_conv() -> String {
+    crate::layers::DEFAULT_CONV.into()
 }
 
 fn default_primitive() -> String {
@@ -171,6 +178,7 @@ impl TrainConfig {
             dtype: "f32".into(),
             embedding: default_primitive(),
             expm: default_primitive(),
+            conv: default_conv(),
         }
     }
 
@@ -228,7 +236,7 @@ impl TrainConfig {
         }
         self.convention()?;
         Precision::parse(&self.dtype)?;
-        crate::layers::Primitives::named(&self.embedding, &self.expm)?;
+        crate::layers::Primitives::named(&self.embedding, &self.expm, &self.conv)?;
         Ok(())
     }
 }
@@ -482,7 +490,7 @@ impl Trainer {
             return Err(BackendError::DtypeUnsupported { dtype: precision.name() });
         }
         let params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
-        let opts = ModelOptions { convention: cfg.convention()?, prims: crate::layers::Primitives::named(&cfg.embedding, &cfg.expm)? };
+        let opts = ModelOptions { convention: cfg.convention()?, prims: crate::layers::Primitives::named(&cfg.embedding, &cfg.expm, &cfg.conv)? };
         Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), precision, opts, device, cfg })
     }
 

@@ -6,7 +6,7 @@
 //! ```text
 //! { "schema": "qcreep.bench/1", "revision": String, "machine": String,
 //!   "level": u8, "batch": usize, "device": String, "dtype": String,
-//!   "embedding": String, "expm": String,           // the primitives timed
+//!   "embedding": String, "expm": String, "conv": String,   // the primitives timed
 //!   "steps": usize, "warmup": usize,
 //!   "step_seconds": [f64],                          // every timed step, in order
 //!   "median_s", "p10_s", "p90_s": f64,              // of step_seconds
@@ -49,6 +49,8 @@ pub struct StepConfig {
     pub embedding: String,
     /// SU(N) exponential name (`eigh`, `taylor`).
     pub expm: String,
+    /// Convolution path (`gemm`, `burn`).
+    pub conv: String,
 }
 
 /// A `qcreep.bench/1` report.
@@ -72,6 +74,8 @@ pub struct BenchReport {
     pub embedding: String,
     /// SU(N) exponential.
     pub expm: String,
+    /// Convolution path.
+    pub conv: String,
     /// Timed steps.
     pub steps: usize,
     /// Warm-up steps.
@@ -224,6 +228,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     tc.dtype = cfg.precision.name().into();
     tc.embedding = cfg.embedding.clone();
     tc.expm = cfg.expm.clone();
+    tc.conv = cfg.conv.clone();
     let mut trainer = Trainer::new(tc, 1, device.clone())?;
     let data = synthetic(cfg.batch, 0);
     let idx: Vec<usize> = (0..cfg.batch).collect();
@@ -257,6 +262,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         dtype: cfg.precision.name().into(),
         embedding: cfg.embedding.clone(),
         expm: cfg.expm.clone(),
+        conv: cfg.conv.clone(),
         steps: cfg.steps,
         warmup: cfg.warmup,
         median_s: median,

@@ -33,6 +33,9 @@ pub enum BenchCmd {
         /// SU(N) exponential: eigh or taylor.
         #[arg(long, default_value = "eigh")]
         expm: String,
+        /// 3×3 convolutions: gemm or burn.
+        #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
+        conv: String,
         /// Write the `qcreep.bench/1` report here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -49,27 +52,27 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
-        BenchCmd::Step { level, batch, device, dtype, steps, warmup, embedding, expm, json } => {
+        BenchCmd::Step { level, batch, device, dtype, steps, warmup, embedding, expm, conv, json } => {
             if level > 2 {
                 bail!("--level: expected 0, 1 or 2, found {level}");
             }
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
-            let cfg = StepConfig { level, batch, device: DeviceName::parse(&device)?, precision: Precision::parse(&dtype)?, steps, warmup, embedding, expm };
+            let cfg = StepConfig { level, batch, device: DeviceName::parse(&device)?, precision: Precision::parse(&dtype)?, steps, warmup, embedding, expm, conv };
             let bar = ProgressBar::new((steps + warmup) as u64);
             bar.set_style(ProgressStyle::with_template("bench step [{bar:30}] {pos}/{len} steps {elapsed}").expect("template").progress_chars("=> "));
             let r = run_steps(&cfg, &mut |done, _| bar.set_position(done as u64));
             bar.finish_and_clear();
             let r = r?;
-            println!("{:<6} {:>5} {:<8} {:<4} {:<12} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>7} {:>9}", "level", "batch", "device", "dtype", "embed/expm", "median s", "p10 s", "p90 s", "samples/s", "GFLOP/st", "GFLOP/s", "% peak", "RSS MB");
+            println!("{:<6} {:>5} {:<8} {:<4} {:<12} {:>9} {:>9} {:>9} {:>10} {:>9} {:>8} {:>7} {:>9}", "level", "batch", "device", "dtype", "prims", "median s", "p10 s", "p90 s", "samples/s", "GFLOP/st", "GFLOP/s", "% peak", "RSS MB");
             println!(
                 "{:<6} {:>5} {:<8} {:<4} {:<12} {:>9.4} {:>9.4} {:>9.4} {:>10.1} {:>9.2} {:>8.2} {:>6.1}% {:>9.0}",
                 r.level,
                 r.batch,
                 r.device,
                 r.dtype,
-                format!("{}/{}", r.embedding, r.expm),
+                format!("{}/{}/{}", r.embedding, r.expm, r.conv),
                 r.median_s,
                 r.p10_s,
                 r.p90_s,

@@ -63,6 +63,9 @@ pub struct TrainArgs {
     /// parameters) or taylor.
     #[arg(long, default_value = "eigh")]
     expm: String,
+    /// 3×3 convolutions: gemm (im2col + batched GEMM) or burn (the device's conv2d).
+    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
+    conv: String,
     #[arg(long, default_value = "f32")]
     dtype: String,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
@@ -130,6 +133,7 @@ impl TrainArgs {
         c.dtype = self.dtype.clone();
         c.embedding = self.embedding.clone();
         c.expm = self.expm.clone();
+        c.conv = self.conv.clone();
         c
     }
 }

@@ -42,3 +42,16 @@ fn binary_build_and_workspace_tests_resolve_the_same_features() {
         .collect();
     assert!(differ.is_empty(), "{} packages of `cargo build -p qcreep` have other features under `cargo test --workspace` and are built twice:\n{}", differ.len(), differ.join("\n"));
 }
+
+/// Burn's CPU speed features are a measured decision (issue 10, bench/README.md), made explicit
+/// in the workspace Cargo.toml: flex is built with `rayon` and `simd`, gemm with its AVX-512
+/// kernels (`x86-v4`). `default-features = false` alone would leave all three off.
+#[test]
+fn flex_is_built_with_the_chosen_speed_features() {
+    let bin = features(&["-p", "qcreep", "-e", "normal"]);
+    let flex = bin.iter().find(|k| k.starts_with("burn-flex ")).expect("burn-flex in the tree");
+    let f: Vec<&str> = flex.split('|').nth(1).unwrap_or("").split(',').collect();
+    for want in ["rayon", "simd", "x86-v4", "std"] {
+        assert!(f.contains(&want), "burn-flex features {f:?} lack {want}");
+    }
+}
