@@ -130,6 +130,17 @@ pub fn phases_and_divided_differences(lam: &[f64], s: f64) -> (Vec<f64>, Vec<f64
     (er, ei, fr, fi)
 }
 
+/// The per-sample host arrays laid end to end, field by field (batch-major device layout).
+fn concat<const K: usize>(parts: Vec<[Vec<f64>; K]>) -> [Vec<f64>; K] {
+    let mut out: [Vec<f64>; K] = std::array::from_fn(|k| Vec::with_capacity(parts.iter().map(|p| p[k].len()).sum()));
+    for p in parts {
+        for (o, v) in out.iter_mut().zip(p) {
+            o.extend(v);
+        }
+    }
+    out
+}
+
 fn upload<const D: usize>(v: Vec<f64>, shape: [usize; D], like: &Tensor<3>) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
 }
@@ -196,24 +207,15 @@ impl EighEmbedding {
         let parts = par_map(&mats, |m| {
             let (lam, v) = eigh_real(n, m);
             let (er, ei, fr, fi) = phases_and_divided_differences(&lam, s);
-            (v, er, ei, fr, fi)
-        });
-        let mut cat = [Vec::with_capacity(b * n * n), Vec::with_capacity(b * n * n), Vec::with_capacity(b * n), Vec::with_capacity(b * n), Vec::with_capacity(b * n * n), Vec::with_capacity(b * n * n)];
-        for (v, er, ei, fr, fi) in parts {
             let mut vt = vec![0.0; n * n];
             for i in 0..n {
                 for j in 0..n {
                     vt[j * n + i] = v[i * n + j];
                 }
             }
-            cat[0].extend(v);
-            cat[1].extend(vt);
-            cat[2].extend(er);
-            cat[3].extend(ei);
-            cat[4].extend(fr);
-            cat[5].extend(fi);
-        }
-        let [v, vt, er, ei, fr, fi] = cat;
+            [v, vt, er, ei, fr, fi]
+        });
+        let [v, vt, er, ei, fr, fi] = concat(parts);
         let v: Tensor<3> = upload(v, [b, n, n], &h);
         let vt: Tensor<3> = upload(vt, [b, n, n], &h);
         let phase = CTensor::new(upload(er, [b, n, 1], &h), upload(ei, [b, n, 1], &h));
@@ -287,18 +289,9 @@ impl MatrixExp for EighExp {
             let o = g * n * n;
             let (lam, vr, vi) = eigh_hermitian(n, &gre[o..o + n * n], &gim[o..o + n * n]);
             let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
-            (vr, vi, er, ei, fr, fi)
+            [vr, vi, er, ei, fr, fi]
         });
-        let mut cat: [Vec<f64>; 6] = Default::default();
-        for (vr, vi, er, ei, fr, fi) in parts {
-            cat[0].extend(vr);
-            cat[1].extend(vi);
-            cat[2].extend(er);
-            cat[3].extend(ei);
-            cat[4].extend(fr);
-            cat[5].extend(fi);
-        }
-        let [vr, vi, er, ei, fr, fi] = cat;
+        let [vr, vi, er, ei, fr, fi] = concat(parts);
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         let vh = v.clone().adjoint();

@@ -1,35 +1,46 @@
 //! `qcreep bench compare BASE.json NEW.json [--threshold PCT]`: is NEW slower than BASE?
 //!
 //! Wall time on a shared machine moves by tens of percent within an hour (the issue measured
-//! PyTorch's step at 0.081 s and 0.179 s). Two defences, both needed before a regression is
-//! called:
-//! 1. **Normalisation.** Each report carries `calibration_s`, a fixed GEMM kernel timed in the
-//!    same process as its steps; the gate compares `median_s / calibration_s`, so a machine that
-//!    is slower for everyone today cancels out.
-//! 2. **Separation.** The normalised NEW must exceed BASE by more than `threshold` percent at the
-//!    median *and* NEW's normalised 10th percentile must lie above BASE's normalised 90th: a
-//!    shift of the whole distribution, not one noisy tail.
+//! PyTorch's step at 0.081 s and 0.179 s). Interference only ever adds time, so the gate looks at
+//! the fastest step of each run (`min_s`), and calls a regression only when three things agree:
+//! 1. **Raw slowdown.** NEW's fastest step is more than `threshold` percent above BASE's.
+//! 2. **Normalised slowdown.** Each report carries `calibration_s`, the best of 15 timings of a
+//!    fixed GEMM kernel in the same process; `min_s / calibration_s` must also be more than
+//!    `threshold` percent above BASE's, so a machine that ran slower for everything during NEW's
+//!    run (clock, a neighbour for the whole run) does not count.
+//! 3. **Separation.** NEW's 10th percentile lies above BASE's 90th: the whole distribution moved.
+//!
+//! Medians were not enough: of ten identical runs here, one ran 26–52% slower at the median
+//! while its calibration did not move; whole runs also shift (see [`DEFAULT_THRESHOLD_PCT`]).
+//! `cli/tests/bench.rs` compares all 90 ordered pairs of ten identical runs and must raise no
+//! alarm at the default threshold.
 //!
 //! Reports of different level, batch, device or dtype are not comparable (an error, exit 2).
 use crate::BenchError;
 use crate::step::BenchReport;
 use serde::Serialize;
 
-/// The default threshold in percent.
-pub const DEFAULT_THRESHOLD_PCT: f64 = 25.0;
+/// The default threshold in percent: a 2× slowdown. Ten identical runs of a small step on the
+/// 2-core CI machine moved by up to 62% in their fastest step (raw) and 83% normalised, from run
+/// to run, with no change inside a run to warn of it; a smaller default raised false alarms there
+/// (`cli/tests/bench.rs`). Large steps are steadier: pass a smaller `--threshold` where ten runs of
+/// your configuration show a smaller spread. Instruction counts would be the deterministic
+/// measure, but this VM exposes no hardware counters (`perf stat -e instructions:u`: not
+/// supported) and callgrind took 6 min for one level-1 batch-2 bench process.
+pub const DEFAULT_THRESHOLD_PCT: f64 = 100.0;
 
 /// The verdict of one comparison.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
-    /// `normalised(NEW) / normalised(BASE) − 1`, in percent (positive: NEW is slower).
+    /// `(min/calibration)(NEW) / (min/calibration)(BASE) − 1`, in percent (positive: slower).
     pub change_pct: f64,
-    /// The raw ratio of medians, `NEW / BASE − 1`, in percent (for the reader).
+    /// The raw ratio of fastest steps, `NEW / BASE − 1`, in percent.
     pub raw_change_pct: f64,
-    /// Normalised p10 of NEW above normalised p90 of BASE.
+    /// NEW's p10 above BASE's p90.
     pub separated: bool,
     /// The threshold applied.
     pub threshold_pct: f64,
-    /// `change_pct > threshold_pct && separated`.
+    /// Raw and normalised change beyond the threshold, and separated.
     pub regression: bool,
 }
 
@@ -37,9 +48,9 @@ impl std::fmt::Display for Comparison {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "normalised step {:+.1}% (raw {:+.1}%), distributions {}; threshold {:.0}%: {}",
-            self.change_pct,
+            "fastest step {:+.1}% raw, {:+.1}% normalised, distributions {}; threshold {:.0}%: {}",
             self.raw_change_pct,
+            self.change_pct,
             if self.separated { "separated" } else { "overlap" },
             self.threshold_pct,
             if self.regression { "REGRESSION" } else { "ok" }
@@ -62,20 +73,14 @@ pub fn compare(base: &BenchReport, new: &BenchReport, threshold_pct: f64) -> Res
         return Err(BenchError::Config { what: format!("--threshold: expected a non-negative percentage, found {threshold_pct}") });
     }
     for (name, r) in [("BASE", base), ("NEW", new)] {
-        if !(r.calibration_s > 0.0 && r.median_s > 0.0 && r.p10_s > 0.0 && r.p90_s > 0.0) {
-            return Err(BenchError::Config { what: format!("{name}: median, p10, p90 and calibration_s must be positive") });
+        if !(r.calibration_s > 0.0 && r.min_s > 0.0 && r.p10_s > 0.0 && r.p90_s > 0.0) {
+            return Err(BenchError::Config { what: format!("{name}: min_s, p10, p90 and calibration_s must be positive") });
         }
     }
-    let nb = |r: &BenchReport, x: f64| x / r.calibration_s;
-    let change = nb(new, new.median_s) / nb(base, base.median_s) - 1.0;
-    let separated = nb(new, new.p10_s) > nb(base, base.p90_s);
-    Ok(Comparison {
-        change_pct: 100.0 * change,
-        raw_change_pct: 100.0 * (new.median_s / base.median_s - 1.0),
-        separated,
-        threshold_pct,
-        regression: 100.0 * change > threshold_pct && separated,
-    })
+    let change = 100.0 * ((new.min_s / new.calibration_s) / (base.min_s / base.calibration_s) - 1.0);
+    let raw = 100.0 * (new.min_s / base.min_s - 1.0);
+    let separated = new.p10_s > base.p90_s;
+    Ok(Comparison { change_pct: change, raw_change_pct: raw, separated, threshold_pct, regression: raw > threshold_pct && change > threshold_pct && separated })
 }
 
 /// Read a `qcreep.bench/1` file.

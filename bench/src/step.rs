@@ -9,14 +9,14 @@
 //!   "embedding": String, "expm": String, "conv": String,   // the primitives timed
 //!   "steps": usize, "warmup": usize,
 //!   "step_seconds": [f64],                          // every timed step, in order
-//!   "median_s", "p10_s", "p90_s": f64,              // of step_seconds
+//!   "median_s", "p10_s", "p90_s", "min_s": f64,     // of step_seconds
 //!   "samples_per_s": f64,                           // batch / median
 //!   "flops_per_step": f64,                          // [`step_flops`], formula documented there
 //!   "achieved_gflops": f64,                         // flops_per_step / median / 1e9
 //!   "peak_gflops": f64,                             // a 1024² f32 GEMM on the same device, same process
 //!   "fraction_of_peak": f64,
-//!   "calibration_s": f64,                           // median of the calibration kernel (see compare)
-//!   "normalised_step": f64,                         // median_s / calibration_s
+//!   "calibration_s": f64,                           // min of 15 timings of the calibration kernel
+//!   "normalised_step": f64,                         // min_s / calibration_s
 //!   "peak_rss_bytes": u64 }                         // VmHWM of the process after the steps
 //! ```
 use crate::BenchError;
@@ -88,6 +88,8 @@ pub struct BenchReport {
     pub p10_s: f64,
     /// 90th percentile.
     pub p90_s: f64,
+    /// Fastest step (what `bench compare` gates on).
+    pub min_s: f64,
     /// Samples a second at the median.
     pub samples_per_s: f64,
     /// FLOP of one step ([`step_flops`]).
@@ -98,9 +100,9 @@ pub struct BenchReport {
     pub peak_gflops: f64,
     /// `achieved / peak`.
     pub fraction_of_peak: f64,
-    /// Median seconds of the calibration kernel, timed in the same process.
+    /// Seconds of the calibration kernel (best of 15), timed in the same process.
     pub calibration_s: f64,
-    /// `median_s / calibration_s`: what `bench compare` gates on.
+    /// `min_s / calibration_s`: what `bench compare` gates on.
     pub normalised_step: f64,
     /// Peak resident memory of the process.
     pub peak_rss_bytes: u64,
@@ -178,17 +180,19 @@ pub fn time_gemm(device: &Device, n: usize, reps: usize) -> f64 {
 
 /// The calibration kernel `bench compare` normalises by: a 256² f32 GEMM repeated 8 times (about
 /// 0.27 GFLOP), timed in the same process as the steps, so that a machine that is slower today (a
-/// busy neighbour, a lower clock) slows both alike.
+/// lower clock, a busy neighbour for the whole run) slows both alike. The minimum of 15 timings:
+/// interruptions only ever add time, so the minimum is the stable estimate of the machine's speed
+/// (a median of 7 moved by a third between identical runs).
 pub fn calibration(device: &Device) -> f64 {
-    let mut t = Vec::new();
-    for _ in 0..7 {
+    let mut best = f64::INFINITY;
+    for _ in 0..15 {
         let s = Instant::now();
         for _ in 0..8 {
             let _ = time_gemm_once(device, 256);
         }
-        t.push(s.elapsed().as_secs_f64());
+        best = best.min(s.elapsed().as_secs_f64());
     }
-    quantile(&t, 0.5)
+    best
 }
 
 fn time_gemm_once(device: &Device, n: usize) -> f64 {
@@ -247,6 +251,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         progress(i + 1, total);
     }
     let median = quantile(&times, 0.5);
+    let fastest = quantile(&times, 0.0);
     let flops = step_flops(cfg.level, cfg.batch, &cfg.embedding);
     let gemm_n = 1024;
     let peak = 2.0 * (gemm_n as f64).powi(3) / time_gemm(&device, gemm_n, 5) / 1e9;
@@ -268,6 +273,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         median_s: median,
         p10_s: quantile(&times, 0.1),
         p90_s: quantile(&times, 0.9),
+        min_s: fastest,
         step_seconds: times,
         samples_per_s: cfg.batch as f64 / median,
         flops_per_step: flops,
@@ -275,7 +281,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         peak_gflops: peak,
         fraction_of_peak: achieved / peak,
         calibration_s: cal,
-        normalised_step: median / cal,
+        normalised_step: fastest / cal,
         peak_rss_bytes: peak_rss_bytes(),
     })
 }

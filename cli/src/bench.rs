@@ -27,15 +27,8 @@ pub enum BenchCmd {
         /// Untimed steps first.
         #[arg(long, default_value_t = 1)]
         warmup: usize,
-        /// Data embedding: eigh or taylor.
-        #[arg(long, default_value = "eigh")]
-        embedding: String,
-        /// SU(N) exponential: eigh or taylor.
-        #[arg(long, default_value = "eigh")]
-        expm: String,
-        /// 3×3 convolutions: gemm or burn.
-        #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
-        conv: String,
+        #[command(flatten)]
+        prims: crate::PrimitiveArgs,
         /// Write the `qcreep.bench/1` report here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -52,14 +45,14 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
-        BenchCmd::Step { level, batch, device, dtype, steps, warmup, embedding, expm, conv, json } => {
+        BenchCmd::Step { level, batch, device, dtype, steps, warmup, prims, json } => {
             if level > 2 {
                 bail!("--level: expected 0, 1 or 2, found {level}");
             }
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
-            let cfg = StepConfig { level, batch, device: DeviceName::parse(&device)?, precision: Precision::parse(&dtype)?, steps, warmup, embedding, expm, conv };
+            let cfg = StepConfig { level, batch, device: DeviceName::parse(&device)?, precision: Precision::parse(&dtype)?, steps, warmup, embedding: prims.embedding, expm: prims.expm, conv: prims.conv };
             let bar = ProgressBar::new((steps + warmup) as u64);
             bar.set_style(ProgressStyle::with_template("bench step [{bar:30}] {pos}/{len} steps {elapsed}").expect("template").progress_chars("=> "));
             let r = run_steps(&cfg, &mut |done, _| bar.set_position(done as u64));

@@ -41,6 +41,22 @@ impl From<ConventionArg> for Convention {
     }
 }
 
+/// The quantum primitives and convolution path, shared by `train` and `bench step`.
+#[derive(clap::Args, Clone)]
+pub(crate) struct PrimitiveArgs {
+    /// Data embedding of the level-2 head: eigh (host eigendecomposition, analytic backward) or
+    /// taylor (device-resident series).
+    #[arg(long, default_value = "eigh")]
+    pub embedding: String,
+    /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
+    /// parameters) or taylor.
+    #[arg(long, default_value = "eigh")]
+    pub expm: String,
+    /// 3×3 convolutions: burn (the device's conv2d) or gemm (im2col + batched GEMM).
+    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
+    pub conv: String,
+}
+
 /// The model, its parameters and its inputs, shared by `eval` and `diff`.
 #[derive(clap::Args)]
 struct ModelRun {

@@ -55,17 +55,8 @@ pub struct TrainArgs {
     subset_seed: Option<u64>,
     #[arg(long, default_value = "flex")]
     device: String,
-    /// Data embedding of the level-2 head: eigh (host eigendecomposition, analytic backward) or
-    /// taylor (device-resident series).
-    #[arg(long, default_value = "eigh")]
-    embedding: String,
-    /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
-    /// parameters) or taylor.
-    #[arg(long, default_value = "eigh")]
-    expm: String,
-    /// 3×3 convolutions: gemm (im2col + batched GEMM) or burn (the device's conv2d).
-    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
-    conv: String,
+    #[command(flatten)]
+    prims: crate::PrimitiveArgs,
     #[arg(long, default_value = "f32")]
     dtype: String,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
@@ -131,9 +122,9 @@ impl TrainArgs {
         c.subset_seed = self.subset_seed;
         c.device = self.device.clone();
         c.dtype = self.dtype.clone();
-        c.embedding = self.embedding.clone();
-        c.expm = self.expm.clone();
-        c.conv = self.conv.clone();
+        c.embedding = self.prims.embedding.clone();
+        c.expm = self.prims.expm.clone();
+        c.conv = self.prims.conv.clone();
         c
     }
 }

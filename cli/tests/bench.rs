@@ -28,17 +28,17 @@ fn compare(a: &Path, b: &Path) -> Output {
 #[test]
 fn repeated_runs_raise_no_false_alarm_and_a_slower_configuration_is_flagged() {
     let d = tmpdir("gate");
-    let same = ["--level", "1", "--batch", "8", "--steps", "7", "--warmup", "1"];
+    let same = ["--level", "1", "--batch", "8", "--steps", "9", "--warmup", "1"];
     let runs: Vec<PathBuf> = (0..10).map(|i| d.join(format!("run{i}.json"))).collect();
     for r in &runs {
         step(r, &same);
     }
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&runs[0]).unwrap()).unwrap();
     assert_eq!(v["schema"], "qcreep.bench/1");
-    for k in ["median_s", "p10_s", "p90_s", "samples_per_s", "flops_per_step", "achieved_gflops", "peak_gflops", "calibration_s", "peak_rss_bytes"] {
+    for k in ["median_s", "p10_s", "p90_s", "min_s", "samples_per_s", "flops_per_step", "achieved_gflops", "peak_gflops", "calibration_s", "peak_rss_bytes"] {
         assert!(v[k].as_f64().is_some_and(|x| x > 0.0), "{k} positive: {v}");
     }
-    assert_eq!(v["step_seconds"].as_array().unwrap().len(), 7);
+    assert_eq!(v["step_seconds"].as_array().unwrap().len(), 9);
     assert!(v["p10_s"].as_f64() <= v["median_s"].as_f64() && v["median_s"].as_f64() <= v["p90_s"].as_f64());
     // Every ordered pair of the ten runs: no regression at the default threshold.
     let mut alarms = Vec::new();
@@ -53,7 +53,7 @@ fn repeated_runs_raise_no_false_alarm_and_a_slower_configuration_is_flagged() {
         }
     }
     assert!(alarms.is_empty(), "{} false alarms of 90 comparisons:\n{}", alarms.len(), alarms.join(""));
-    // The Taylor primitives at level 2 against the eigh ones: flagged, exit 1.
+    // The Taylor primitives at level 2 against the eigh ones (several times slower): flagged, exit 1.
     let fast = d.join("eigh.json");
     let slow = d.join("taylor.json");
     let l2 = ["--level", "2", "--batch", "2", "--steps", "3", "--warmup", "1"];
