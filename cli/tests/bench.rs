@@ -3,17 +3,13 @@
 //! default threshold, and a genuinely slower configuration is flagged. Sizes are tiny: this
 //! checks the gate's logic and its robustness to noise, it times nothing that matters.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_qcreep"))
-}
+mod common;
+use common::bin;
 
 fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("qcreep-bench-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmpdir(&format!("bench-{name}"))
 }
 
 fn step(json: &Path, args: &[&str]) {

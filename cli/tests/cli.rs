@@ -4,17 +4,12 @@ use qcreep_backends::npz::{NpyArray, NpyData, read_npz, write_npz};
 use qcreep_conformance::bridge::{self, Rng};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_qcreep"))
-}
+mod common;
+use common::bin;
 
 fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("qcreep-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmpdir(&format!("cli-{name}"))
 }
 
 fn write_params(path: &Path, level: u8, c: usize, complex: bool, seed: u64) {
