@@ -154,8 +154,9 @@ pub struct EigenEmbedded {
     pub vt: Tensor<3>,
     /// `e^{isλ} (B, N, 1)`.
     pub phase: CTensor<3>,
-    /// `F ∘ (Vᵀ Δ V) (B, N, N)`: zero-valued, carries the gradient to `H`.
-    pub k: CTensor<3>,
+    /// `F ∘ (Vᵀ Δ V) (B, N, N)`: zero-valued, carries the gradient to `H`; `None` when `H` is
+    /// not tracked by autodiff (inference), which saves its products.
+    pub k: Option<CTensor<3>>,
 }
 
 impl EigenEmbedded {
@@ -170,11 +171,13 @@ impl EigenEmbedded {
         let split = |t: Tensor<3>| CTensor::new(t.clone().slice([0..b, 0..n, 0..1]), t.slice([0..b, 0..n, 1..2]));
         let a2 = self.vt.clone().matmul(Tensor::cat(vec![psi.re, psi.im], 2));
         let a = split(a2.clone());
-        let kr = split(self.k.re.clone().matmul(a2.clone()));
-        let ki = split(self.k.im.clone().matmul(a2));
-        // K a = (K_re a_re − K_im a_im) + i (K_re a_im + K_im a_re)
-        let ka = CTensor::new(kr.re - ki.im, kr.im + ki.re);
-        let z = self.phase.clone().mul(a).add(ka);
+        let mut z = self.phase.clone().mul(a);
+        if let Some(k) = &self.k {
+            let kr = split(k.re.clone().matmul(a2.clone()));
+            let ki = split(k.im.clone().matmul(a2));
+            // K a = (K_re a_re − K_im a_im) + i (K_re a_im + K_im a_re)
+            z = z.add(CTensor::new(kr.re - ki.im, kr.im + ki.re));
+        }
         split(self.v.clone().matmul(Tensor::cat(vec![z.re, z.im], 2)))
     }
 
@@ -186,7 +189,10 @@ impl EigenEmbedded {
         let [b, n, _] = self.v.dims();
         let eye = Tensor::<2>::eye(n, &self.v.device()).cast(self.v.dtype()).unsqueeze::<3>();
         let diag = self.phase.clone().map(|t| t.reshape([b, n, 1]).expand([b, n, n]) * eye.clone());
-        let mid = diag.add(self.k.clone());
+        let mid = match &self.k {
+            Some(k) => diag.add(k.clone()),
+            None => diag,
+        };
         CTensor::new(self.v.clone().matmul(mid.re), self.v.clone().matmul(mid.im)).map(|t| t.matmul(self.vt.clone()))
     }
 }
@@ -220,9 +226,11 @@ impl EighEmbedding {
         let vt: Tensor<3> = upload(vt, [b, n, n], &h);
         let phase = CTensor::new(upload(er, [b, n, 1], &h), upload(ei, [b, n, 1], &h));
         // Δ = H − stop_gradient(H): zero, but tracked.
-        let delta = h.clone() - h.detach();
-        let m = vt.clone().matmul(delta).matmul(v.clone());
-        let k = CTensor::new(upload::<3>(fr, [b, n, n], &m) * m.clone(), upload::<3>(fi, [b, n, n], &m) * m);
+        let k = h.is_tracked().then(|| {
+            let delta = h.clone() - h.detach();
+            let m = vt.clone().matmul(delta).matmul(v.clone());
+            CTensor::new(upload::<3>(fr, [b, n, n], &m) * m.clone(), upload::<3>(fi, [b, n, n], &m) * m)
+        });
         EigenEmbedded { v, vt, phase, k }
     }
 }
@@ -295,14 +303,18 @@ impl MatrixExp for EighExp {
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         let vh = v.clone().adjoint();
-        // Δ = G − stop_gradient(G) with G = −iA.
-        let g = CTensor::new(a.im.clone(), a.re.clone().neg());
-        let delta = CTensor::new(g.re.clone() - g.re.detach(), g.im.clone() - g.im.detach());
-        let m = vh.clone().matmul(delta).matmul(v.clone());
-        let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
         let eye = Tensor::<2>::eye(n, &like.device()).cast(like.dtype()).unsqueeze::<3>();
         let diag = CTensor::new(upload::<3>(er, [b, n, 1], like).expand([b, n, n]) * eye.clone(), upload::<3>(ei, [b, n, 1], like).expand([b, n, n]) * eye);
-        let mid = diag.add(f.mul(m));
+        let mid = if a.re.is_tracked() || a.im.is_tracked() {
+            // Δ = G − stop_gradient(G) with G = −iA: zero, but tracked.
+            let g = CTensor::new(a.im.clone(), a.re.clone().neg());
+            let delta = CTensor::new(g.re.clone() - g.re.detach(), g.im.clone() - g.im.detach());
+            let m = vh.clone().matmul(delta).matmul(v.clone());
+            let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
+            diag.add(f.mul(m))
+        } else {
+            diag
+        };
         v.matmul(mid).matmul(vh)
     }
     fn name(&self) -> String {
