@@ -110,18 +110,6 @@ pub fn balanced_subset(labels: &[u8], n: Option<usize>, seed: u64) -> Vec<usize>
     out
 }
 
-impl Dataset {
-    /// The images and labels at `idx`, in that order (sources kept).
-    pub fn select(&self, idx: &[usize]) -> Dataset {
-        let m = self.c * 1024;
-        let mut images = Vec::with_capacity(idx.len() * m);
-        for &i in idx {
-            images.extend_from_slice(&self.images[i * m..(i + 1) * m]);
-        }
-        Dataset { n: idx.len(), c: self.c, images, labels: idx.iter().map(|&i| self.labels[i]).collect(), sources: self.sources.clone() }
-    }
-}
-
 /// The dataset names qcreep knows.
 pub const DATASETS: [&str; 3] = ["mnist", "fashion-mnist", "cifar10"];
 

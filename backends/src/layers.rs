@@ -73,9 +73,15 @@ pub const EXPMS: [&str; 2] = ["eigh", "taylor"];
 
 impl Default for Primitives {
     fn default() -> Self {
-        Self::named("eigh", "eigh", DEFAULT_CONV).expect("the default names exist")
+        Self::named(DEFAULT_EMBEDDING, DEFAULT_EXPM, DEFAULT_CONV).expect("the default names exist")
     }
 }
+
+/// The default data embedding (`--embedding`).
+pub const DEFAULT_EMBEDDING: &str = "eigh";
+
+/// The default SU(N) exponential (`--expm`).
+pub const DEFAULT_EXPM: &str = "eigh";
 
 /// The default convolution path (chosen by `qcreep bench step`, see bench/README.md).
 pub const DEFAULT_CONV: &str = "burn";

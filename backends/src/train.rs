@@ -128,10 +128,10 @@ pub struct TrainConfig {
     /// Model dtype (`f32`, `f64`).
     pub dtype: String,
     /// Data embedding ([`crate::layers::EMBEDDINGS`]).
-    #[serde(default = "default_primitive")]
+    #[serde(default = "default_embedding")]
     pub embedding: String,
     /// SU(N) exponential ([`crate::layers::EXPMS`]).
-    #[serde(default = "default_primitive")]
+    #[serde(default = "default_expm")]
     pub expm: String,
     /// Convolution path ([`crate::layers::CONVS`]).
     #[serde(default = "default_conv")]
@@ -142,8 +142,12 @@ fn default_conv() -> String {
     crate::layers::DEFAULT_CONV.into()
 }
 
-fn default_primitive() -> String {
-    "eigh".into()
+fn default_embedding() -> String {
+    crate::layers::DEFAULT_EMBEDDING.into()
+}
+
+fn default_expm() -> String {
+    crate::layers::DEFAULT_EXPM.into()
 }
 
 impl TrainConfig {
@@ -176,8 +180,8 @@ impl TrainConfig {
             subset_seed: None,
             device: "flex".into(),
             dtype: "f32".into(),
-            embedding: default_primitive(),
-            expm: default_primitive(),
+            embedding: default_embedding(),
+            expm: default_expm(),
             conv: default_conv(),
         }
     }

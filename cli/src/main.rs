@@ -46,11 +46,11 @@ impl From<ConventionArg> for Convention {
 pub(crate) struct PrimitiveArgs {
     /// Data embedding of the level-2 head: eigh (host eigendecomposition, analytic backward) or
     /// taylor (device-resident series).
-    #[arg(long, default_value = "eigh")]
+    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EMBEDDING)]
     pub embedding: String,
     /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
     /// parameters) or taylor.
-    #[arg(long, default_value = "eigh")]
+    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EXPM)]
     pub expm: String,
     /// 3×3 convolutions: burn (the device's conv2d) or gemm (im2col + batched GEMM).
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
