@@ -4,8 +4,9 @@
 //! - [`EighEmbedding`] ([`DataEmbedding`]): `W = exp(i s H)` for real symmetric `H = VΛVᵀ`;
 //!   applied to a state as `W ψ = V (e^{isΛ} ∘ (Vᵀ ψ))`, never formed in the model.
 //! - [`EighExp`] ([`MatrixExp`]): `exp(A)` for anti-Hermitian `A = iG` (SU(N) with real
-//!   parameters) from `G = VΛVᴴ`; any other input (the complex-parameter mode) goes to the
-//!   Taylor fallback.
+//!   parameters) from `G = VΛVᴴ`; a non-normal input (the complex-parameter mode once the
+//!   imaginary parts have drifted) from a general eigendecomposition `A = VΛV⁻¹`, and a nearly
+//!   defective one (ill-conditioned `V`) from the Taylor fallback.
 //!
 //! # Where it runs
 //! The eigendecomposition runs on the host, in float64, with faer's self-adjoint solver (chosen
@@ -80,6 +81,64 @@ pub fn eigh_hermitian(n: usize, re: &[f64], im: &[f64]) -> (Vec<f64>, Vec<f64>, 
         }
     }
     (lam, vr, vi)
+}
+
+/// `(λ, V, V⁻¹)` of a general complex `n × n` matrix (row-major re, im), all as row-major
+/// `(re, im)` pairs, and `κ_F(V) = ‖V‖_F ‖V⁻¹‖_F / n` (1 for a unitary `V`); `None` when the
+/// eigensolver fails or `V` is singular to working precision.
+#[allow(clippy::type_complexity)]
+pub fn eig_general(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>; 6], f64)> {
+    let m = faer::Mat::<faer::c64>::from_fn(n, n, |i, j| faer::c64::new(re[i * n + j], im[i * n + j]));
+    let e = faer::linalg::solvers::Eigen::new(m.as_ref()).ok()?;
+    let u = e.U();
+    let s = e.S();
+    use faer::linalg::solvers::DenseSolveCore;
+    let inv = u.partial_piv_lu().inverse();
+    let mut out: [Vec<f64>; 6] = std::array::from_fn(|k| vec![0.0; if k < 2 { n } else { n * n }]);
+    let (mut nu, mut ni) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        out[0][i] = s[i].re;
+        out[1][i] = s[i].im;
+        for j in 0..n {
+            let (z, w) = (u[(i, j)], inv[(i, j)]);
+            out[2][i * n + j] = z.re;
+            out[3][i * n + j] = z.im;
+            out[4][i * n + j] = w.re;
+            out[5][i * n + j] = w.im;
+            nu += z.re * z.re + z.im * z.im;
+            ni += w.re * w.re + w.im * w.im;
+        }
+    }
+    let kappa = (nu * ni).sqrt() / n as f64;
+    kappa.is_finite().then_some((out, kappa))
+}
+
+/// `e^λ` and the divided differences `F_jk = (e^{λ_j} − e^{λ_k})/(λ_j − λ_k)` of `exp` for a
+/// complex spectrum, as `(e_re, e_im, F_re, F_im)`: `F_jk = e^m · sinh(d)/d` with
+/// `m = (λ_j + λ_k)/2`, `d = (λ_j − λ_k)/2` (no cancellation; `e^{λ_j}` at `d = 0`), the series
+/// `1 + d²/6 + d⁴/120 + d⁶/5040 + d⁸/362880` for `|d| < 1/8`.
+pub fn exp_divided_differences(lr: &[f64], li: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    use faer::c64;
+    let n = lr.len();
+    let lam: Vec<c64> = lr.iter().zip(li).map(|(&r, &i)| c64::new(r, i)).collect();
+    let e: Vec<c64> = lam.iter().map(|l| l.exp()).collect();
+    let (mut fr, mut fi) = (vec![0.0; n * n], vec![0.0; n * n]);
+    for j in 0..n {
+        for k in 0..n {
+            let m = (lam[j] + lam[k]) * 0.5;
+            let d = (lam[j] - lam[k]) * 0.5;
+            let q = if d.norm() >= 0.125 {
+                d.sinh() / d
+            } else {
+                let d2 = d * d;
+                c64::new(1.0, 0.0) + d2 / 6.0 * (c64::new(1.0, 0.0) + d2 / 20.0 * (c64::new(1.0, 0.0) + d2 / 42.0 * (c64::new(1.0, 0.0) + d2 / 72.0)))
+            };
+            let f = m.exp() * q;
+            fr[j * n + k] = f.re;
+            fi[j * n + k] = f.im;
+        }
+    }
+    (e.iter().map(|z| z.re).collect(), e.iter().map(|z| z.im).collect(), fr, fi)
 }
 
 /// Run `f` on every item, spread over the machine's cores (scoped threads, order kept).
@@ -173,6 +232,9 @@ impl EigenEmbedded {
         let a = split(a2.clone());
         let mut z = self.phase.clone().mul(a);
         if let Some(k) = &self.k {
+            // `K` is zero-valued, so `∂(K a)/∂a = K = 0`: the detached `a` leaves that gradient
+            // out instead of computing `Kᵀ ā = 0` (two products per re-upload in the backward).
+            let a2 = a2.detach();
             let kr = split(k.re.clone().matmul(a2.clone()));
             let ki = split(k.im.clone().matmul(a2));
             // K a = (K_re a_re − K_im a_im) + i (K_re a_im + K_im a_re)
@@ -287,7 +349,7 @@ impl MatrixExp for EighExp {
         // Rounding leaves a defect of a few units in the last place (the butterfly computes
         // H[r, c] and H[c, r] by different sums); anything larger is a non-normal generator.
         if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
-            return self.fallback.expm(a);
+            return self.expm_general(a, &re, &im);
         }
         // G = −iA: re(G) = im(A), im(G) = −re(A).
         let gre = im;
@@ -303,21 +365,69 @@ impl MatrixExp for EighExp {
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         let vh = v.clone().adjoint();
-        let eye = Tensor::<2>::eye(n, &like.device()).cast(like.dtype()).unsqueeze::<3>();
-        let diag = CTensor::new(upload::<3>(er, [b, n, 1], like).expand([b, n, n]) * eye.clone(), upload::<3>(ei, [b, n, 1], like).expand([b, n, n]) * eye);
-        let mid = if a.re.is_tracked() || a.im.is_tracked() {
-            // Δ = G − stop_gradient(G) with G = −iA: zero, but tracked.
-            let g = CTensor::new(a.im.clone(), a.re.clone().neg());
-            let delta = CTensor::new(g.re.clone() - g.re.detach(), g.im.clone() - g.im.detach());
-            let m = vh.clone().matmul(delta).matmul(v.clone());
-            let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
-            diag.add(f.mul(m))
-        } else {
-            diag
-        };
-        v.matmul(mid).matmul(vh)
+        let g = CTensor::new(a.im.clone(), a.re.clone().neg());
+        diagonalised(v, vh, [er, ei, fr, fi], g, like)
     }
     fn name(&self) -> String {
         "eigh-hermitian".into()
+    }
+}
+
+/// `V (f(Λ) + F ∘ (V⁻¹ Δ V)) V⁻¹` for a batch, with `Δ = X − stop_gradient(X)` (zero, but
+/// tracked; left out when `X` is not tracked), `f(Λ)` and `F` given on the host as
+/// `[f_re (B·N), f_im, F_re (B·N·N), F_im]`: the value `f(X)` and, through autodiff, the
+/// Daleckii–Krein adjoint (module docs).
+///
+/// # Shapes
+/// `v`, `vinv`, `x` `(B, N, N)` complex → `(B, N, N)`.
+fn diagonalised(v: CTensor<3>, vinv: CTensor<3>, [er, ei, fr, fi]: [Vec<f64>; 4], x: CTensor<3>, like: &Tensor<3>) -> CTensor<3> {
+    let [b, n, _] = v.re.dims();
+    let eye = Tensor::<2>::eye(n, &like.device()).cast(like.dtype()).unsqueeze::<3>();
+    let diag = CTensor::new(upload::<3>(er, [b, n, 1], like).expand([b, n, n]) * eye.clone(), upload::<3>(ei, [b, n, 1], like).expand([b, n, n]) * eye);
+    let mid = if x.re.is_tracked() || x.im.is_tracked() {
+        let delta = CTensor::new(x.re.clone() - x.re.detach(), x.im.clone() - x.im.detach());
+        let m = vinv.clone().matmul(delta).matmul(v.clone());
+        let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
+        diag.add(f.mul(m))
+    } else {
+        diag
+    };
+    v.matmul(mid).matmul(vinv)
+}
+
+/// Largest eigenvector condition number `κ_F(V)` the general path accepts; beyond it (a nearly
+/// defective generator) the Taylor fallback is used. The Daleckii–Krein result carries a relative
+/// error of about `κ(V)·u`, so 1e4 keeps float64 at ~1e-12.
+pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e4;
+
+impl EighExp {
+    /// `exp(A)` for a general (non-normal) complex `A = V Λ V⁻¹`, the complex-parameter mode
+    /// once the imaginary parts have drifted: `V e^Λ V⁻¹`, and the same Daleckii–Krein surrogate
+    /// `V (e^Λ + F ∘ (V⁻¹ Δ V)) V⁻¹`, `Δ = A − stop_gradient(A)`, whose vector–Jacobian product is
+    /// the adjoint Fréchet derivative `V⁻ᴴ (F̄ ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (module docs). Autodiff through
+    /// the Taylor series' squarings lost this gradient for generators with large growth (0.81
+    /// relative error at `Im ω ~ 0.3·N(0,1)`, conformance family `nonnormal`). A matrix whose
+    /// eigenvectors are worse conditioned than [`MAX_EIGENVECTOR_CONDITION`] goes to `fallback`.
+    fn expm_general(&self, a: CTensor<3>, re: &[f64], im: &[f64]) -> CTensor<3> {
+        let [b, n, _] = a.re.dims();
+        let idx: Vec<usize> = (0..b).collect();
+        let parts = par_map(&idx, |&g| {
+            let o = g * n * n;
+            let ([lr, li, vr, vi, wr, wi], kappa) = eig_general(n, &re[o..o + n * n], &im[o..o + n * n])?;
+            if kappa > MAX_EIGENVECTOR_CONDITION {
+                return None;
+            }
+            let (er, ei, fr, fi) = exp_divided_differences(&lr, &li);
+            Some([vr, vi, wr, wi, er, ei, fr, fi])
+        });
+        let Some(parts) = parts.into_iter().collect::<Option<Vec<_>>>() else {
+            return self.fallback.expm(a);
+        };
+        let [vr, vi, wr, wi, er, ei, fr, fi] = concat(parts);
+        let like = &a.re;
+        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
+        let vinv = CTensor::new(upload(wr, [b, n, n], like), upload(wi, [b, n, n], like));
+        let x = a.clone();
+        diagonalised(v, vinv, [er, ei, fr, fi], x, like)
     }
 }

@@ -84,7 +84,7 @@ pub const DEFAULT_EMBEDDING: &str = "eigh";
 pub const DEFAULT_EXPM: &str = "eigh";
 
 /// The default convolution path (chosen by `qcreep bench step`, see bench/README.md).
-pub const DEFAULT_CONV: &str = "burn";
+pub const DEFAULT_CONV: &str = "collapsed";
 
 impl Primitives {
     /// The Taylor-series primitives everywhere (the device-resident path: wgpu, cuda).
@@ -97,6 +97,7 @@ impl Primitives {
         let conv = match conv {
             "gemm" => ConvPath::Gemm,
             "burn" => ConvPath::Burn,
+            "collapsed" => ConvPath::Collapsed,
             c => return Err(crate::BackendError::format("--conv", format!("expected one of {}, found {c:?}", CONVS.join(", ")))),
         };
         let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };
@@ -122,10 +123,17 @@ pub enum ConvPath {
     /// The 9 shifted views stacked (im2col, `(B, 9·C_in, L)`) and one batched matrix product with
     /// the kernel `(C_out, 9·C_in)`: the device's GEMM does the work, forward and backward.
     Gemm,
+    /// Levels 0 and 1 (a linear head): the feature stack has no activation, so the whole network
+    /// is one affine map of the image. It is evaluated as such: the head's rows are pushed back
+    /// through the adjoint convolutions (`conv_transpose2d`, 10 "images" instead of B), and the
+    /// logits are one `(B, C·H·W) × (C·H·W, 10)` product plus the propagated biases. Exact (a
+    /// reordering of the same sums); see [`crate::model::HybridNet::forward`]. A single layer, and
+    /// level 2 (whose head is not linear), use Burn's `conv2d`.
+    Collapsed,
 }
 
 /// The convolution paths by name (`--conv`).
-pub const CONVS: [&str; 2] = ["gemm", "burn"];
+pub const CONVS: [&str; 3] = ["collapsed", "burn", "gemm"];
 
 /// 3×3 cross-correlation, stride 1, no padding.
 ///
@@ -133,7 +141,7 @@ pub const CONVS: [&str; 2] = ["gemm", "burn"];
 /// `x (B, C_in, H, W)`, `w (C_out, C_in, 3, 3)`, `bias (C_out)` → `(B, C_out, H−2, W−2)`.
 pub fn conv3x3(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
     match path {
-        ConvPath::Burn => conv2d(x, w, Some(bias), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)),
+        ConvPath::Burn | ConvPath::Collapsed => conv2d(x, w, Some(bias), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)),
         ConvPath::Gemm => {
             let [b, c, h, wd] = x.dims();
             let [co, _, _, _] = w.dims();

@@ -1,8 +1,10 @@
 //! HybridNet (SPEC §1), levels 0, 1 and 2, as one Burn module written once for every device.
-use crate::layers::{Conv3x3, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
+use crate::layers::{Conv3x3, ConvPath, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
 use crate::state::{HostArray, StateDict, validate};
 use crate::{BackendError, Precision};
 use burn::module::{Module, Param};
+use burn::tensor::module::conv_transpose2d;
+use burn::tensor::ops::ConvTransposeOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// A feature layer: Conv2d (level 0) or FlippedQuanv3x3 (levels 1, 2).
@@ -21,6 +23,29 @@ impl Feature {
         match self {
             Feature::Conv(c) => c.forward(x),
             Feature::Quanv(q) => q.forward(x),
+        }
+    }
+
+    /// The layer as the affine map it is: the 3×3 kernel (Conv2d's weight, or FlippedQuanv3x3's
+    /// derived kernel, SPEC §3) and the bias actually added.
+    ///
+    /// # Shapes
+    /// → `(C_out, C_in, 3, 3)`, `(C_out,)`.
+    pub fn affine(&self) -> (Tensor<4>, Tensor<1>) {
+        match self {
+            Feature::Conv(c) => (c.weight.val(), c.bias.val()),
+            Feature::Quanv(q) => {
+                let [co, _] = q.bias_re.dims();
+                (q.kernel(), q.bias_re.val().reshape([co]))
+            }
+        }
+    }
+
+    /// How the layer's convolution is computed.
+    pub fn conv_path(&self) -> ConvPath {
+        match self {
+            Feature::Conv(c) => c.path,
+            Feature::Quanv(q) => q.prims.conv,
         }
     }
 }
@@ -139,10 +164,57 @@ impl HybridNet {
 
     /// Forward pass.
     ///
+    /// With a linear head (levels 0, 1) and [`ConvPath::Collapsed`] this is
+    /// [`Self::forward_collapsed`]; otherwise the layers run one after the other
+    /// ([`Self::forward_traced`]).
+    ///
     /// # Shapes
     /// `(B, C, 32, 32)` → `(B, 10)`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        self.forward_traced(x).0
+        match &self.head {
+            Head::Linear(l) if self.layer0.conv_path() == ConvPath::Collapsed => self.forward_collapsed(x, l),
+            _ => self.forward_traced(x).0,
+        }
+    }
+
+    /// Forward pass of a model with a linear head, as the one affine map it is.
+    ///
+    /// There is no activation anywhere (SPEC §1), so with `F_l(x) = K_l ⋆ x + b_l` and the head
+    /// `z = A·vec(F_1(F_0(x))) + a`,
+    /// `z_k = ⟨F_0ᵀ F_1ᵀ A_k, x⟩ + a_k + ⟨A_k, b_1⟩ + ⟨F_1ᵀ A_k, b_0⟩`, where `A_k` is row `k`
+    /// of the head seen as a `(C_1, H−4, W−4)` image and `F_lᵀ` is the adjoint convolution
+    /// (`conv_transpose2d` with the same kernel). So the 10 rows are pushed back through the
+    /// stack once per step, instead of every image forward through it, and the batch meets the
+    /// result in one `(B, C·H·W) × (C·H·W, 10)` product. Autodiff differentiates this
+    /// expression, so the gradients are those of the layered network up to rounding
+    /// (conformance rows `forward.level{0,1}.layered` and `grad.level{0,1}.layered` compare
+    /// both to the float64 reference).
+    ///
+    /// Multiply–adds per step, forward (`K = 10` outputs, kernels 3×3):
+    /// `K·C_1·C_0·9·(H−4)(W−4) + K·C_0·C·9·(H−2)(W−2) + B·C·H·W·K`, independent of B except for
+    /// the last term; the layered forward costs `B·(C_0·C·9·(H−2)(W−2) + C_1·C_0·9·(H−4)(W−4)
+    /// + C_1(H−4)(W−4)·K)`.
+    ///
+    /// # Shapes
+    /// `(B, C, H, W)` → `(B, K)`.
+    pub fn forward_collapsed(&self, x: Tensor<4>, head: &Linear) -> Tensor<2> {
+        let [b, c, h, w] = x.dims();
+        let (k0, b0) = self.layer0.affine();
+        let (k1, b1) = self.layer1.affine();
+        let [c0, _, _, _] = k0.dims();
+        let [c1, _, _, _] = k1.dims();
+        let a = head.weight.val();
+        let [k, _] = a.dims();
+        let opts = || ConvTransposeOptions::new([1, 1], [0, 0], [0, 0], [1, 1], 1);
+        let a_img = a.reshape([k, c1, h - 4, w - 4]);
+        let u1 = conv_transpose2d(a_img.clone(), k1, None, opts()); // (K, C_0, H−2, W−2)
+        let u0 = conv_transpose2d(u1.clone(), k0, None, opts()); // (K, C, H, W)
+        // Σ over the image of each row, against the bias of the layer it meets.
+        let per_channel = |t: Tensor<4>, ch: usize| t.sum_dim(3).sum_dim(2).reshape([k, ch]);
+        let offset = head.bias.val()
+            + per_channel(a_img, c1).matmul(b1.reshape([c1, 1])).reshape([k])
+            + per_channel(u1, c0).matmul(b0.reshape([c0, 1])).reshape([k]);
+        x.reshape([b, c * h * w]).matmul(u0.reshape([k, c * h * w]).transpose()) + offset.unsqueeze::<2>()
     }
 
     /// Forward pass keeping every layer's output, flattened to `(B, ·)`:

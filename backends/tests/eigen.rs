@@ -67,3 +67,56 @@ fn divided_differences_match_their_definition_and_the_derivative_limit() {
     }
     assert!(worst <= 1.0, "worst error / tolerance = {worst}");
 }
+
+#[test]
+fn general_eigensolver_has_small_residuals_and_exp_divided_differences_match_their_definition() {
+    use qcreep_backends::eigen::{eig_general, exp_divided_differences};
+    let n = 24;
+    let mut r = SplitMix64(9);
+    let re: Vec<f64> = (0..n * n).map(|_| r.normal()).collect();
+    let im: Vec<f64> = (0..n * n).map(|_| 0.3 * r.normal()).collect();
+    let ([lr, li, vr, vi, wr, wi], kappa) = eig_general(n, &re, &im).expect("a random complex matrix is diagonalisable");
+    assert!(kappa >= 1.0 - 1e-12, "κ_F(V) = ‖V‖_F‖V⁻¹‖_F/n ≥ 1, got {kappa}");
+    let (mut res, mut inv, mut norm) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        for j in 0..n {
+            // (A V)_ij − V_ij λ_j and (V V⁻¹)_ij − δ_ij, complex.
+            let (mut x, mut y, mut p, mut q) = (0.0, 0.0, 0.0, 0.0);
+            for k in 0..n {
+                let (a, b) = (re[i * n + k], im[i * n + k]);
+                let (s, t) = (vr[k * n + j], vi[k * n + j]);
+                x += a * s - b * t;
+                y += a * t + b * s;
+                let (c, d) = (wr[k * n + j], wi[k * n + j]);
+                let (g, h) = (vr[i * n + k], vi[i * n + k]);
+                p += g * c - h * d;
+                q += g * d + h * c;
+            }
+            let (s, t) = (vr[i * n + j], vi[i * n + j]);
+            x -= s * lr[j] - t * li[j];
+            y -= s * li[j] + t * lr[j];
+            res += x * x + y * y;
+            norm += re[i * n + j].powi(2) + im[i * n + j].powi(2);
+            inv += (p - if i == j { 1.0 } else { 0.0 }).powi(2) + q * q;
+        }
+    }
+    assert!((res / norm).sqrt() < 1e-12 * kappa, "‖AV − VΛ‖_F/‖A‖_F = {:e} (κ = {kappa:.2})", (res / norm).sqrt());
+    assert!((inv / n as f64).sqrt() < 1e-12 * kappa, "‖VV⁻¹ − I‖_F/√n = {:e}", (inv / n as f64).sqrt());
+    // Divided differences of exp: (e^{λj} − e^{λk})/(λj − λk) for separated pairs, e^{λj} on the
+    // diagonal, and continuity across the series/closed-form switch at |d| = 1/8.
+    let lr2 = [0.3, 0.3 + 0.2499, 0.3 + 0.2501, -1.0, 2.0];
+    let li2 = [0.1, 0.1, 0.1, 0.5, -0.7];
+    let (er, ei, fr, fi) = exp_divided_differences(&lr2, &li2);
+    let c = |a: f64, b: f64| faer::c64::new(a, b);
+    let m = lr2.len();
+    for j in 0..m {
+        assert!((c(er[j], ei[j]) - c(lr2[j], li2[j]).exp()).norm() < 1e-15 * c(lr2[j], li2[j]).exp().norm());
+        for k in 0..m {
+            let f = c(fr[j * m + k], fi[j * m + k]);
+            let (lj, lk) = (c(lr2[j], li2[j]), c(lr2[k], li2[k]));
+            let want = if j == k { lj.exp() } else { (lj.exp() - lk.exp()) / (lj - lk) };
+            let tol = if (lj - lk).norm() < 1e-3 { 1e-12 } else { 1e-13 };
+            assert!((f - want).norm() <= tol * want.norm(), "F[{j},{k}] = {f} vs {want}");
+        }
+    }
+}

@@ -135,12 +135,22 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   (`4·8N³`) forward and 4 backward. The `taylor` embedding instead costs the series of
 ///   [`crate::embedding_flop`] per sample, ×3.
 /// - Adam: ~10 FLOP per parameter.
-pub fn step_flops(level: u8, batch: usize, embedding: &str) -> f64 {
+/// - `conv = "collapsed"` at levels 0 and 1 (`HybridNet::forward_collapsed`): instead of the
+///   convolutions and the head above, the head's 10 rows go back through the two adjoint
+///   convolutions (`2·10·784·16·9·32` and `2·10·900·32·9`), each ×3 with the backward (input and
+///   weight gradients), and the batch meets the result in one product `2·B·1024·10`, ×2 with the
+///   backward (weight side only; the images are not tracked).
+pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
     let b = batch as f64;
     let f1 = 2.0 * b * 900.0 * 32.0 * 9.0;
     let f2 = 2.0 * b * 784.0 * 16.0 * 9.0 * 32.0;
     let convs = 3.0 * f2 + 2.0 * f1;
     let n = 128f64;
+    if level < 2 && conv == "collapsed" {
+        let adjoint = 2.0 * 10.0 * 784.0 * 16.0 * 9.0 * 32.0 + 2.0 * 10.0 * 900.0 * 32.0 * 9.0;
+        let params = 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0;
+        return 3.0 * adjoint + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params;
+    }
     let (head, params) = if level < 2 {
         (3.0 * 2.0 * b * 12544.0 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)
     } else {
@@ -252,7 +262,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     }
     let median = quantile(&times, 0.5);
     let fastest = quantile(&times, 0.0);
-    let flops = step_flops(cfg.level, cfg.batch, &cfg.embedding);
+    let flops = step_flops(cfg.level, cfg.batch, &cfg.embedding, &cfg.conv);
     let gemm_n = 1024;
     let peak = 2.0 * (gemm_n as f64).powi(3) / time_gemm(&device, gemm_n, 5) / 1e9;
     let cal = calibration(&device);

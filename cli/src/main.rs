@@ -52,7 +52,9 @@ pub(crate) struct PrimitiveArgs {
     /// parameters) or taylor.
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EXPM)]
     pub expm: String,
-    /// 3×3 convolutions: burn (the device's conv2d) or gemm (im2col + batched GEMM).
+    /// 3×3 convolutions: collapsed (levels 0/1: the linear network as one affine map, the head
+    /// pushed back through the adjoint convolutions; level 2 uses burn), burn (the device's conv2d
+    /// per image) or gemm (im2col + batched GEMM).
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
     pub conv: String,
 }

@@ -590,11 +590,22 @@ struct ModelCase {
     paper: bool,
     /// The Taylor primitives (device-resident path) instead of the default eigh ones.
     taylor: bool,
+    /// The layers one after the other (Burn's conv2d per image) instead of the default
+    /// collapsed affine map of levels 0 and 1 (`ConvPath::Collapsed`).
+    layered: bool,
+    /// Standard deviation of the imaginary parts of the DRU parameters `ω` (complex mode), instead
+    /// of `random_params`' near-unitary 0.003: 0.3 is what long PyTorch-mode training drifts
+    /// towards (issue 8), generators far from anti-Hermitian and SU(128) "unitaries" that grow
+    /// states by ~e^{19} a layer (logits ~1e189).
+    drift: Option<f64>,
 }
 
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
-    let prims = if mc.taylor { Primitives::taylor() } else { Primitives::default() };
+    let mut prims = if mc.taylor { Primitives::taylor() } else { Primitives::default() };
+    if mc.layered {
+        prims.conv = qcreep_backends::layers::ConvPath::Burn;
+    }
     let p = ctx.precision;
     let what = if grads {
         "gradients of the mean cross-entropy, Burn autodiff vs the reference's hand-written adjoints; per parameter max and 2/2, worst parameter"
@@ -605,6 +616,16 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
     for case in 0..ctx.cases.min(2) {
         let c = if case % 2 == 0 { 1 } else { 3 };
         let mut params = reference::model::random_params(mc.level, c, mc.complex, &mut || r.uniform());
+        if let Some(sigma) = mc.drift {
+            // float32 cannot hold logits of 1e186: a sixth of the drift (0.05) keeps them ~1e31.
+            let sigma = if p == Precision::F32 { sigma / 6.0 } else { sigma };
+            if let Some(im) = params.get_mut("layers.3.params").and_then(|q| q.im.as_mut()) {
+                im.mapv_inplace(|_| {
+                    let (u1, u2) = (r.uniform().max(1e-300), r.uniform());
+                    sigma * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+                });
+            }
+        }
         bridge::round_params(&mut params, p);
         let x = Array4::from_shape_fn((2, c, 32, 32), |_| bridge::round(2.0 * r.uniform() - 1.0, p));
         let labels = [(r.uniform() * 10.0) as usize, (r.uniform() * 10.0) as usize];
@@ -640,10 +661,53 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
             acc.push(a, rl, format!("case {case} (C = {c})"));
         }
     }
-    acc.done(model_tolerance(mc.level, p, grads))
+    acc.done(model_case_tolerance(&mc, p, grads))
 }
 
-/// The tolerance of a whole-model comparison (logits, or gradients) at a level and precision.
+/// The tolerance of the conformance gate's whole-model cases (random parameters as
+/// `random_params` draws them, inputs uniform in [−1, 1]), within ~100× of the measured error
+/// (issue 8). With `u` the dtype's unit roundoff, `S = √27 + √288 + √12544` (the lengths of the
+/// three layers' sums, √ for rounding errors that add like a random walk), `L = 10` re-uploads and
+/// `N = 128`:
+/// - levels 0, 1, forward: `2·S·u` (the SU(4) states are eigendecompositions, exact to a few u);
+/// - level 2, forward: `2·S·u/L + 2·L·N·u₆₄`: the features enter through `exp(iH/L)`, which
+///   scales their error by `1/L`, and each re-upload carries the backward error of two float64
+///   eigendecompositions (`~N·u₆₄`, for float32 models too: the factors are computed in float64
+///   and rounded once);
+/// - gradients: 3× the forward at levels 0, 1 (the backward runs the chain twice more),
+///   `2·L·√N`× at level 2 (the adjoint crosses the `2L` products of the re-uploads, N-term sums
+///   each, and the divided differences of the Daleckii–Krein adjoints);
+/// - non-normal generators (`drift`): `2·L·√N`× the level-2 forward, forward and backward: the
+///   states grow by ~e^{19} a re-upload through non-orthogonal products, and each rounding is
+///   carried relative to a growing norm.
+///
+/// Measured (flex, seed 1701, 2026-12-14; `qcreep conform --device all` checks the other
+/// devices): margins 10–90× in float64, 7–110× in float32.
+fn model_case_tolerance(mc: &ModelCase, p: Precision, grads: bool) -> Tolerance {
+    let u = unit(p);
+    let u64_ = unit(Precision::F64);
+    let s = 27f64.sqrt() + 288f64.sqrt() + 12544f64.sqrt();
+    let (l, n) = (10.0, 128f64);
+    if mc.level < 2 {
+        let fwd = 2.0 * s * u;
+        return if grads {
+            Tolerance::new(3.0 * fwd, 0.0, "3·2·(√27 + √288 + √12544)·u: the forward's sums, and the backward runs the chain twice more")
+        } else {
+            Tolerance::new(fwd, 0.0, "2·(√27 + √288 + √12544)·u: the three layers' sums")
+        };
+    }
+    let fwd = 2.0 * s * u / l + 2.0 * l * n * u64_;
+    let k = 2.0 * l * n.sqrt();
+    match (mc.drift.is_some(), grads) {
+        (true, _) => Tolerance::new(k * fwd, 0.0, "2L√N × the level-2 forward tolerance: non-unitary re-uploads grow the states, each rounding carried through 2L non-orthogonal N-term products"),
+        (false, true) => Tolerance::new(k * fwd, 0.0, "2L√N × the forward tolerance: the adjoint crosses the 2L products of the re-uploads and the Daleckii–Krein divided differences"),
+        (false, false) => Tolerance::new(fwd, 0.0, "2·(√27 + √288 + √12544)·u/L + 2·L·N·u₆₄: the features' sums scaled by exp(iH/L), two float64 eigendecompositions per re-upload"),
+    }
+}
+
+/// The tolerance of a whole-model comparison (logits, or gradients) at a level and precision, for
+/// any parameters (`qcreep diff` of trained checkpoints, whose norms are larger than the gate's
+/// random cases: see [`model_case_tolerance`] for the gate's tight one).
 pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
     let u = unit(p);
     let t = series_tol(p, 1450.0, 128);
@@ -659,28 +723,44 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
 pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
-    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $grads:expr;)*) => {
+    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $layered:expr, $grads:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, layered: $layered, drift: None }, $grads)
         })*
     };
 }
 
 model_checks! {
-    fwd_l0, 0, false, false, false, false;
-    fwd_l1, 1, false, false, false, false;
-    fwd_l1c, 1, true, false, false, false;
-    fwd_l2, 2, false, false, false, false;
-    fwd_l2c, 2, true, false, false, false;
-    fwd_l2p, 2, false, true, false, false;
-    fwd_l2t, 2, false, false, true, false;
-    grad_l0, 0, false, false, false, true;
-    grad_l1, 1, false, false, false, true;
-    grad_l1c, 1, true, false, false, true;
-    grad_l2, 2, false, false, false, true;
-    grad_l2c, 2, true, false, false, true;
-    grad_l2p, 2, false, true, false, true;
-    grad_l2t, 2, false, false, true, true;
+    fwd_l0, 0, false, false, false, false, false;
+    fwd_l0s, 0, false, false, false, true, false;
+    fwd_l1, 1, false, false, false, false, false;
+    fwd_l1s, 1, false, false, false, true, false;
+    fwd_l1c, 1, true, false, false, false, false;
+    fwd_l2, 2, false, false, false, false, false;
+    fwd_l2c, 2, true, false, false, false, false;
+    fwd_l2p, 2, false, true, false, false, false;
+    fwd_l2t, 2, false, false, true, false, false;
+    grad_l0, 0, false, false, false, false, true;
+    grad_l0s, 0, false, false, false, true, true;
+    grad_l1, 1, false, false, false, false, true;
+    grad_l1s, 1, false, false, false, true, true;
+    grad_l1c, 1, true, false, false, false, true;
+    grad_l2, 2, false, false, false, false, true;
+    grad_l2c, 2, true, false, false, false, true;
+    grad_l2p, 2, false, true, false, false, true;
+    grad_l2t, 2, false, false, true, false, true;
+}
+
+fn nonnormal_fwd(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, drift: Some(0.3) }, false)
+}
+
+fn nonnormal_grad(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, drift: Some(0.3) }, true)
+}
+
+fn nonnormal_grad_taylor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, layered: false, drift: Some(0.3) }, true)
 }
 
 /// Every check, in report order.
@@ -710,18 +790,25 @@ pub fn catalogue() -> Vec<Check> {
         c("conv.gemm_vs_burn", "kernel", conv_gemm_vs_burn),
         c("readout.sum", "readout", readout_sum),
         c("forward.level0", "forward", fwd_l0),
+        c("forward.level0.layered", "forward", fwd_l0s),
         c("forward.level1", "forward", fwd_l1),
+        c("forward.level1.layered", "forward", fwd_l1s),
         c("forward.level1.complex", "forward", fwd_l1c),
         c("forward.level2", "forward", fwd_l2),
         c("forward.level2.complex", "forward", fwd_l2c),
         c("forward.level2.paper", "forward", fwd_l2p),
         c("forward.level2.taylor", "forward", fwd_l2t),
         c("grad.level0", "grad", grad_l0),
+        c("grad.level0.layered", "grad", grad_l0s),
         c("grad.level1", "grad", grad_l1),
+        c("grad.level1.layered", "grad", grad_l1s),
         c("grad.level1.complex", "grad", grad_l1c),
         c("grad.level2", "grad", grad_l2),
         c("grad.level2.complex", "grad", grad_l2c),
         c("grad.level2.paper", "grad", grad_l2p),
         c("grad.level2.taylor", "grad", grad_l2t),
+        c("nonnormal.forward.level2", "nonnormal", nonnormal_fwd),
+        c("nonnormal.grad.level2", "nonnormal", nonnormal_grad),
+        c("nonnormal.grad.level2.taylor", "nonnormal", nonnormal_grad_taylor),
     ]
 }

@@ -134,14 +134,26 @@ fn block(m: &mut Array2<C64>, r0: usize, c0: usize, n: usize) -> ArrayViewMut2<'
 }
 
 /// The Fréchet derivative `L_exp(A, E)` as the top-right block of `exp([[A, E], [0, A]])`.
+///
+/// `L` is linear in `E`, so `E` enters scaled to unit 1-norm and the result is scaled back:
+/// otherwise a large direction (a cotangent `Ū` of 1e186 in a model whose states grow to that
+/// size) sets the block matrix's norm, hence the number of squarings (~600), and `A`'s
+/// contribution drowns in `1 + 2^{−s}A` (found by conformance `nonnormal.grad.level2`).
 pub fn expm_frechet(a: &Array2<C64>, e: &Array2<C64>) -> Result<Array2<C64>> {
     let n = a.nrows();
+    let t = norm1(e);
+    if t == 0.0 {
+        return Ok(Array2::zeros((n, n)));
+    }
+    if !t.is_finite() {
+        return Err(ReferenceError::NonFinite { what: "expm_frechet direction".into() });
+    }
     let mut big = Array2::<C64>::zeros((2 * n, 2 * n));
     block(&mut big, 0, 0, n).assign(a);
     block(&mut big, n, n, n).assign(a);
-    block(&mut big, 0, n, n).assign(e);
+    block(&mut big, 0, n, n).assign(&e.mapv(|z| z / t));
     let mut x = expm(&big)?;
-    Ok(block(&mut x, 0, n, n).to_owned())
+    Ok(block(&mut x, 0, n, n).mapv(|z| z * t))
 }
 
 /// Adjoint of `U = exp(A)`: `Ā = L_exp(A†, Ū)`.

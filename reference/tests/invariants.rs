@@ -128,6 +128,23 @@ fn frechet_block_matches_daleckii_krein() {
     assert!(err <= 1e-11, "‖H̄_DK − H̄_Fréchet‖_F/‖H̄‖_F = {err:.2e}");
 }
 
+#[test]
+fn frechet_derivative_is_linear_in_huge_directions() {
+    // L(A, cE) = c·L(A, E): the direction's size must not change the algorithm (it set the
+    // number of squarings before, and a cotangent of 1e180 lost A entirely). A non-normal A with
+    // growth, like a drifted complex-parameter SU(8).
+    let mut r = SplitMix(11);
+    let dim = 8;
+    let a = Array2::from_shape_fn((dim, dim), |_| C64::new(r.normal(), r.normal()));
+    let e = Array2::from_shape_fn((dim, dim), |_| C64::new(r.normal(), r.normal()));
+    let base = linalg::expm_frechet(&a, &e).unwrap();
+    for c in [1e-150, 1e-8, 1e8, 1e180] {
+        let got = linalg::expm_frechet(&a, &e.mapv(|z| z * c)).unwrap().mapv(|z| z / c);
+        let err = fro(&(&got - &base)) / fro(&base);
+        assert!(err <= 1e-12, "c = {c:e}: ‖L(A, cE)/c − L(A, E)‖_F / ‖L(A, E)‖_F = {err:.2e}");
+    }
+}
+
 fn perturb(p: &Params, d: &Params, h: f64) -> Params {
     p.iter()
         .map(|(k, v)| {
