@@ -25,6 +25,8 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod paper;
+
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

@@ -1,0 +1,67 @@
+//! The transcription of the paper's result tables (`reports/paper/tables.json`) against the
+//! LaTeX source in `../shared/seed/`: every `tab:res-…` table, every row, every cell as printed,
+//! with its line. The file was written by a one-off script; `parse_latex` reads the tables
+//! again, independently.
+use qcreep_reports::paper::{PaperTables, parse_latex};
+
+fn seed() -> String {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/");
+    let tables = PaperTables::bundled().expect("the bundled transcription parses");
+    let path = format!("{root}{}", tables.source.trim_start_matches("shared/"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e} (the paper's LaTeX must be present)"))
+}
+
+#[test]
+fn transcription_matches_the_latex_cell_by_cell() {
+    let tables = PaperTables::bundled().unwrap();
+    assert_eq!(tables.schema, "qcreep.paper/1");
+    let parsed = parse_latex(&seed()).unwrap();
+    let mut failures = Vec::new();
+    assert_eq!(parsed.len(), tables.tables.len(), "number of tab:res-… tables");
+    for (label, line, rows) in &parsed {
+        let Some(t) = tables.table(label) else {
+            failures.push(format!("{label} (line {line}) is not transcribed"));
+            continue;
+        };
+        if t.line != *line {
+            failures.push(format!("{label}: label on line {line}, file says {}", t.line));
+        }
+        if t.rows.len() != rows.len() {
+            failures.push(format!("{label}: {} rows in the LaTeX, {} transcribed", rows.len(), t.rows.len()));
+        }
+        for ((ds, metric, l, texts, pct), r) in rows.iter().zip(&t.rows) {
+            let here = format!("{label} line {l} ({ds}, {metric})");
+            if (&r.dataset, &r.metric, r.line, r.percent) != (ds, metric, *l, *pct) {
+                failures.push(format!("{here}: transcribed as ({}, {}, line {}, percent {})", r.dataset, r.metric, r.line, r.percent));
+            }
+            if &r.text != texts {
+                failures.push(format!("{here}: cells {:?}, transcribed {:?}", texts, r.text));
+            }
+            for (v, s) in r.values.iter().zip(texts) {
+                if *v != s.parse::<f64>().unwrap() {
+                    failures.push(format!("{here}: value {v} is not the printed {s}"));
+                }
+            }
+            if r.levels != [0, 1, 2] {
+                failures.push(format!("{here}: levels {:?}", r.levels));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
+    // The cells the discrepancy study quotes (issue 9): level-2 MNIST test loss.
+    assert_eq!(tables.value("tab:res-avg", "MNIST", "Test Loss", 2).map(|v| v.1), Some("0.125"));
+    assert_eq!(tables.value("tab:res-avg-jax", "MNIST", "Test Loss", 2).map(|v| v.1), Some("1.69"));
+    // Every average accuracy is a percentage in [0, 100].
+    for t in tables.tables.iter().filter(|t| t.statistic.ends_with("average")) {
+        for r in t.rows.iter().filter(|r| r.metric.contains("Accuracy")) {
+            assert!(r.percent && r.values.iter().all(|v| (0.0..=100.0).contains(v)), "{} {} {}: {:?}", t.label, r.dataset, r.metric, r.values);
+        }
+    }
+}
+
+#[test]
+fn a_mistyped_cell_is_reported_with_its_line() {
+    let tex = "\\caption{\\label{tab:res-x} x}\n\\begin{tabular}{lcccc}\n\\multirow{2}{*}{MNIST}&\\textrm{Loss} & 0.1 & 0,2 & 0.3\\\\\n\\end{tabular}\n";
+    let e = parse_latex(tex).unwrap_err();
+    assert_eq!(e.to_string(), "line 3: cell \"0,2\" is not a number");
+}
