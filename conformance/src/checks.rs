@@ -89,14 +89,35 @@ fn rng(ctx: &Ctx, salt: &str) -> Rng {
     Rng(ctx.seed ^ h)
 }
 
-/// Tolerance of a scaling-and-squaring result: rounding of the output to the dtype (`8·u_out`)
-/// plus `2^s·N·8·u_work` for `s` squarings of an `N×N` matrix in the working precision.
+/// Tolerance of a scaling-and-squaring result (the Taylor path): rounding of the output to the
+/// dtype (`8·u_out`) plus `2^s·√N·2·u_work` for `s` squarings of an `N×N` matrix in the working
+/// precision: each squaring doubles the relative error it receives and adds its own N-term sums,
+/// whose roundings add like a random walk (√N). Within ~50× of the measured errors; the
+/// worst-case bound is [`series_bound`].
 fn series_tol(p: Precision, norm: f64, n: usize) -> Tolerance {
+    let u_out = unit(p);
+    let u_work = unit(Precision::F64);
+    let s = expm::plan(norm, u_work).squarings;
+    let rel = 8.0 * u_out + 2f64.powi(s as i32) * (n as f64).sqrt() * 2.0 * u_work;
+    Tolerance::new(rel, 0.0, format!("8·u_out + 2^s·√N·2·u_f64: output rounding plus {s} squarings of {n}×{n} (exponential evaluated in f64)"))
+}
+
+/// The worst-case form of [`series_tol`], `8·u_out + 2^s·N·8·u_work`, for comparisons of
+/// arbitrary (trained) parameters in `qcreep diff`.
+fn series_bound(p: Precision, norm: f64, n: usize) -> Tolerance {
     let u_out = unit(p);
     let u_work = unit(Precision::F64);
     let s = expm::plan(norm, u_work).squarings;
     let rel = 8.0 * u_out + 2f64.powi(s as i32) * n as f64 * 8.0 * u_work;
     Tolerance::new(rel, 0.0, format!("8·u_out + 2^s·N·8·u_f64: output rounding plus {s} squarings of {n}×{n} (exponential evaluated in f64)"))
+}
+
+/// Tolerance of an exponential by a float64 host eigendecomposition (the eigh path), rounded to
+/// the dtype: `8·u_out + 8·(N + ‖A‖₁)·u_f64`, the eigensolver's backward error (`~N·u`) and the
+/// phases `e^{iλ}`, whose arguments carry an absolute error `|λ|·u ≤ ‖A‖₁·u`.
+fn eigh_tol(p: Precision, norm: f64, n: usize) -> Tolerance {
+    let rel = 8.0 * unit(p) + 8.0 * (n as f64 + norm) * unit(Precision::F64);
+    Tolerance::new(rel, 0.0, format!("8·u_out + 8·(N + ‖A‖₁)·u_f64: output rounding, eigensolver backward error and phase arguments (N = {n}, ‖A‖₁ ≤ {norm})"))
 }
 
 fn max_tol(a: Tolerance, b: Tolerance) -> Tolerance {
@@ -279,8 +300,8 @@ fn expm_eigh_init_norm(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     // No squarings: the eigensolver's backward error (≤ 8·N·u_f64·‖A‖₁) replaces the series term.
     let u = unit(ctx.precision);
     let input = u * (128.0 * 16383.0f64).sqrt() / 128f64.sqrt();
-    let v = 8.0 * u + 8.0 * 128.0 * unit(Precision::F64) * 1450.0 + input;
-    m.tol = Tolerance::new(v, 0.0, "8·u_out + 8·N·u_f64·‖A‖₁ (eigensolver backward error, ‖A‖₁ ≤ 1450) + u·‖A‖_F/‖U‖_F (input rounding)");
+    let t = eigh_tol(ctx.precision, 1450.0, 128);
+    m.tol = Tolerance::new(t.rel + input, 0.0, format!("{} + u·‖A‖_F/‖U‖_F (input rounding)", t.reason));
     Ok(m)
 }
 
@@ -416,8 +437,8 @@ fn expm_goal_eigh(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     m.tol = match ctx.precision {
         Precision::F32 => Tolerance::new(1e-6, 1e-6, "the foundation issue's goal: ≤ 1e-6 on both measures, met by the default eigh path too"),
         Precision::F64 => {
-            let v = 8.0 * unit(Precision::F64) * 128.0 * 10.0;
-            Tolerance::new(v, v, "8·N·u·‖sH‖₁ (eigensolver backward error, N = 128, ‖sH‖₁ = 10)")
+            let t = eigh_tol(Precision::F64, 10.0, 128);
+            Tolerance::new(t.rel, t.rel, t.reason)
         }
     };
     Ok(m)
@@ -470,8 +491,8 @@ fn kernel_reference(ctx: &Ctx) -> Result<Measured, ConformanceError> {
         let (a, rl) = err_r(&got, &want);
         acc.push(a, rl, format!("case {case}, complex θ = {complex}"));
     }
-    let t = series_tol(ctx.precision, 60.0, 4);
-    acc.done(Tolerance::new(4.0 * t.rel, 0.0, format!("4×({}) for ‖iΣθG‖₁ ≤ 60", t.reason)))
+    let t = eigh_tol(ctx.precision, 60.0, 4);
+    acc.done(Tolerance::new(4.0 * t.rel, 0.0, format!("4×({}): K is quadratic in φ", t.reason)))
 }
 
 fn kernel_invariants(ctx: &Ctx) -> Result<Measured, ConformanceError> {
@@ -495,7 +516,7 @@ fn kernel_invariants(ctx: &Ctx) -> Result<Measured, ConformanceError> {
         }
         acc.push(worst.max(0.0), worst.max(0.0) * 3.0, format!("case {case}"));
     }
-    let t = series_tol(ctx.precision, 60.0, 4);
+    let t = eigh_tol(ctx.precision, 60.0, 4);
     acc.done(Tolerance::new(4.0 * t.rel, 4.0 * t.rel, format!("4×({}): |φ|² = 1 up to the unitarity error", t.reason)))
 }
 
@@ -507,9 +528,9 @@ fn quanv_input(ctx: &Ctx, r: &mut Rng, b: usize, c: usize, h: usize) -> (Array4<
 
 fn conv_tol(p: Precision, fan: usize) -> Tolerance {
     let u = unit(p);
-    let t = series_tol(p, 60.0, 4);
-    let rel = 8.0 * (fan as f64).sqrt() * u + 4.0 * t.rel;
-    Tolerance::new(rel, 0.0, format!("8·√fan·u (fan = {fan}) for the sums plus 4×({}) for φ", t.reason))
+    let t = eigh_tol(p, 60.0, 4);
+    let rel = 8.0 * (fan as f64).sqrt() * u + t.rel;
+    Tolerance::new(rel, 0.0, format!("8·√fan·u (fan = {fan}) for the sums plus ({}) for φ", t.reason))
 }
 
 fn quanv_fast_vs_literal(ctx: &Ctx) -> Result<Measured, ConformanceError> {
@@ -521,7 +542,9 @@ fn quanv_fast_vs_literal(ctx: &Ctx) -> Result<Measured, ConformanceError> {
         let (a, rl) = err_r(&host(&layer.forward_fast(x.clone())), &host(&layer.forward_literal(x)));
         acc.push(a, rl, format!("case {case}"));
     }
-    acc.done(conv_tol(ctx.precision, 27))
+    // Both paths use the same states φ: only the summation orders differ.
+    let v = 2.0 * 8.0 * 27f64.sqrt() * unit(ctx.precision);
+    acc.done(Tolerance::new(v, 0.0, "2 × 8·√fan·u (fan = 27): two summation orders of the same sums over the same φ"))
 }
 
 fn conv_gemm_vs_burn(ctx: &Ctx) -> Result<Measured, ConformanceError> {
@@ -578,9 +601,8 @@ fn readout_sum(ctx: &Ctx) -> Result<Measured, ConformanceError> {
         acc.push(m, m, format!("case {case}"));
     }
     let u = unit(p);
-    let t = series_tol(p, 1450.0, 128);
-    let v = 4.0 * 10.0 * (128f64).sqrt() * u + 20.0 * t.rel;
-    acc.done(Tolerance::new(v, v, format!("4·L·√N·u for 2L products in the dtype plus 2L×({})", t.reason)))
+    let v = 2.0 * 10.0 * (128f64).sqrt() * u + 2.0 * 10.0 * 128.0 * unit(Precision::F64);
+    acc.done(Tolerance::new(v, v, "2·L·√N·u for 2L products in the dtype plus 2L·N·u_f64 for the float64 eigendecompositions (default eigh primitives), L = 10, N = 128"))
 }
 
 /// Run the whole model on both sides.
@@ -710,9 +732,9 @@ fn model_case_tolerance(mc: &ModelCase, p: Precision, grads: bool) -> Tolerance 
 /// random cases: see [`model_case_tolerance`] for the gate's tight one).
 pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
     let u = unit(p);
-    let t = series_tol(p, 1450.0, 128);
+    let t = series_bound(p, 1450.0, 128);
     let chain = 8.0 * ((27f64).sqrt() + (288f64).sqrt() + (12544f64).sqrt()) * u;
-    let base = chain + if level == 2 { 20.0 * t.rel } else if level == 1 { 4.0 * series_tol(p, 60.0, 4).rel } else { 0.0 };
+    let base = chain + if level == 2 { 20.0 * t.rel } else if level == 1 { 4.0 * series_bound(p, 60.0, 4).rel } else { 0.0 };
     if grads {
         Tolerance::new(8.0 * base, 0.0, "8× the forward tolerance: the backward pass runs the chain twice more and sums over the batch")
     } else {
