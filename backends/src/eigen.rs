@@ -243,6 +243,47 @@ impl EigenEmbedded {
         split(self.v.clone().matmul(Tensor::cat(vec![z.re, z.im], 2)))
     }
 
+    /// The re-upload loop `ψ ← step(i, W ψ)`, `i = 0..layers` ([`crate::expm::Embedded::run`]).
+    ///
+    /// With the Daleckii–Krein factor present (training), the zero-valued `K a_i` terms of all
+    /// re-uploads are formed in one product `K·[a_1 … a_L]` instead of one per re-upload: a
+    /// values-only pre-pass (no graph) gives every `a_i = Vᵀψ_{i−1}` (`K a` is zero, so the
+    /// values do not depend on it), and the tracked pass adds column pair `i` of `K·A` to `z_i`.
+    /// The backward then forms `K̄ = S̄ Aᵀ` once (`(B, N, 2L) × (B, 2L, N)`) instead of summing L
+    /// rank-2 outer products. Same values and gradients as [`Self::apply`] in a loop.
+    ///
+    /// # Shapes
+    /// `psi (B, N, 1)` → `(B, N, 1)`.
+    pub fn run(&self, psi: CTensor<3>, layers: usize, step: &dyn Fn(usize, CTensor<3>, bool) -> CTensor<3>) -> CTensor<3> {
+        let Some(k) = &self.k else {
+            return (0..layers).fold(psi, |psi, i| step(i, self.apply(psi), false));
+        };
+        let [b, n, _] = psi.re.dims();
+        let split = |t: Tensor<3>, c: usize| CTensor::new(t.clone().slice([0..b, 0..n, c..c + 1]), t.slice([0..b, 0..n, c + 1..c + 2]));
+        let stack = |p: CTensor<3>| Tensor::cat(vec![p.re, p.im], 2);
+        // Values only: a_i for every re-upload.
+        let mut cols = Vec::with_capacity(layers);
+        let mut p = psi.clone().map(|t| t.detach());
+        for i in 0..layers {
+            let a2 = self.vt.clone().matmul(stack(p));
+            let z = self.phase.clone().mul(split(a2.clone(), 0));
+            cols.push(a2);
+            p = step(i, split(self.v.clone().matmul(stack(z)), 0), true).map(|t| t.detach());
+        }
+        let a = Tensor::cat(cols, 2); // (B, N, 2L), not tracked
+        let (sr, si) = (k.re.clone().matmul(a.clone()), k.im.clone().matmul(a));
+        let mut psi = psi;
+        for i in 0..layers {
+            let a2 = self.vt.clone().matmul(stack(psi));
+            let (r, m) = (split(sr.clone(), 2 * i), split(si.clone(), 2 * i));
+            // K a = (K_re a_re − K_im a_im) + i (K_re a_im + K_im a_re)
+            let ka = CTensor::new(r.re - m.im, r.im + m.re);
+            let z = self.phase.clone().mul(split(a2, 0)).add(ka);
+            psi = step(i, split(self.v.clone().matmul(stack(z)), 0), false);
+        }
+        psi
+    }
+
     /// `W` itself (for checks and benches).
     ///
     /// # Shapes
@@ -275,17 +316,12 @@ impl EighEmbedding {
         let parts = par_map(&mats, |m| {
             let (lam, v) = eigh_real(n, m);
             let (er, ei, fr, fi) = phases_and_divided_differences(&lam, s);
-            let mut vt = vec![0.0; n * n];
-            for i in 0..n {
-                for j in 0..n {
-                    vt[j * n + i] = v[i * n + j];
-                }
-            }
-            [v, vt, er, ei, fr, fi]
+            [v, er, ei, fr, fi]
         });
-        let [v, vt, er, ei, fr, fi] = concat(parts);
+        let [v, er, ei, fr, fi] = concat(parts);
         let v: Tensor<3> = upload(v, [b, n, n], &h);
-        let vt: Tensor<3> = upload(vt, [b, n, n], &h);
+        // Vᵀ as a view on the device instead of a host transpose and a second upload.
+        let vt = v.clone().swap_dims(1, 2);
         let phase = CTensor::new(upload(er, [b, n, 1], &h), upload(ei, [b, n, 1], &h));
         // Δ = H − stop_gradient(H): zero, but tracked.
         let k = h.is_tracked().then(|| {

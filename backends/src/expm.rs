@@ -75,6 +75,20 @@ impl Embedded {
             Embedded::Eigen(e) => e.apply(psi),
         }
     }
+
+    /// The re-upload loop `ψ ← step(i, W ψ)` for `i = 0..layers`, from `psi`.
+    ///
+    /// `step(i, u, detached)` applies layer `i` to `u`; with `detached` it must not track its
+    /// parameters (a values-only pre-pass, see [`crate::eigen::EigenEmbedded::run`]).
+    ///
+    /// # Shapes
+    /// `psi (B, N, 1)` → `(B, N, 1)`.
+    pub fn run(&self, psi: CTensor<3>, layers: usize, step: &dyn Fn(usize, CTensor<3>, bool) -> CTensor<3>) -> CTensor<3> {
+        match self {
+            Embedded::Eigen(e) => e.run(psi, layers, step),
+            Embedded::Dense(_) => (0..layers).fold(psi, |psi, i| step(i, self.apply(psi), false)),
+        }
+    }
 }
 
 /// A Taylor plan: degree and number of squarings.

@@ -128,7 +128,9 @@ pub enum ConvPath {
     /// through the adjoint convolutions (`conv_transpose2d`, 10 "images" instead of B), and the
     /// logits are one `(B, C·H·W) × (C·H·W, 10)` product plus the propagated biases. Exact (a
     /// reordering of the same sums); see [`crate::model::HybridNet::forward`]. A single layer, and
-    /// level 2 (whose head is not linear), use Burn's `conv2d`.
+    /// level 2 (whose head is not linear), use Burn's `conv2d`, except for an untracked input with
+    /// at most 3 channels (the images entering the first layer), which goes through
+    /// [`ConvPath::Gemm`].
     Collapsed,
 }
 
@@ -141,6 +143,11 @@ pub const CONVS: [&str; 3] = ["collapsed", "burn", "gemm"];
 /// `x (B, C_in, H, W)`, `w (C_out, C_in, 3, 3)`, `bias (C_out)` → `(B, C_out, H−2, W−2)`.
 pub fn conv3x3(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
     match path {
+        // An untracked input with few channels (the images entering the first layer: only the
+        // weight gradient is needed) goes through im2col + GEMM, which needs no backward through
+        // the im2col: 19 ms against Burn's 48 ms for forward + weight gradient at batch 200
+        // (flex, 1 → 32 channels, 32×32; bench/README.md).
+        ConvPath::Collapsed if !x.is_tracked() && x.dims()[1] <= 3 => conv3x3(ConvPath::Gemm, x, w, bias),
         ConvPath::Burn | ConvPath::Collapsed => conv2d(x, w, Some(bias), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)),
         ConvPath::Gemm => {
             let [b, c, h, wd] = x.dims();
@@ -372,15 +379,15 @@ impl DataReUploadingLinear {
         let dtype = v.dtype();
         let w = self.prims.embed.embed(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
         let us = self.unitaries();
-        let mut psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).mul_scalar(1.0 / (d as f64).sqrt()));
-        for i in 0..layers {
-            let u = w.apply(psi); // (B, d, 1)
+        let psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).mul_scalar(1.0 / (d as f64).sqrt()));
+        let step = |i: usize, u: CTensor<3>, detached: bool| {
             let ui = us.clone().map(|t| t.slice([i..i + 1, 0..d, 0..d]).reshape([d, d]));
+            let ui = if detached { ui.map(|t| t.detach()) } else { ui };
             // ψ_b ← U_i u_b for every b: (B, d) · U_iᵀ.
             let row = u.map(|t| t.reshape([b, d]));
-            psi = row.matmul(ui.transpose()).map(|t| t.reshape([b, d, 1]));
-        }
-        psi.map(|t| t.reshape([b, d]))
+            row.matmul(ui.transpose()).map(|t| t.reshape([b, d, 1]))
+        };
+        w.run(psi, layers, &step).map(|t| t.reshape([b, d]))
     }
 
     /// # Shapes
