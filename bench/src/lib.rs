@@ -3,6 +3,7 @@
 //! - [`step`]: `qcreep bench step`, timed training steps with FLOP counts, peak and memory
 //!   (`qcreep.bench/1`);
 //! - [`compare`]: `qcreep bench compare`, the regression gate for noisy machines;
+//! - [`design`]: the discrepancy study's anchors, one-factor variants and cells (issue 9);
 //! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
 //!   training step, per device, with the device synchronised inside the timed closure (a host
 //!   read-back of one element).
@@ -17,6 +18,7 @@
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 
 pub mod compare;
+pub mod design;
 pub mod step;
 
 /// Everything that can go wrong in a benchmark.

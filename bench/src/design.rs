@@ -1,0 +1,167 @@
+//! The discrepancy study's design (issue 9): the two anchors, the one-factor-at-a-time variants,
+//! and the cells they expand to. This module decides *what* is trained; running the cells,
+//! collecting and reporting are the study runner's job (not written yet).
+//!
+//! The factors are the real differences between the authors' PyTorch and JAX code (SPEC §6):
+//!
+//! | factor | torch anchor | jax anchor |
+//! |---|---|---|
+//! | `param_dtype` | complex | real |
+//! | `protocol` (batch, learning rate) | 200, 5e-4 | 1000, 5e-3 |
+//! | `init` (random streams) | torch | jax |
+//! | `train_acc` (when train accuracy is measured) | before the update | after |
+//! | `convention` (an extra, not a torch/jax difference) | code | code |
+//!
+//! A variant flips exactly one factor of one anchor: to the other anchor's value, or, for
+//! `convention` (the same in both), to `paper`. A variant that equals another setting (it cannot
+//! here: every flip changes a value) would be listed once. Epochs are the study's, not the
+//! protocol's, so that every cell of a study trains for the same number of epochs.
+//!
+//! A cell is `(dataset, level, variant, seed)`; its identity string is stable and names every
+//! field, and a cell's training configuration is a pure function of it (deterministic cells).
+use qcreep_backends::train::{AccTiming, Init, ParamDtype, Protocol, TrainConfig};
+use serde::{Deserialize, Serialize};
+
+/// The factors, in report order.
+pub const FACTORS: [&str; 5] = ["param_dtype", "protocol", "init", "train_acc", "convention"];
+
+/// One value of every factor.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Setting {
+    /// Real or complex quantum parameters.
+    pub param_dtype: ParamDtype,
+    /// Batch and learning rate of this protocol.
+    pub protocol: Protocol,
+    /// Initialisation stream.
+    pub init: Init,
+    /// When train accuracy is measured.
+    pub train_acc: AccTiming,
+    /// `code` or `paper`.
+    pub convention: String,
+}
+
+impl Setting {
+    /// The torch-faithful (`"torch"`) or jax-faithful (`"jax"`) anchor.
+    pub fn anchor(name: &str) -> Option<Self> {
+        match name {
+            "torch" => Some(Self { param_dtype: ParamDtype::Complex, protocol: Protocol::Torch, init: Init::Torch, train_acc: AccTiming::Before, convention: "code".into() }),
+            "jax" => Some(Self { param_dtype: ParamDtype::Real, protocol: Protocol::Jax, init: Init::Jax, train_acc: AccTiming::After, convention: "code".into() }),
+            _ => None,
+        }
+    }
+
+    /// This setting with `factor` flipped (module docs); `None` for an unknown factor.
+    pub fn flipped(&self, factor: &str) -> Option<Self> {
+        let mut s = self.clone();
+        match factor {
+            "param_dtype" => s.param_dtype = if s.param_dtype == ParamDtype::Real { ParamDtype::Complex } else { ParamDtype::Real },
+            "protocol" => s.protocol = if s.protocol == Protocol::Torch { Protocol::Jax } else { Protocol::Torch },
+            "init" => s.init = if s.init == Init::Torch { Init::Jax } else { Init::Torch },
+            "train_acc" => s.train_acc = if s.train_acc == AccTiming::Before { AccTiming::After } else { AccTiming::Before },
+            "convention" => s.convention = if s.convention == "code" { "paper".into() } else { "code".into() },
+            _ => return None,
+        }
+        Some(s)
+    }
+}
+
+/// An anchor or a one-factor variant of one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Variant {
+    /// `torch`, `jax`, or `<anchor>+<factor>` (e.g. `torch+param_dtype`).
+    pub name: String,
+    /// The anchor it comes from.
+    pub anchor: String,
+    /// The flipped factor (`None` for the anchor itself).
+    pub factor: Option<String>,
+    /// The factor values.
+    pub setting: Setting,
+}
+
+/// Both anchors and every one-factor variant of each: `2 + 2·5 = 12`, anchors first.
+pub fn variants() -> Vec<Variant> {
+    let mut out = Vec::new();
+    for a in ["torch", "jax"] {
+        let base = Setting::anchor(a).expect("known anchor");
+        out.push(Variant { name: a.into(), anchor: a.into(), factor: None, setting: base.clone() });
+    }
+    for a in ["torch", "jax"] {
+        let base = Setting::anchor(a).expect("known anchor");
+        for f in FACTORS {
+            let setting = base.flipped(f).expect("known factor");
+            out.push(Variant { name: format!("{a}+{f}"), anchor: a.into(), factor: Some(f.into()), setting });
+        }
+    }
+    out
+}
+
+/// What a study trains, besides the variants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Design {
+    /// Datasets (`fashion-mnist`, `mnist`, `cifar10`).
+    pub datasets: Vec<String>,
+    /// Replacement levels.
+    pub levels: Vec<u8>,
+    /// Seeds (part of every cell's identity).
+    pub seeds: Vec<u64>,
+    /// Epochs of every cell.
+    pub epochs: usize,
+    /// Seeded class-balanced training sample size (`None`: all images).
+    pub limit_train: Option<usize>,
+    /// Seeded class-balanced test sample size (`None`: all images).
+    pub limit_test: Option<usize>,
+    /// Seed of those samples, the same for every cell (so every cell sees the same images).
+    pub subset_seed: u64,
+}
+
+/// One training run of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Position in the plan (`--cell N`).
+    pub index: usize,
+    /// Stable identity: `<dataset>/level<L>/<variant>/seed<S>`.
+    pub id: String,
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// The variant.
+    pub variant: Variant,
+    /// Seed of the initialisation and the shuffles.
+    pub seed: u64,
+}
+
+/// Every cell, in a fixed order: dataset, level, variant, seed.
+pub fn plan(d: &Design) -> Vec<Cell> {
+    let vs = variants();
+    let mut out = Vec::new();
+    for ds in &d.datasets {
+        for &level in &d.levels {
+            for v in &vs {
+                for &seed in &d.seeds {
+                    let id = format!("{ds}/level{level}/{}/seed{seed}", v.name);
+                    out.push(Cell { index: out.len(), id, dataset: ds.clone(), level, variant: v.clone(), seed });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The training configuration of a cell: the protocol's batch and learning rate, the design's
+/// epochs and subsets, the variant's factors, the cell's seed; flex f32 and the default
+/// primitives.
+pub fn config(d: &Design, c: &Cell) -> TrainConfig {
+    let s = &c.variant.setting;
+    let mut cfg = TrainConfig::new(&c.dataset, c.level, s.protocol);
+    cfg.epochs = d.epochs;
+    cfg.seed = c.seed;
+    cfg.param_dtype = s.param_dtype;
+    cfg.init = s.init;
+    cfg.train_acc = s.train_acc;
+    cfg.convention = s.convention.clone();
+    cfg.limit_train = d.limit_train;
+    cfg.limit_test = d.limit_test;
+    cfg.subset_seed = Some(d.subset_seed);
+    cfg
+}

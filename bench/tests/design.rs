@@ -1,0 +1,91 @@
+//! The discrepancy study's design: anchors as SPEC §6 describes them, variants that differ from
+//! their anchor in exactly the named factor, and a plan whose cells are unique, ordered and
+//! deterministic, each with a valid training configuration.
+use qcreep_backends::train::{AccTiming, Init, ParamDtype, Protocol};
+use qcreep_bench::design::{Design, FACTORS, Setting, config, plan, variants};
+
+/// The factors on which two settings differ.
+fn differences(a: &Setting, b: &Setting) -> Vec<&'static str> {
+    let mut d = Vec::new();
+    if a.param_dtype != b.param_dtype {
+        d.push("param_dtype");
+    }
+    if a.protocol != b.protocol {
+        d.push("protocol");
+    }
+    if a.init != b.init {
+        d.push("init");
+    }
+    if a.train_acc != b.train_acc {
+        d.push("train_acc");
+    }
+    if a.convention != b.convention {
+        d.push("convention");
+    }
+    d
+}
+
+#[test]
+fn anchors_and_one_factor_variants() {
+    let torch = Setting::anchor("torch").unwrap();
+    let jax = Setting::anchor("jax").unwrap();
+    assert_eq!((torch.param_dtype, torch.protocol, torch.init, torch.train_acc, torch.convention.as_str()), (ParamDtype::Complex, Protocol::Torch, Init::Torch, AccTiming::Before, "code"));
+    assert_eq!((jax.param_dtype, jax.protocol, jax.init, jax.train_acc, jax.convention.as_str()), (ParamDtype::Real, Protocol::Jax, Init::Jax, AccTiming::After, "code"));
+    // The anchors differ in the four torch/jax factors, not in the convention.
+    assert_eq!(differences(&torch, &jax), ["param_dtype", "protocol", "init", "train_acc"]);
+    assert!(Setting::anchor("numpy").is_none() && torch.flipped("lr").is_none());
+    let vs = variants();
+    assert_eq!(vs.len(), 2 + 2 * FACTORS.len());
+    let mut failures = Vec::new();
+    let mut names: Vec<&str> = vs.iter().map(|v| v.name.as_str()).collect();
+    names.sort();
+    names.dedup();
+    if names.len() != vs.len() {
+        failures.push("variant names repeat".to_string());
+    }
+    for v in &vs {
+        let base = Setting::anchor(&v.anchor).unwrap();
+        let want: Vec<&str> = v.factor.as_deref().into_iter().collect();
+        let got = differences(&base, &v.setting);
+        if got != want {
+            failures.push(format!("{}: differs from {} in {got:?}, expected {want:?}", v.name, v.anchor));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn plan_cells_are_unique_ordered_deterministic_and_configured() {
+    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: 2, limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701 };
+    let cells = plan(&d);
+    assert_eq!(cells.len(), 2 * 12 * 3);
+    assert_eq!(cells, plan(&d), "the plan is deterministic");
+    let mut ids: Vec<&str> = cells.iter().map(|c| c.id.as_str()).collect();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), cells.len(), "cell identities are unique");
+    let mut failures = Vec::new();
+    for (i, c) in cells.iter().enumerate() {
+        if c.index != i {
+            failures.push(format!("{}: index {} at position {i}", c.id, c.index));
+        }
+        if c.id != format!("{}/level{}/{}/seed{}", c.dataset, c.level, c.variant.name, c.seed) {
+            failures.push(format!("{}: identity does not name its fields", c.id));
+        }
+        let cfg = config(&d, c);
+        if let Err(e) = cfg.validate() {
+            failures.push(format!("{}: invalid configuration: {e}", c.id));
+        }
+        let s = &c.variant.setting;
+        let (batch, lr) = match s.protocol {
+            Protocol::Torch => (200, 5e-4),
+            Protocol::Jax => (1000, 5e-3),
+        };
+        let got = (cfg.batch, cfg.lr, cfg.epochs, cfg.seed, cfg.param_dtype, cfg.init, cfg.train_acc, cfg.convention.as_str(), cfg.limit_train, cfg.subset_seed);
+        let want = (batch, lr, 2, c.seed, s.param_dtype, s.init, s.train_acc, s.convention.as_str(), Some(3000), Some(1701));
+        if got != want {
+            failures.push(format!("{}: configuration {got:?}, expected {want:?}", c.id));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
