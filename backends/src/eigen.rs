@@ -440,10 +440,11 @@ impl EighExp {
     /// `exp(A)` for a general (non-normal) complex `A = V Λ V⁻¹`, the complex-parameter mode
     /// once the imaginary parts have drifted: `V e^Λ V⁻¹`, and the same Daleckii–Krein surrogate
     /// `V (e^Λ + F ∘ (V⁻¹ Δ V)) V⁻¹`, `Δ = A − stop_gradient(A)`, whose vector–Jacobian product is
-    /// the adjoint Fréchet derivative `V⁻ᴴ (F̄ ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (module docs). Autodiff through
-    /// the Taylor series' squarings lost this gradient for generators with large growth (0.81
-    /// relative error at `Im ω ~ 0.3·N(0,1)`, conformance family `nonnormal`). A matrix whose
-    /// eigenvectors are worse conditioned than [`MAX_EIGENVECTOR_CONDITION`] goes to `fallback`.
+    /// the adjoint Fréchet derivative `V⁻ᴴ (F̄ ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (module docs). Both this path and
+    /// the Taylor fallback agree with the reference on generators with large growth (conformance
+    /// family `nonnormal`); this one is about 2× faster for 10 drifted SU(128), forward and
+    /// backward (bench/README.md). A matrix whose eigenvectors are worse conditioned than
+    /// [`MAX_EIGENVECTOR_CONDITION`] goes to `fallback`.
     fn expm_general(&self, a: CTensor<3>, re: &[f64], im: &[f64]) -> CTensor<3> {
         let [b, n, _] = a.re.dims();
         let idx: Vec<usize> = (0..b).collect();
@@ -463,7 +464,6 @@ impl EighExp {
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         let vinv = CTensor::new(upload(wr, [b, n, n], like), upload(wi, [b, n, n], like));
-        let x = a.clone();
-        diagonalised(v, vinv, [er, ei, fr, fi], x, like)
+        diagonalised(v, vinv, [er, ei, fr, fi], a.clone(), like)
     }
 }

@@ -264,10 +264,19 @@ impl FlippedQuanv3x3 {
         }
     }
 
+    /// The layer as the affine map it is: the derived kernel and the bias actually added.
+    ///
+    /// # Shapes
+    /// → `(C_out, C_in, 3, 3)`, `(C_out,)`.
+    pub fn affine(&self) -> (Tensor<4>, Tensor<1>) {
+        let [co, _] = self.bias_re.dims();
+        (self.kernel(), self.bias_re.val().reshape([co]))
+    }
+
     /// conv2d with the derived kernel.
     pub fn forward_fast(&self, x: Tensor<4>) -> Tensor<4> {
-        let [co, _] = self.bias_re.dims();
-        conv3x3(self.prims.conv, x, self.kernel(), self.bias_re.val().reshape([co]))
+        let (k, bias) = self.affine();
+        conv3x3(self.prims.conv, x, k, bias)
     }
 
     /// The observable `O(x) = (M + Mᵀ)/2` of every 3×3 patch, `M` zero-padded to 4×4.

@@ -34,10 +34,7 @@ impl Feature {
     pub fn affine(&self) -> (Tensor<4>, Tensor<1>) {
         match self {
             Feature::Conv(c) => (c.weight.val(), c.bias.val()),
-            Feature::Quanv(q) => {
-                let [co, _] = q.bias_re.dims();
-                (q.kernel(), q.bias_re.val().reshape([co]))
-            }
+            Feature::Quanv(q) => q.affine(),
         }
     }
 

@@ -13,9 +13,8 @@
 //! | `convention` (an extra, not a torch/jax difference) | code | code |
 //!
 //! A variant flips exactly one factor of one anchor: to the other anchor's value, or, for
-//! `convention` (the same in both), to `paper`. A variant that equals another setting (it cannot
-//! here: every flip changes a value) would be listed once. Epochs are the study's, not the
-//! protocol's, so that every cell of a study trains for the same number of epochs.
+//! `convention` (the same in both), to `paper`. Epochs are the study's, not the protocol's, so
+//! that every cell of a study trains for the same number of epochs.
 //!
 //! A cell is `(dataset, level, variant, seed)`; its identity string is stable and names every
 //! field, and a cell's training configuration is a pure function of it (deterministic cells).
