@@ -12,6 +12,7 @@
 //! - [`state`], [`npz`]: parameters by the authors' PyTorch `state_dict` names, `.npy`/`.npz` I/O;
 //! - [`data`]: IDX, CSV and CIFAR-10 readers (SPEC §7); [`interop`]: Equinox checkpoints;
 //! - [`train`]: Adam, the two protocols, checkpoints and resume; [`rng`]: the random streams;
+//! - [`drift`]: unitarity, Hermiticity and normalisation drift of a model (the study's metrics);
 //! - [`device`]: the device catalogue.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
@@ -19,6 +20,7 @@
 pub mod complex;
 pub mod data;
 pub mod device;
+pub mod drift;
 pub mod eigen;
 pub mod expm;
 pub mod fetch;

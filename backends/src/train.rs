@@ -503,6 +503,13 @@ impl Trainer {
         HybridNet::from_state(self.cfg.level, &self.params, &self.device, self.precision, &self.opts)
     }
 
+    /// The drift measures of the current parameters ([`crate::drift`]), `psi_norm` over the
+    /// images `idx` of `ds` (one batch: the caller picks it).
+    pub fn drift(&self, ds: &Dataset, idx: &[usize]) -> Result<crate::drift::Drift, BackendError> {
+        let m = self.model()?;
+        Ok(crate::drift::drift(&m, batch_tensor(ds, idx, &self.device, self.precision)))
+    }
+
     /// The training order of epoch `e` (0-based) over `n` samples: a function of `(seed, e)` only.
     pub fn order(&self, e: usize, n: usize) -> Vec<usize> {
         SplitMix64(crate::rng::mix(self.cfg.seed ^ 0xE90C_4A1D_3B7F_2E65).wrapping_add(e as u64)).permutation(n)

@@ -103,14 +103,17 @@ pub struct Design {
     pub levels: Vec<u8>,
     /// Seeds (part of every cell's identity).
     pub seeds: Vec<u64>,
-    /// Epochs of every cell.
-    pub epochs: usize,
+    /// Epochs of every cell (`None`: each protocol's own, torch 50 and jax 100).
+    pub epochs: Option<usize>,
     /// Seeded class-balanced training sample size (`None`: all images).
     pub limit_train: Option<usize>,
     /// Seeded class-balanced test sample size (`None`: all images).
     pub limit_test: Option<usize>,
     /// Seed of those samples, the same for every cell (so every cell sees the same images).
     pub subset_seed: u64,
+    /// The variants to run, by name (`None`: all of [`variants`], anchors included).
+    #[serde(default)]
+    pub variants: Option<Vec<String>>,
 }
 
 /// One training run of a study.
@@ -132,7 +135,7 @@ pub struct Cell {
 
 /// Every cell, in a fixed order: dataset, level, variant, seed.
 pub fn plan(d: &Design) -> Vec<Cell> {
-    let vs = variants();
+    let vs: Vec<Variant> = variants().into_iter().filter(|v| d.variants.as_ref().is_none_or(|names| names.contains(&v.name))).collect();
     let mut out = Vec::new();
     for ds in &d.datasets {
         for &level in &d.levels {
@@ -153,7 +156,7 @@ pub fn plan(d: &Design) -> Vec<Cell> {
 pub fn config(d: &Design, c: &Cell) -> TrainConfig {
     let s = &c.variant.setting;
     let mut cfg = TrainConfig::new(&c.dataset, c.level, s.protocol);
-    cfg.epochs = d.epochs;
+    cfg.epochs = d.epochs.unwrap_or(cfg.epochs);
     cfg.seed = c.seed;
     cfg.param_dtype = s.param_dtype;
     cfg.init = s.init;

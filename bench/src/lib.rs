@@ -4,6 +4,7 @@
 //!   (`qcreep.bench/1`);
 //! - [`compare`]: `qcreep bench compare`, the regression gate for noisy machines;
 //! - [`design`]: the discrepancy study's anchors, one-factor variants and cells (issue 9);
+//! - [`study`]: `qcreep study`: running cells resumably, collecting, Slurm job arrays;
 //! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
 //!   training step, per device, with the device synchronised inside the timed closure (a host
 //!   read-back of one element).
@@ -20,6 +21,7 @@ use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 pub mod compare;
 pub mod design;
 pub mod step;
+pub mod study;
 
 /// Everything that can go wrong in a benchmark.
 #[derive(Debug, thiserror::Error)]

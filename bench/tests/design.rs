@@ -56,7 +56,7 @@ fn anchors_and_one_factor_variants() {
 
 #[test]
 fn plan_cells_are_unique_ordered_deterministic_and_configured() {
-    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: 2, limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701 };
+    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: Some(2), limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701, variants: None };
     let cells = plan(&d);
     assert_eq!(cells.len(), 2 * 12 * 3);
     assert_eq!(cells, plan(&d), "the plan is deterministic");
@@ -88,4 +88,24 @@ fn plan_cells_are_unique_ordered_deterministic_and_configured() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn protocol_epochs_and_variant_filter() {
+    let mut d = Design { datasets: vec!["mnist".into()], levels: vec![1], seeds: vec![4], epochs: None, limit_train: None, limit_test: None, subset_seed: 3, variants: None };
+    let cells = plan(&d);
+    let mut failures = Vec::new();
+    for c in &cells {
+        let want = match c.variant.setting.protocol {
+            Protocol::Torch => 50,
+            Protocol::Jax => 100,
+        };
+        if config(&d, c).epochs != want {
+            failures.push(format!("{}: {} epochs, the protocol has {want}", c.id, config(&d, c).epochs));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    d.variants = Some(vec!["torch+init".into(), "jax".into()]);
+    let names: Vec<String> = plan(&d).into_iter().map(|c| c.variant.name).collect();
+    assert_eq!(names, ["jax", "torch+init"], "the filter keeps the plan's order, not the list's");
 }

@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod bench;
+mod study;
 mod train;
 
 #[derive(Parser)]
@@ -189,6 +190,9 @@ enum Cmd {
     },
     /// Train a HybridNet with Adam under the PyTorch or JAX protocol (SPEC §6).
     Train(train::TrainArgs),
+    /// The PyTorch-vs-JAX discrepancy study: every factor of SPEC §6 flipped one at a time, with
+    /// seeds; study.json, report.md (the paper's tables beside ours) and SVG plots.
+    Study(study::StudyArgs),
     /// Write the parameters of a training checkpoint in the P.npz layout (PyTorch state_dict names).
     Export {
         /// A checkpoint.npz, or the run folder holding it.
@@ -389,6 +393,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Cmd::Train(args) => train::train(args),
+        Cmd::Study(args) => study::study(args),
         Cmd::Bench { cmd } => bench::run(cmd),
         Cmd::Export { checkpoint, out, dtype } => train::export(&checkpoint, &out, &dtype),
         Cmd::Data { cmd: DataCmd::Fetch { name, data, mirror } } => {

@@ -26,6 +26,8 @@
 #![forbid(unsafe_code)]
 
 pub mod paper;
+pub mod plot;
+pub mod study;
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -1,0 +1,661 @@
+//! `qcreep study`: runs the discrepancy study's cells ([`crate::design`]), resumably, and
+//! collects them into `study.json`, `report.md` and SVG plots ([`qcreep_reports::study`]).
+//!
+//! # A study folder
+//! ```text
+//! DIR/design.json          qcreep.study-design/1: the spec (design, device, dtype) and the plan
+//! DIR/cells/NNNN.json      one finished cell (qcreep.study-cell/1), written atomically
+//! DIR/work/NNNN/           an unfinished cell: checkpoint.npz and progress.json after each epoch
+//! DIR/study.json           qcreep.study/1 (qcreep_reports::study)
+//! DIR/report.md, DIR/plots/*.svg
+//! DIR/slurm/               --emit slurm: one job array per level, submit.sh, collect.sbatch
+//! ```
+//! A cell is a pure function of its identity (seeded initialisation, shuffles and subsets, on
+//! the same device and dtype), so a cell resumed from its last epoch checkpoint, a cell rerun
+//! from scratch and a cell run on another node of the same build give the same record up to
+//! its wall time, and `study.json` leaves wall times out.
+//!
+//! # `qcreep.study-design/1`
+//! `{ "schema", "spec": { "name", "design": Design, "device", "dtype" }, "cells": [Cell] }`.
+//! Every command on a folder checks that its spec equals the folder's.
+//!
+//! # Study files (`--preset FILE.toml`)
+//! ```toml
+//! name = "mine"                 # required
+//! datasets = ["fashion-mnist"]  # mnist, fashion-mnist, cifar10
+//! levels = [0, 2]
+//! seeds = [1, 2, 3]             # part of every cell's identity; distinct
+//! epochs = 3                    # or "protocol" (torch 50, jax 100)
+//! limit_train = 2000            # optional: a seeded class-balanced sample
+//! limit_test = 1000             # optional
+//! subset_seed = 1701            # optional, default 1701
+//! variants = ["torch", "jax+init"]   # optional: default every anchor and variant
+//! device = "flex"               # optional, default flex
+//! dtype = "f32"                 # optional, default f32
+//! ```
+//! An unknown key, a wrong type or a bad value is an error that names it.
+use crate::BenchError;
+use crate::design::{Cell, Design, config, plan, variants};
+use qcreep_backends::data::Dataset;
+use qcreep_backends::train::{SplitRecord, Trainer};
+use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, StudyReport};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Schema of `design.json`.
+pub const DESIGN_SCHEMA: &str = "qcreep.study-design/1";
+
+/// Images of the test sample on which `psi_norm` is measured (the first ones of the sample).
+pub const DRIFT_BATCH: usize = 100;
+
+/// Everything that determines a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudySpec {
+    /// Name (reports, file headers).
+    pub name: String,
+    /// What is trained.
+    pub design: Design,
+    /// Device of every cell.
+    pub device: String,
+    /// Model dtype of every cell.
+    pub dtype: String,
+}
+
+/// The presets: `quick` and `paper`.
+pub const PRESETS: [&str; 2] = ["quick", "paper"];
+
+impl StudySpec {
+    /// A preset by name.
+    ///
+    /// - `quick`: real Fashion-MNIST, levels 0 and 2, every anchor and variant, 3 seeds,
+    ///   3 epochs on a 2,000-image class-balanced training sample, scored on 1,000 test images:
+    ///   216 cells, sized to finish on a 2-core machine within 30 minutes (bench/README.md has
+    ///   the measured time).
+    /// - `paper`: the full design: MNIST, Fashion-MNIST, CIFAR-10 × levels 0–2 × every variant ×
+    ///   5 seeds, all images, each protocol's own epochs (50 / 100): 540 cells, for a cluster.
+    pub fn preset(name: &str) -> Option<Self> {
+        let design = match name {
+            "quick" => Design {
+                datasets: vec!["fashion-mnist".into()],
+                levels: vec![0, 2],
+                seeds: vec![1, 2, 3],
+                epochs: Some(3),
+                limit_train: Some(2000),
+                limit_test: Some(1000),
+                subset_seed: 1701,
+                variants: None,
+            },
+            "paper" => Design {
+                datasets: vec!["mnist".into(), "fashion-mnist".into(), "cifar10".into()],
+                levels: vec![0, 1, 2],
+                seeds: vec![1, 2, 3, 4, 5],
+                epochs: None,
+                limit_train: None,
+                limit_test: None,
+                subset_seed: 1701,
+                variants: None,
+            },
+            _ => return None,
+        };
+        Some(Self { name: name.into(), design, device: "flex".into(), dtype: "f32".into() })
+    }
+
+    /// Parse a study file (module docs); `path` names it in errors.
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, BenchError> {
+        let bad = |what: String| BenchError::Format { path: path.into(), what };
+        let f: StudyFile = toml::from_str(text).map_err(|e| bad(e.message().to_string() + &span(text, e.span())))?;
+        let epochs = match f.epochs {
+            Epochs::Fixed(n) => Some(n),
+            Epochs::Named(s) if s == "protocol" => None,
+            Epochs::Named(s) => return Err(bad(format!("epochs: expected a positive integer or \"protocol\", found {s:?}"))),
+        };
+        let spec = Self {
+            name: f.name,
+            design: Design {
+                datasets: f.datasets,
+                levels: f.levels,
+                seeds: f.seeds,
+                epochs,
+                limit_train: f.limit_train,
+                limit_test: f.limit_test,
+                subset_seed: f.subset_seed.unwrap_or(1701),
+                variants: f.variants,
+            },
+            device: f.device.unwrap_or_else(|| "flex".into()),
+            dtype: f.dtype.unwrap_or_else(|| "f32".into()),
+        };
+        spec.validate().map_err(|e| match e {
+            BenchError::Config { what } => bad(what),
+            e => e,
+        })?;
+        Ok(spec)
+    }
+
+    /// Check every value (the error names the key).
+    pub fn validate(&self) -> Result<(), BenchError> {
+        let bad = |what: String| Err(BenchError::Config { what });
+        let d = &self.design;
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
+            return bad(format!("name: expected letters, digits, '-', '_' or '.', found {:?}", self.name));
+        }
+        if d.datasets.is_empty() {
+            return bad("datasets: expected at least one".into());
+        }
+        for ds in &d.datasets {
+            if !qcreep_backends::data::DATASETS.contains(&ds.as_str()) {
+                return bad(format!("datasets: expected each of {}, found {ds:?}", qcreep_backends::data::DATASETS.join(", ")));
+            }
+        }
+        if d.levels.is_empty() || d.levels.iter().any(|&l| l > 2) {
+            return bad(format!("levels: expected one or more of 0, 1, 2, found {:?}", d.levels));
+        }
+        if d.seeds.is_empty() {
+            return bad("seeds: expected at least one".into());
+        }
+        let mut s = d.seeds.clone();
+        s.sort();
+        s.dedup();
+        if s.len() != d.seeds.len() || has_duplicates(&d.datasets) || {
+            let mut l = d.levels.clone();
+            l.sort();
+            l.dedup();
+            l.len() != d.levels.len()
+        } {
+            return bad("datasets, levels and seeds: each value at most once".into());
+        }
+        if d.epochs == Some(0) {
+            return bad("epochs: expected at least 1, found 0".into());
+        }
+        if d.limit_train == Some(0) || d.limit_test == Some(0) {
+            return bad("limit_train / limit_test: expected at least 1, found 0".into());
+        }
+        if let Some(vs) = &d.variants {
+            let known: Vec<String> = variants().into_iter().map(|v| v.name).collect();
+            if vs.is_empty() {
+                return bad("variants: expected at least one".into());
+            }
+            if let Some(v) = vs.iter().find(|v| !known.contains(v)) {
+                return bad(format!("variants: expected names from {}, found {v:?}", known.join(", ")));
+            }
+            if has_duplicates(vs) {
+                return bad("variants: each name at most once".into());
+            }
+        }
+        qcreep_backends::DeviceName::parse(&self.device).map_err(|e| BenchError::Config { what: format!("device: {e}") })?;
+        qcreep_backends::Precision::parse(&self.dtype).map_err(|e| BenchError::Config { what: format!("dtype: {e}") })?;
+        for c in plan(d) {
+            let mut cfg = config(d, &c);
+            cfg.device = self.device.clone();
+            cfg.dtype = self.dtype.clone();
+            cfg.validate().map_err(|e| BenchError::Config { what: format!("{}: {e}", c.id) })?;
+        }
+        Ok(())
+    }
+
+    /// The cells.
+    pub fn plan(&self) -> Vec<Cell> {
+        plan(&self.design)
+    }
+
+    /// The training configuration of a cell on this spec's device and dtype.
+    pub fn config(&self, c: &Cell) -> qcreep_backends::train::TrainConfig {
+        let mut cfg = config(&self.design, c);
+        cfg.device = self.device.clone();
+        cfg.dtype = self.dtype.clone();
+        cfg
+    }
+}
+
+fn has_duplicates(v: &[String]) -> bool {
+    let mut s = v.to_vec();
+    s.sort();
+    s.dedup();
+    s.len() != v.len()
+}
+
+fn span(text: &str, span: Option<std::ops::Range<usize>>) -> String {
+    match span {
+        Some(r) => {
+            let at = r.start.min(text.len());
+            let line = text.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+            let content: String = text.lines().nth(line - 1).unwrap_or_default().trim().chars().take(80).collect();
+            format!(" (line {line}: {content})")
+        }
+        None => String::new(),
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Epochs {
+    Fixed(usize),
+    Named(String),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StudyFile {
+    name: String,
+    datasets: Vec<String>,
+    levels: Vec<u8>,
+    seeds: Vec<u64>,
+    epochs: Epochs,
+    limit_train: Option<usize>,
+    limit_test: Option<usize>,
+    subset_seed: Option<u64>,
+    variants: Option<Vec<String>>,
+    device: Option<String>,
+    dtype: Option<String>,
+}
+
+/// `design.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DesignFile {
+    /// [`DESIGN_SCHEMA`].
+    pub schema: String,
+    /// The spec.
+    pub spec: StudySpec,
+    /// The plan.
+    pub cells: Vec<Cell>,
+}
+
+/// The files of a study folder.
+#[derive(Debug, Clone)]
+pub struct StudyDir {
+    /// The folder.
+    pub root: PathBuf,
+}
+
+impl StudyDir {
+    /// A folder.
+    pub fn new(root: &Path) -> Self {
+        Self { root: root.to_path_buf() }
+    }
+    /// `design.json`.
+    pub fn design(&self) -> PathBuf {
+        self.root.join("design.json")
+    }
+    /// A finished cell.
+    pub fn cell(&self, index: usize) -> PathBuf {
+        self.root.join("cells").join(format!("{index:04}.json"))
+    }
+    /// An unfinished cell's folder.
+    pub fn work(&self, index: usize) -> PathBuf {
+        self.root.join("work").join(format!("{index:04}"))
+    }
+
+    /// Read `design.json`, if any.
+    pub fn read_design(&self) -> Result<Option<DesignFile>, BenchError> {
+        let p = self.design();
+        if !p.exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&p).map_err(|e| BenchError::Io { path: p.display().to_string(), source: e })?;
+        let d: DesignFile = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: p.display().to_string(), what: format!("not a {DESIGN_SCHEMA} file: {e}") })?;
+        if d.schema != DESIGN_SCHEMA {
+            return Err(BenchError::Format { path: p.display().to_string(), what: format!("schema: expected {DESIGN_SCHEMA}, found {}", d.schema) });
+        }
+        Ok(Some(d))
+    }
+
+    /// Create the folder for `spec` (or check that it holds the same study) and write
+    /// `design.json`. Returns whether it already held results.
+    pub fn prepare(&self, spec: &StudySpec) -> Result<bool, BenchError> {
+        let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+        for d in [self.root.clone(), self.root.join("cells"), self.root.join("work")] {
+            std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
+        }
+        if let Some(d) = self.read_design()? {
+            if &d.spec != spec {
+                return Err(BenchError::Config { what: format!("{}: holds a different study ({}); choose another --out", self.design().display(), spec_difference(&d.spec, spec)) });
+            }
+        } else {
+            let d = DesignFile { schema: DESIGN_SCHEMA.into(), spec: spec.clone(), cells: spec.plan() };
+            qcreep_reports::write_json(&self.design(), &d).map_err(|e| BenchError::Config { what: e.to_string() })?;
+        }
+        Ok(self.finished()?.into_iter().next().is_some() || std::fs::read_dir(self.root.join("work")).map(|mut r| r.next().is_some()).unwrap_or(false))
+    }
+
+    /// The finished cells' records, by index.
+    pub fn finished(&self) -> Result<BTreeMap<usize, CellRecord>, BenchError> {
+        let dir = self.root.join("cells");
+        let mut out = BTreeMap::new();
+        let Ok(rd) = std::fs::read_dir(&dir) else { return Ok(out) };
+        let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json") && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))).collect();
+        paths.sort();
+        for p in paths {
+            let text = std::fs::read_to_string(&p).map_err(|e| BenchError::Io { path: p.display().to_string(), source: e })?;
+            let c: CellRecord = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: p.display().to_string(), what: format!("not a {CELL_SCHEMA} file: {e}") })?;
+            if c.schema != CELL_SCHEMA {
+                return Err(BenchError::Format { path: p.display().to_string(), what: format!("schema: expected {CELL_SCHEMA}, found {}", c.schema) });
+            }
+            out.insert(c.index, c);
+        }
+        Ok(out)
+    }
+}
+
+fn spec_difference(a: &StudySpec, b: &StudySpec) -> String {
+    let (a, b) = (serde_json::to_value(a).unwrap_or_default(), serde_json::to_value(b).unwrap_or_default());
+    let mut diffs = Vec::new();
+    for k in ["name", "device", "dtype"] {
+        if a[k] != b[k] {
+            diffs.push(format!("{k}: {} there, {} here", a[k], b[k]));
+        }
+    }
+    if let (Some(x), Some(y)) = (a["design"].as_object(), b["design"].as_object()) {
+        for (k, v) in x {
+            if y.get(k) != Some(v) {
+                diffs.push(format!("{k}: {v} there, {} here", y.get(k).cloned().unwrap_or_default()));
+            }
+        }
+    }
+    diffs.join("; ")
+}
+
+/// The datasets a study reads, loaded once per process.
+#[derive(Default)]
+pub struct Data {
+    root: Option<PathBuf>,
+    sets: BTreeMap<(String, String), Dataset>,
+}
+
+impl Data {
+    /// Datasets under `root` (else the default search path).
+    pub fn new(root: Option<&Path>) -> Self {
+        Self { root: root.map(Path::to_path_buf), sets: BTreeMap::new() }
+    }
+
+    fn get(&mut self, name: &str) -> Result<(&Dataset, &Dataset), BenchError> {
+        for split in ["train", "test"] {
+            let k = (name.to_string(), split.to_string());
+            if !self.sets.contains_key(&k) {
+                let ds = qcreep_backends::data::load(name, split, self.root.as_deref())?;
+                self.sets.insert(k, ds);
+            }
+        }
+        Ok((&self.sets[&(name.to_string(), "train".to_string())], &self.sets[&(name.to_string(), "test".to_string())]))
+    }
+}
+
+/// What the progress callback sees while a cell trains.
+#[derive(Debug, Clone)]
+pub struct CellProgress {
+    /// Epoch being trained (1-based).
+    pub epoch: usize,
+    /// Epochs of the cell.
+    pub epochs: usize,
+    /// Step within the epoch (1-based; 0 between epochs).
+    pub step: usize,
+    /// Steps of the epoch.
+    pub steps: usize,
+}
+
+/// `progress.json` of an unfinished cell: its records so far (the checkpoint holds the rest).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Partial {
+    id: String,
+    initial_drift: DriftRecord,
+    epochs: Vec<EpochRecord>,
+    seconds: f64,
+}
+
+fn drift_record(d: qcreep_backends::drift::Drift) -> DriftRecord {
+    DriftRecord { psi_norm: d.psi_norm, unitarity: d.unitarity, hermiticity: d.hermiticity }
+}
+
+/// Train one cell into `dir` (resuming from its last epoch checkpoint if there is one) and write
+/// its record atomically. Returns the record.
+pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, progress: &mut dyn FnMut(&CellProgress)) -> Result<CellRecord, BenchError> {
+    let cfg = spec.config(cell);
+    let (train, test) = data.get(&cell.dataset)?;
+    let device = qcreep_backends::DeviceName::parse(&spec.device)?.probe()?;
+    let mut t = Trainer::new(cfg.clone(), train.c, device)?;
+    let test_idx = cfg.test_subset(test);
+    let drift_idx: Vec<usize> = test_idx.iter().copied().take(DRIFT_BATCH).collect();
+    let work = dir.work(cell.index);
+    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    std::fs::create_dir_all(&work).map_err(|e| io(&work, e))?;
+    let (ckpt, part_path) = (work.join("checkpoint.npz"), work.join("progress.json"));
+    let start = std::time::Instant::now();
+    let mut part = Partial { id: cell.id.clone(), initial_drift: drift_record(t.drift(test, &drift_idx)?), epochs: Vec::new(), seconds: 0.0 };
+    if let (true, Ok(text)) = (ckpt.exists(), std::fs::read_to_string(&part_path)) {
+        // A checkpoint whose progress file disagrees (killed between the two writes, or from
+        // another cell) is not trusted: the cell restarts from its initial parameters.
+        if let Ok(p) = serde_json::from_str::<Partial>(&text) {
+            if p.id == cell.id && t.load(&ckpt).is_ok() && t.epoch == p.epochs.len() {
+                part = p;
+            } else {
+                t = Trainer::new(cfg.clone(), train.c, qcreep_backends::DeviceName::parse(&spec.device)?.probe()?)?;
+            }
+        }
+    }
+    let base = part.seconds;
+    while t.epoch < cfg.epochs {
+        let epochs = cfg.epochs;
+        t.run_epoch(train, test, &mut |p| progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps }))?;
+        let e = t.epoch - 1;
+        let m = &t.metrics;
+        part.epochs.push(EpochRecord {
+            epoch: t.epoch,
+            train_loss: m.train_losses[e],
+            test_loss: m.test_losses[e],
+            train_acc: m.train_accs[e],
+            test_acc: m.test_accs[e],
+            drift: drift_record(t.drift(test, &drift_idx)?),
+        });
+        part.seconds = base + start.elapsed().as_secs_f64();
+        t.save(&ckpt)?;
+        qcreep_reports::write_json(&part_path, &part).map_err(|e| BenchError::Config { what: e.to_string() })?;
+    }
+    let data_rec = vec![SplitRecord::new("train", train, &cfg.train_subset(train), cfg.subset_seed()), SplitRecord::new("test", test, &test_idx, cfg.subset_seed())];
+    let rec = CellRecord {
+        schema: CELL_SCHEMA.into(),
+        study: spec.name.clone(),
+        revision: qcreep_reports::revision(),
+        index: cell.index,
+        id: cell.id.clone(),
+        dataset: cell.dataset.clone(),
+        level: cell.level,
+        variant: cell.variant.name.clone(),
+        anchor: cell.variant.anchor.clone(),
+        factor: cell.variant.factor.clone(),
+        seed: cell.seed,
+        config: serde_json::to_value(&cfg).unwrap_or_default(),
+        data: serde_json::to_value(&data_rec).unwrap_or_default(),
+        initial_drift: part.initial_drift,
+        epochs: part.epochs,
+        seconds: Some(part.seconds),
+    };
+    qcreep_reports::write_json(&dir.cell(cell.index), &rec).map_err(|e| BenchError::Config { what: e.to_string() })?;
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(rec)
+}
+
+/// What [`collect`] wrote.
+#[derive(Debug, Clone)]
+pub struct Collected {
+    /// The report.
+    pub report: StudyReport,
+    /// The SVG files, relative to the output folder.
+    pub plots: Vec<String>,
+    /// Author log files that did not parse.
+    pub skipped_logs: Vec<String>,
+}
+
+/// Merge the finished cells of `dirs` (which must hold the same study) and write
+/// `out/study.json`, `out/report.md` and `out/plots/*.svg`. `fixtures`: where the authors'
+/// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere.
+pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str) -> Result<Collected, BenchError> {
+    let mut spec: Option<(PathBuf, DesignFile)> = None;
+    let mut cells: BTreeMap<usize, (PathBuf, CellRecord)> = BTreeMap::new();
+    for d in dirs {
+        let sd = StudyDir::new(d);
+        let Some(df) = sd.read_design()? else {
+            return Err(BenchError::Config { what: format!("{}: no design.json (not a study folder)", d.display()) });
+        };
+        if let Some((p, first)) = &spec {
+            if first.spec != df.spec {
+                return Err(BenchError::Config { what: format!("{} and {} hold different studies ({})", p.display(), d.display(), spec_difference(&first.spec, &df.spec)) });
+            }
+        } else {
+            spec = Some((d.clone(), df));
+        }
+        for (i, c) in sd.finished()? {
+            let plan_id = spec.as_ref().and_then(|s| s.1.cells.get(i).map(|c| c.id.clone()));
+            if plan_id.as_deref() != Some(c.id.as_str()) {
+                return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {i} is {:?}, the plan says {:?}", c.id, plan_id.unwrap_or_default()) });
+            }
+            if let Some((p, prev)) = cells.get(&i) {
+                let strip = |c: &CellRecord| CellRecord { seconds: None, ..c.clone() };
+                if strip(prev) != strip(&c) {
+                    return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {} differs from {}", c.id, p.display()) });
+                }
+                continue;
+            }
+            cells.insert(i, (sd.cell(i), c));
+        }
+    }
+    let (_, df) = spec.ok_or_else(|| BenchError::Config { what: "no study folder given".into() })?;
+    let planned: Vec<String> = df.cells.iter().map(|c| c.id.clone()).collect();
+    let mut design = serde_json::to_value(&df.spec.design).unwrap_or_default();
+    design["device"] = df.spec.device.clone().into();
+    design["dtype"] = df.spec.dtype.clone().into();
+    let report = qcreep_reports::study::build(&df.spec.name, design, &planned, cells.into_values().map(|c| c.1).collect());
+    let (logs, skipped_logs) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
+    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    let plot_dir = out.join("plots");
+    std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
+    let mut plots = Vec::new();
+    let mut keys: Vec<(String, u8)> = Vec::new();
+    for g in &report.groups {
+        if !keys.contains(&(g.dataset.clone(), g.level)) {
+            keys.push((g.dataset.clone(), g.level));
+        }
+    }
+    let w = |e: qcreep_reports::ReportError| BenchError::Config { what: e.to_string() };
+    for (ds, level) in &keys {
+        let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
+        let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
+        for m in qcreep_reports::study::METRICS {
+            let title = format!("{ds}, level {level}: {} (mean ± std over seeds)", qcreep_reports::plot::label(m));
+            let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
+            if let Some(svg) = qcreep_reports::plot::svg(&title, m, &gs, &logs_here).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
+                let name = format!("plots/{ds}-level{level}-{m}.svg");
+                qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes()).map_err(w)?;
+                plots.push(name);
+            }
+        }
+    }
+    qcreep_reports::write_json(&out.join("study.json"), &report).map_err(w)?;
+    let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
+    let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command);
+    qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes()).map_err(w)?;
+    Ok(Collected { report, plots, skipped_logs })
+}
+
+/// Slurm resources of one cell of `level`: `(cpus, memory MiB, time limit minutes)`. The time
+/// is 3× an estimate from this machine's measured step times (bench/README.md: about 0.1 ms
+/// (levels 0, 1) and 4 ms (level 2) of training per image and epoch on 2 cores, testing
+/// included) plus 15 minutes.
+pub fn slurm_resources(spec: &StudySpec, level: u8) -> (usize, usize, usize) {
+    let d = &spec.design;
+    let per_image = if level == 2 { 4e-3 } else { 1.2e-4 };
+    let images = |ds: &str| -> f64 {
+        let (train, test) = if ds == "cifar10" { (50_000.0, 10_000.0) } else { (60_000.0, 10_000.0) };
+        d.limit_train.map_or(train, |l| l as f64) + 0.3 * d.limit_test.map_or(test, |l| l as f64)
+    };
+    let worst = d.datasets.iter().map(|ds| images(ds)).fold(0.0, f64::max);
+    let epochs = d.epochs.unwrap_or(100) as f64;
+    let minutes = (3.0 * per_image * worst * epochs / 60.0).ceil() as usize + 15;
+    (2, if level == 2 { 4096 } else { 2048 }, minutes)
+}
+
+/// Write `DIR/slurm/`: `level<L>.sbatch` (a job array of that level's cells, one task per
+/// cell, resources per level, an output file per task), `collect.sbatch` and `submit.sh`, which
+/// submits every cell without a finished record (so rerunning it resubmits failed ones) and a
+/// collect job that runs after them. Returns the files written.
+pub fn emit_slurm(spec: &StudySpec, dir: &StudyDir, exe: &Path) -> Result<Vec<PathBuf>, BenchError> {
+    let sdir = dir.root.join("slurm");
+    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    std::fs::create_dir_all(sdir.join("logs")).map_err(|e| io(&sdir, e))?;
+    let root = std::fs::canonicalize(&dir.root).map_err(|e| io(&dir.root, e))?;
+    let exe = std::fs::canonicalize(exe).map_err(|e| io(exe, e))?;
+    let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    let cells = spec.plan();
+    let mut written = Vec::new();
+    let w = |p: &Path, s: &str| qcreep_reports::write_atomic(p, s.as_bytes()).map_err(|e| BenchError::Config { what: e.to_string() });
+    let mut levels_sh = String::new();
+    for &level in &spec.design.levels {
+        let (cpus, mem, minutes) = slurm_resources(spec, level);
+        let ix: Vec<usize> = cells.iter().filter(|c| c.level == level).map(|c| c.index).collect();
+        let p = sdir.join(format!("level{level}.sbatch"));
+        let body = format!(
+            "#!/bin/bash\n# qcreep study `{name}`: the level-{level} cells, one array task per cell (the task id is the\n# cell's index in design.json). submit.sh passes --array with the cells still to run.\n#SBATCH --job-name=qcreep-{name}-L{level}\n#SBATCH --cpus-per-task={cpus}\n#SBATCH --mem={mem}M\n#SBATCH --time={minutes}\n#SBATCH --output={out}/cell-%a.out\n#SBATCH --error={out}/cell-%a.out\nset -euo pipefail\nexport RAYON_NUM_THREADS=\"${{SLURM_CPUS_PER_TASK:-{cpus}}}\"\nexec {exe} study --out {root} --cell \"$SLURM_ARRAY_TASK_ID\"\n",
+            name = spec.name,
+            out = sdir.join("logs").display(),
+            exe = q(&exe),
+            root = q(&root),
+        );
+        w(&p, &body)?;
+        written.push(p);
+        levels_sh.push_str(&format!("submit_level {level} \"{}\"\n", ix.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(" ")));
+    }
+    let collect = sdir.join("collect.sbatch");
+    w(&collect, &format!(
+        "#!/bin/bash\n#SBATCH --job-name=qcreep-{name}-collect\n#SBATCH --cpus-per-task=1\n#SBATCH --mem=1024M\n#SBATCH --time=30\n#SBATCH --output={out}/collect.out\nset -euo pipefail\nexec {exe} study collect {root} --out {root}\n",
+        name = spec.name,
+        out = sdir.join("logs").display(),
+        exe = q(&exe),
+        root = q(&root)
+    ))?;
+    written.push(collect);
+    let submit = sdir.join("submit.sh");
+    w(&submit, &format!(
+        r#"#!/usr/bin/env bash
+# Submit every cell of study `{name}` that has no finished record in {root}/cells, one job
+# array per level, then a collect job that runs after all of them (afterany: it also reports
+# which cells failed). Run it again to resubmit the cells that failed or were cancelled.
+# Prints the job ids, one per line (the collect job last).
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root={root}
+deps=()
+submit_level() {{
+  local level=$1 todo=()
+  for i in $2; do
+    [ -f "$root/cells/$(printf %04d "$i").json" ] || todo+=("$i")
+  done
+  [ ${{#todo[@]}} -gt 0 ] || return 0
+  local spec="" start="" prev=""
+  for i in "${{todo[@]}}"; do
+    if [ -n "$prev" ] && [ "$i" -eq $((prev + 1)) ]; then prev=$i; continue; fi
+    [ -n "$start" ] && spec+="${{spec:+,}}$([ "$start" = "$prev" ] && echo "$start" || echo "$start-$prev")"
+    start=$i; prev=$i
+  done
+  spec+="${{spec:+,}}$([ "$start" = "$prev" ] && echo "$start" || echo "$start-$prev")"
+  local id
+  id=$(sbatch --parsable --array="$spec" "$here/level$level.sbatch")
+  echo "$id"
+  deps+=("$id")
+}}
+{levels_sh}if [ ${{#deps[@]}} -gt 0 ]; then
+  sbatch --parsable --dependency="afterany:$(IFS=:; echo "${{deps[*]}}")" "$here/collect.sbatch"
+else
+  sbatch --parsable "$here/collect.sbatch"
+fi
+"#,
+        name = spec.name,
+        root = q(&root),
+    ))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        for p in written.iter().chain(std::iter::once(&submit)) {
+            let _ = std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o755));
+        }
+    }
+    written.push(submit);
+    Ok(written)
+}

@@ -1,0 +1,122 @@
+//! Study files (TOML) are read like every other input: a wrong key, type or value is an error
+//! that names it, never a panic; the presets are valid; the Slurm scripts are valid shell and
+//! name every cell once.
+use proptest::prelude::*;
+use qcreep_bench::study::{StudyDir, StudySpec, emit_slurm};
+
+const GOOD: &str = r#"
+name = "mine"
+datasets = ["fashion-mnist"]
+levels = [0, 2]
+seeds = [1, 2, 3]
+epochs = 3
+limit_train = 500
+limit_test = 100
+variants = ["torch", "jax", "torch+init"]
+"#;
+
+#[test]
+fn presets_are_valid_and_sized_as_documented() {
+    let q = StudySpec::preset("quick").unwrap();
+    q.validate().unwrap();
+    assert_eq!(q.plan().len(), 2 * 12 * 3, "quick: levels 0 and 2, every variant, 3 seeds");
+    assert!(q.design.seeds.len() >= 3 && q.design.levels.contains(&0) && q.design.levels.contains(&2));
+    let p = StudySpec::preset("paper").unwrap();
+    p.validate().unwrap();
+    assert_eq!(p.plan().len(), 3 * 3 * 12 * 5);
+    assert_eq!(p.design.epochs, None, "the paper preset trains each protocol's epochs");
+    assert!(StudySpec::preset("slow").is_none());
+}
+
+#[test]
+fn a_good_file_parses() {
+    let s = StudySpec::from_toml(GOOD, "good.toml").unwrap();
+    assert_eq!((s.name.as_str(), s.design.epochs, s.design.subset_seed, s.device.as_str(), s.dtype.as_str()), ("mine", Some(3), 1701, "flex", "f32"));
+    assert_eq!(s.plan().len(), 2 * 3 * 3);
+    let p = StudySpec::from_toml(&GOOD.replace("epochs = 3", "epochs = \"protocol\""), "p.toml").unwrap();
+    assert_eq!(p.design.epochs, None);
+}
+
+#[test]
+fn bad_files_name_the_key() {
+    let cases: [(&str, String, &str); 11] = [
+        ("unknown key", format!("{GOOD}\nlearning_rate = 0.1\n"), "learning_rate"),
+        ("wrong type", GOOD.replace("levels = [0, 2]", "levels = \"all\""), "levels"),
+        ("level out of range", GOOD.replace("levels = [0, 2]", "levels = [3]"), "levels"),
+        ("unknown dataset", GOOD.replace("fashion-mnist", "imagenet"), "datasets"),
+        ("repeated seed", GOOD.replace("seeds = [1, 2, 3]", "seeds = [1, 1]"), "seeds"),
+        ("zero epochs", GOOD.replace("epochs = 3", "epochs = 0"), "epochs"),
+        ("bad epochs word", GOOD.replace("epochs = 3", "epochs = \"many\""), "epochs"),
+        ("zero sample", GOOD.replace("limit_test = 100", "limit_test = 0"), "limit_test"),
+        ("unknown variant", GOOD.replace("\"torch+init\"", "\"torch+lr\""), "variants"),
+        ("missing name", GOOD.replace("name = \"mine\"", ""), "name"),
+        ("bad device", format!("{GOOD}device = \"tpu\"\n"), "device"),
+    ];
+    let mut failures = Vec::new();
+    for (what, text, key) in &cases {
+        match StudySpec::from_toml(text, "bad.toml") {
+            Ok(_) => failures.push(format!("{what}: accepted")),
+            Err(e) => {
+                let m = e.to_string();
+                if !m.contains(key) || !m.starts_with("bad.toml") {
+                    failures.push(format!("{what}: error {m:?} does not name {key:?} and the file"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    /// Any bytes, and any single-byte corruption of a good file: an error or a valid spec.
+    #[test]
+    fn fuzzed_files_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200), at in 0usize..GOOD.len(), b in any::<u8>()) {
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok(s) = StudySpec::from_toml(&text, "f.toml") {
+            prop_assert!(s.validate().is_ok());
+        }
+        let mut g = GOOD.as_bytes().to_vec();
+        g[at] = b;
+        let text = String::from_utf8_lossy(&g);
+        if let Ok(s) = StudySpec::from_toml(&text, "f.toml") {
+            prop_assert!(s.validate().is_ok());
+        }
+    }
+}
+
+#[test]
+fn slurm_scripts_are_valid_shell_and_cover_every_cell() {
+    let spec = StudySpec::from_toml(GOOD, "good.toml").unwrap();
+    let root = std::env::temp_dir().join(format!("qcreep-slurm-emit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let dir = StudyDir::new(&root);
+    dir.prepare(&spec).unwrap();
+    let exe = std::env::current_exe().unwrap();
+    let files = emit_slurm(&spec, &dir, &exe).unwrap();
+    let names: Vec<String> = files.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+    assert_eq!(names, ["level0.sbatch", "level2.sbatch", "collect.sbatch", "submit.sh"]);
+    let mut failures = Vec::new();
+    for f in &files {
+        let out = std::process::Command::new("bash").arg("-n").arg(f).output().unwrap();
+        if !out.status.success() {
+            failures.push(format!("{}: bash -n: {}", f.display(), String::from_utf8_lossy(&out.stderr)));
+        }
+    }
+    let l2 = std::fs::read_to_string(&files[1]).unwrap();
+    for want in ["#SBATCH --mem=4096M", "#SBATCH --cpus-per-task=2", "--cell \"$SLURM_ARRAY_TASK_ID\"", "cell-%a.out"] {
+        if !l2.contains(want) {
+            failures.push(format!("level2.sbatch lacks {want:?}"));
+        }
+    }
+    // submit.sh lists each level's cells once, by index.
+    let submit = std::fs::read_to_string(&files[3]).unwrap();
+    for level in [0u8, 2] {
+        let want: Vec<String> = spec.plan().iter().filter(|c| c.level == level).map(|c| c.index.to_string()).collect();
+        if !submit.contains(&format!("submit_level {level} \"{}\"", want.join(" "))) {
+            failures.push(format!("submit.sh does not list level {level}'s cells {want:?}"));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&root);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -1,0 +1,227 @@
+//! `qcreep study` (CLI.md): the discrepancy study. Argument handling, the progress display and
+//! exit codes; running, collecting and the Slurm scripts are `qcreep_bench::study`.
+use anyhow::{Result, anyhow, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use qcreep_bench::study::{self, Data, StudyDir, StudySpec};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// `qcreep study` flags.
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct StudyArgs {
+    #[command(subcommand)]
+    cmd: Option<StudyCmd>,
+    /// quick, paper, or a study file (TOML; see `qcreep_bench::study`). Optional with --cell,
+    /// --emit and --resume on a folder that already holds a study.
+    #[arg(long)]
+    preset: Option<String>,
+    /// Device of every cell (overrides the preset's or file's).
+    #[arg(long)]
+    device: Option<String>,
+    /// f32 or f64 (overrides the preset's or file's).
+    #[arg(long)]
+    dtype: Option<String>,
+    /// Study folder.
+    #[arg(long, default_value = "runs/study")]
+    out: PathBuf,
+    /// Continue the study in --out: skip finished cells, resume the unfinished one from its
+    /// last epoch.
+    #[arg(long)]
+    resume: bool,
+    /// Print the cells (JSON) and exit.
+    #[arg(long)]
+    plan: bool,
+    /// Run only cell N (its index in the plan) into --out.
+    #[arg(long)]
+    cell: Option<usize>,
+    /// Write a job-array script for this engine into --out/slurm and exit.
+    #[arg(long, value_parser = ["slurm"])]
+    emit: Option<String>,
+    /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Where the authors' per-epoch logs are (authors-torch/, authors-jax/); default
+    /// $QCREEP_FIXTURES, else ../shared/fixtures when it exists.
+    #[arg(long)]
+    fixtures: Option<PathBuf>,
+}
+
+#[derive(clap::Subcommand)]
+enum StudyCmd {
+    /// Merge the finished cells of one or more study folders and write study.json, report.md and
+    /// the plots. Exits 1 when planned cells are missing (the reports are written anyway).
+    Collect {
+        /// Study folders holding the same study.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write (default: the first folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        fixtures: Option<PathBuf>,
+    },
+}
+
+fn fixtures(arg: Option<PathBuf>) -> Option<PathBuf> {
+    arg.or_else(|| std::env::var_os("QCREEP_FIXTURES").map(PathBuf::from)).or_else(|| Some(PathBuf::from("../shared/fixtures")).filter(|p| p.is_dir()))
+}
+
+fn load_spec(args: &StudyArgs, dir: &StudyDir) -> Result<StudySpec> {
+    let mut spec = match &args.preset {
+        Some(p) => match StudySpec::preset(p) {
+            Some(s) => s,
+            None if p.ends_with(".toml") || Path::new(p).is_file() => {
+                let text = std::fs::read_to_string(p).map_err(|e| anyhow!("--preset {p}: {e}"))?;
+                StudySpec::from_toml(&text, p)?
+            }
+            None => bail!("--preset: expected {} or a .toml study file, found {p:?}", study::PRESETS.join(", ")),
+        },
+        None => match dir.read_design()? {
+            Some(d) => d.spec,
+            None => bail!("--preset: required ({} holds no study yet)", dir.root.display()),
+        },
+    };
+    if let Some(d) = &args.device {
+        spec.device = d.clone();
+    }
+    if let Some(d) = &args.dtype {
+        spec.dtype = d.clone();
+    }
+    spec.validate()?;
+    Ok(spec)
+}
+
+/// Relative cost of one training image at a level (for the ETA; bench/README.md step times).
+fn cost(level: u8) -> u64 {
+    if level == 2 { 35 } else { 1 }
+}
+
+/// Print a line above the bar, or plainly when the bar is hidden (stderr not a terminal: Slurm
+/// output files, CI logs), where indicatif would drop it.
+fn line(bar: &ProgressBar, s: String) {
+    if bar.is_hidden() { eprintln!("{s}") } else { bar.println(s) }
+}
+
+fn print_conclusion(c: &study::Collected, out: &Path) {
+    let r = &c.report;
+    println!("{}: {} of {} cells; report {}, {} plots", out.join("study.json").display(), r.cells_done, r.cells_planned, out.join("report.md").display(), c.plots.len());
+    for s in &r.conclusion {
+        println!("- {s}");
+    }
+    for s in &c.skipped_logs {
+        eprintln!("warning: authors' log skipped: {s}");
+    }
+}
+
+pub fn study(args: StudyArgs) -> Result<ExitCode> {
+    if let Some(StudyCmd::Collect { dirs, out, fixtures: fx }) = args.cmd {
+        let out = out.unwrap_or_else(|| dirs[0].clone());
+        let command = format!("qcreep study collect {}", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" "));
+        let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command)?;
+        print_conclusion(&c, &out);
+        if !c.report.missing.is_empty() {
+            eprintln!("qcreep: {} planned cells have no result (first: {})", c.report.missing.len(), c.report.missing[0]);
+            return Ok(ExitCode::from(1));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let dir = StudyDir::new(&args.out);
+    let spec = load_spec(&args, &dir)?;
+    let cells = spec.plan();
+    if args.plan {
+        let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "config": spec.config(c) })).collect();
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "schema": study::DESIGN_SCHEMA, "spec": spec, "cells": rows }))?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let had_results = dir.prepare(&spec)?;
+    if args.emit.is_some() {
+        let exe = std::env::current_exe()?;
+        let files = study::emit_slurm(&spec, &dir, &exe)?;
+        for f in &files {
+            eprintln!("wrote {}", f.display());
+        }
+        println!("{} cells; submit with: bash {}", cells.len(), dir.root.join("slurm/submit.sh").display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut data = Data::new(args.data.as_deref());
+    if let Some(n) = args.cell {
+        let Some(cell) = cells.get(n) else { bail!("--cell: expected 0..{}, found {n}", cells.len()) };
+        if dir.cell(n).exists() {
+            eprintln!("{}: already finished ({})", cell.id, dir.cell(n).display());
+            return Ok(ExitCode::SUCCESS);
+        }
+        eprintln!("cell {n}: {}", cell.id);
+        return match study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
+            if p.step == p.steps {
+                eprintln!("{}: epoch {}/{} done", cell.id, p.epoch, p.epochs);
+            }
+        }) {
+            Ok(r) => {
+                let last = r.epochs.last();
+                eprintln!("{}: test loss {:.4}, test accuracy {:.2}% ({:.1} s)", r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0));
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(e) => fault(e),
+        };
+    }
+    if had_results && !args.resume {
+        bail!("{}: already holds results of this study; pass --resume to continue it or choose another --out", dir.root.display());
+    }
+    let done = dir.finished()?;
+    let weight = |c: &qcreep_bench::design::Cell| {
+        let cfg = spec.config(c);
+        let n = cfg.limit_train.unwrap_or(60_000) as u64;
+        n * cfg.epochs as u64 * cost(c.level)
+    };
+    let total: u64 = cells.iter().map(weight).sum();
+    let bar = ProgressBar::new(total);
+    bar.set_style(ProgressStyle::with_template("[{elapsed_precise}] [{bar:30}] {percent:>3}% ETA {eta_precise}  {prefix}  {msg}").expect("template").progress_chars("=> "));
+    let before: u64 = cells.iter().filter(|c| done.contains_key(&c.index)).map(weight).sum();
+    bar.set_position(before);
+    bar.reset_eta();
+    let todo: Vec<_> = cells.iter().filter(|c| !done.contains_key(&c.index)).collect();
+    if !done.is_empty() {
+        line(&bar, format!("resuming: {} of {} cells finished", done.len(), cells.len()));
+    }
+    let mut finished = done.len();
+    for cell in todo {
+        let base = bar.position();
+        let w = weight(cell);
+        bar.set_prefix(format!("cell {}/{}", finished + 1, cells.len()));
+        let r = study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
+            let frac = ((p.epoch - 1) as f64 + p.step as f64 / p.steps.max(1) as f64) / p.epochs.max(1) as f64;
+            bar.set_position(base + (frac * w as f64) as u64);
+            bar.set_message(format!("{} epoch {}/{} step {}/{}", cell.id, p.epoch, p.epochs, p.step, p.steps));
+        });
+        match r {
+            Ok(r) => {
+                finished += 1;
+                bar.set_position(base + w);
+                let last = r.epochs.last();
+                line(&bar, format!("{:>4}/{} {}: test loss {:.4}, acc {:.2}% ({:.1} s)", finished, cells.len(), r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0)));
+            }
+            Err(e) => {
+                bar.abandon();
+                eprintln!("qcreep: cell {} failed; finished cells are kept, rerun with --resume", cell.id);
+                return fault(e);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let command = format!("qcreep study --preset {} --out {}", args.preset.as_deref().unwrap_or(&spec.name), args.out.display());
+    let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command)?;
+    print_conclusion(&c, &args.out);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A training fault exits 1; bad input or data exits 2.
+fn fault(e: qcreep_bench::BenchError) -> Result<ExitCode> {
+    match e {
+        qcreep_bench::BenchError::Backend(b @ qcreep_backends::BackendError::Fault { .. }) => {
+            eprintln!("qcreep: error: {b}");
+            Ok(ExitCode::from(1))
+        }
+        e => Err(e.into()),
+    }
+}

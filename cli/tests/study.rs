@@ -1,0 +1,228 @@
+//! `qcreep study` as users and clusters call it, on real Fashion-MNIST with a tiny design:
+//! a full run writes study.json, report.md and the plots; `kill -9` in the middle of a cell
+//! followed by `--resume` gives a byte-identical study.json; cells run one by one into two
+//! folders and merged by `collect` give it too; bad input exits 2; and a one-node Slurm cluster
+//! runs the study as job arrays and its collected study.json equals a local run's.
+use std::path::{Path, PathBuf};
+use std::process::Output;
+use std::time::{Duration, Instant};
+
+mod common;
+use common::bin;
+
+const FMNIST: &str = "/usr/share/datasets/fashion-mnist";
+
+/// 16 cells: levels 0 and 2 × 4 variants × 2 seeds, 2 epochs on 200 images.
+const TINY: &str = r#"
+name = "tiny"
+datasets = ["fashion-mnist"]
+levels = [0, 2]
+seeds = [1, 2]
+epochs = 2
+limit_train = 200
+limit_test = 100
+variants = ["torch", "torch+param_dtype", "jax", "jax+init"]
+"#;
+
+fn tmpdir(name: &str) -> PathBuf {
+    common::tmpdir(&format!("study-{name}"))
+}
+
+fn need_fashion_mnist() {
+    assert!(Path::new(FMNIST).join("train-images-idx3-ubyte.gz").exists(), "real Fashion-MNIST missing under {FMNIST}: apt-get install dataset-fashion-mnist (.ci/run does)");
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(o.status.success(), "{what}: exit {:?}\n{}\n{}", o.status.code(), String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+fn study(args: &[&str]) -> Output {
+    bin().arg("study").args(args).env("QCREEP_FIXTURES", "/nonexistent").output().unwrap()
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn study_runs_resumes_after_kill_9_and_merges_cells() {
+    need_fashion_mnist();
+    let root = tmpdir("local");
+    let toml = root.join("tiny.toml");
+    std::fs::write(&toml, TINY).unwrap();
+    let t = toml.to_str().unwrap();
+
+    // The plan: 16 cells with their configurations.
+    let o = study(&["--preset", t, "--plan"]);
+    ok(&o, "--plan");
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cells = plan["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 16);
+    assert_eq!(cells[8]["id"], "fashion-mnist/level2/torch/seed1");
+    assert_eq!(cells[8]["config"]["param_dtype"], "complex");
+
+    // A: uninterrupted.
+    let a = root.join("a");
+    let o = study(&["--preset", t, "--out", a.to_str().unwrap()]);
+    ok(&o, "full run");
+    let study_a = read(&a.join("study.json"));
+    let s: serde_json::Value = serde_json::from_str(&study_a).unwrap();
+    assert_eq!((s["schema"].as_str(), s["cells_done"].as_u64(), s["missing"].as_array().map(Vec::len)), (Some("qcreep.study/1"), Some(16), Some(0)));
+    let report = read(&a.join("report.md"));
+    let mut failures = Vec::new();
+    for want in ["## Conclusion", "## Effects (variant − anchor)", "tab:res-avg-jax-first-iter", "## Unitarity and normalisation drift", "plots/fashion-mnist-level2-unitarity.svg"] {
+        if !report.contains(want) {
+            failures.push(format!("report.md lacks {want:?}"));
+        }
+    }
+    for c in s["conclusion"].as_array().unwrap() {
+        let c = c.as_str().unwrap();
+        if !String::from_utf8_lossy(&o.stdout).contains(c) {
+            failures.push(format!("the conclusion is not printed: {c}"));
+        }
+    }
+    for m in ["train_loss", "test_loss", "train_acc", "test_acc", "psi_norm", "unitarity", "hermiticity"] {
+        let p = a.join(format!("plots/fashion-mnist-level2-{m}.svg"));
+        if !p.exists() || !read(&p).contains("<polyline") {
+            failures.push(format!("{}: missing or without a curve", p.display()));
+        }
+    }
+    // Level 2 with complex parameters drifts away from unitarity; real parameters do not.
+    let drift = |v: &str| s["groups"].as_array().unwrap().iter().find(|g| g["level"] == 2 && g["variant"] == v).unwrap()["metrics"]["hermiticity"]["mean"][1].as_f64().unwrap();
+    if !(drift("torch") > 1e-3 && drift("torch+param_dtype") == 0.0) {
+        failures.push(format!("‖G − G†‖_F: torch {} (complex), torch+param_dtype {} (real)", drift("torch"), drift("torch+param_dtype")));
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+
+    // Rerunning into a folder with results needs --resume; a different study is refused.
+    let o = study(&["--preset", t, "--out", a.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    let other = root.join("other.toml");
+    std::fs::write(&other, TINY.replace("epochs = 2", "epochs = 3")).unwrap();
+    let o = study(&["--preset", other.to_str().unwrap(), "--out", a.to_str().unwrap(), "--resume"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("different study") && String::from_utf8_lossy(&o.stderr).contains("epochs"), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // B: kill -9 once a level-2 cell has checkpointed its first epoch, then --resume.
+    let b = root.join("b");
+    let mut child = bin().args(["study", "--preset", t, "--out", b.to_str().unwrap()]).env("QCREEP_FIXTURES", "/nonexistent").stderr(std::process::Stdio::null()).spawn().unwrap();
+    let start = Instant::now();
+    let ckpt = b.join("work/0009/checkpoint.npz");
+    while !ckpt.exists() {
+        assert!(start.elapsed() < Duration::from_secs(600), "no checkpoint of cell 9 after 10 minutes");
+        assert!(child.try_wait().unwrap().is_none(), "the study finished before it could be killed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!b.join("study.json").exists() && b.join("cells/0008.json").exists() && !b.join("cells/0015.json").exists(), "killed in the middle of the study");
+    let o = study(&["--preset", t, "--out", b.to_str().unwrap(), "--resume"]);
+    ok(&o, "--resume after kill -9");
+    assert_eq!(read(&b.join("study.json")), study_a, "study.json after kill -9 + --resume equals the uninterrupted one");
+
+    // C: every cell on its own, into two folders (as cluster tasks would), merged by collect.
+    let (c1, c2, c3) = (root.join("c1"), root.join("c2"), root.join("c3"));
+    for i in 0..16 {
+        let dir = if i % 2 == 0 { &c1 } else { &c2 };
+        let o = study(&["--preset", t, "--out", dir.to_str().unwrap(), "--cell", &i.to_string()]);
+        ok(&o, &format!("--cell {i}"));
+    }
+    let o = study(&["collect", c1.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "collect of half the cells exits 1");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("8 planned cells have no result"), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = study(&["collect", c1.to_str().unwrap(), c2.to_str().unwrap(), "--out", c3.to_str().unwrap()]);
+    ok(&o, "collect");
+    assert_eq!(read(&c3.join("study.json")), study_a, "cells run one at a time and merged give the same study.json");
+
+    // Bad input: one line, exit 2.
+    let bad = root.join("bad.toml");
+    std::fs::write(&bad, format!("{TINY}momentum = 0.9\n")).unwrap();
+    for (args, needle) in [
+        (vec!["--preset", "nope"], "--preset"),
+        (vec!["--preset", bad.to_str().unwrap()], "momentum"),
+        (vec!["--preset", t, "--out", a.to_str().unwrap(), "--cell", "16"], "--cell"),
+        (vec!["--out", root.join("empty").to_str().unwrap(), "--cell", "0"], "--preset"),
+    ] {
+        let o = study(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && err.trim().lines().count() == 1, "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// 4 cells at level 0, so the cluster's part stays short.
+const CLUSTER: &str = r#"
+name = "cluster"
+datasets = ["fashion-mnist"]
+levels = [0]
+seeds = [1, 2]
+epochs = 2
+limit_train = 400
+limit_test = 200
+variants = ["torch", "jax+init"]
+"#;
+
+fn cluster_up() -> bool {
+    std::process::Command::new("sinfo").arg("-h").output().map(|o| o.status.success() && !o.stdout.is_empty()).unwrap_or(false)
+}
+
+#[test]
+fn slurm_job_arrays_give_the_local_study() {
+    // .ci/run starts a one-node cluster and sets QCREEP_REQUIRE_SLURM=1: there, no cluster is a
+    // failure. Elsewhere the test says loudly that it did not run.
+    if !cluster_up() {
+        assert!(std::env::var_os("QCREEP_REQUIRE_SLURM").is_none(), "QCREEP_REQUIRE_SLURM is set but `sinfo` finds no Slurm cluster");
+        eprintln!("SKIPPED slurm_job_arrays_give_the_local_study: no Slurm cluster here (sinfo fails); .ci/run starts one (.ci/slurm-up)");
+        return;
+    }
+    need_fashion_mnist();
+    let root = tmpdir("slurm");
+    let toml = root.join("cluster.toml");
+    std::fs::write(&toml, CLUSTER).unwrap();
+    let t = toml.to_str().unwrap();
+    let (local, remote) = (root.join("local"), root.join("remote"));
+    ok(&study(&["--preset", t, "--out", local.to_str().unwrap()]), "local run");
+    let o = study(&["--preset", t, "--out", remote.to_str().unwrap(), "--emit", "slurm"]);
+    ok(&o, "--emit slurm");
+    let o = std::process::Command::new("bash").arg(remote.join("slurm/submit.sh")).env("QCREEP_FIXTURES", "/nonexistent").output().unwrap();
+    ok(&o, "submit.sh");
+    let ids: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect();
+    assert_eq!(ids.len(), 2, "one array (level 0) and the collect job: {ids:?}");
+    wait_for(&ids);
+    let logs = || std::fs::read_dir(remote.join("slurm/logs")).unwrap().filter_map(|e| e.ok()).map(|e| format!("{}:\n{}", e.path().display(), read(&e.path()))).collect::<Vec<_>>().join("\n");
+    assert!(remote.join("study.json").exists(), "the collect job wrote no study.json; task logs:\n{}", logs());
+    let want = read(&local.join("study.json"));
+    assert_eq!(read(&remote.join("study.json")), want, "the cluster's study.json equals the local one; logs:\n{}", logs());
+    for i in 0..4 {
+        assert!(remote.join(format!("slurm/logs/cell-{i}.out")).exists(), "an output file per task");
+    }
+    // A failed cell (its record gone) is resubmitted alone by rerunning submit.sh.
+    let before = std::time::SystemTime::now();
+    std::thread::sleep(Duration::from_millis(50));
+    std::fs::remove_file(remote.join("cells/0002.json")).unwrap();
+    std::fs::remove_file(remote.join("study.json")).unwrap();
+    let o = std::process::Command::new("bash").arg(remote.join("slurm/submit.sh")).env("QCREEP_FIXTURES", "/nonexistent").output().unwrap();
+    ok(&o, "submit.sh again");
+    let ids: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect();
+    assert_eq!(ids.len(), 2, "the missing cell's array and the collect job: {ids:?}");
+    wait_for(&ids);
+    let modified = |i: usize| std::fs::metadata(remote.join(format!("cells/{i:04}.json"))).unwrap().modified().unwrap();
+    assert!(modified(2) > before && (0..4).filter(|&i| i != 2).all(|i| modified(i) < before), "only cell 2 ran again");
+    assert_eq!(read(&remote.join("study.json")), want, "after resubmission; logs:\n{}", logs());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Wait until none of the jobs is queued or running.
+fn wait_for(ids: &[String]) {
+    let start = Instant::now();
+    loop {
+        let q = std::process::Command::new("squeue").args(["-h", "-j", &ids.join(",")]).output().unwrap();
+        if String::from_utf8_lossy(&q.stdout).trim().is_empty() {
+            return;
+        }
+        assert!(start.elapsed() < Duration::from_secs(600), "the jobs did not finish in 10 minutes:\n{}", String::from_utf8_lossy(&q.stdout));
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}

@@ -1,0 +1,162 @@
+//! SVG plots of the study (the `plotters` crate): one per dataset, level and metric, mean ± std
+//! bands over seeds per epoch, like the paper's figures. Anchors are drawn thick, the torch-side
+//! variants in warm colours, the jax-side ones in cool colours, the authors' own per-epoch logs
+//! dashed (dark red: PyTorch, dark blue: JAX); axes are labelled and every series is in the
+//! legend. A loss axis is log10 when one curve dwarfs the others ([`LOG_LOSS_RATIO`]).
+use crate::study::{AuthorLog, Group};
+use plotters::prelude::*;
+
+/// The colour of a variant (fixed, so plots of different studies read the same way).
+pub fn colour(variant: &str) -> RGBColor {
+    match variant {
+        "torch" => RGBColor(200, 20, 20),
+        "torch+param_dtype" => RGBColor(240, 130, 0),
+        "torch+protocol" => RGBColor(150, 80, 20),
+        "torch+init" => RGBColor(220, 0, 160),
+        "torch+train_acc" => RGBColor(200, 170, 0),
+        "torch+convention" => RGBColor(250, 120, 140),
+        "jax" => RGBColor(20, 50, 210),
+        "jax+param_dtype" => RGBColor(0, 170, 220),
+        "jax+protocol" => RGBColor(0, 130, 110),
+        "jax+init" => RGBColor(40, 170, 40),
+        "jax+train_acc" => RGBColor(130, 60, 200),
+        "jax+convention" => RGBColor(90, 110, 140),
+        _ => RGBColor(100, 100, 100),
+    }
+}
+
+/// Axis label of a metric.
+pub fn label(metric: &str) -> &'static str {
+    match metric {
+        "train_loss" => "train loss (cross-entropy)",
+        "test_loss" => "test loss (cross-entropy)",
+        "train_acc" => "train accuracy (%)",
+        "test_acc" => "test accuracy (%)",
+        "psi_norm" => "log10 max |‖ψ‖² − 1| (test batch)",
+        "unitarity" => "log10 max ‖U†U − I‖_F",
+        "hermiticity" => "log10 max ‖G − G†‖_F",
+        _ => "?",
+    }
+}
+
+/// Drift measures are drawn as log10, floored here (an exactly Hermitian generator gives 0).
+pub const LOG_FLOOR: f64 = 1e-12;
+
+/// A loss axis turns logarithmic when the largest value drawn exceeds the smallest by this
+/// factor (one diverging variant would otherwise flatten every other curve).
+pub const LOG_LOSS_RATIO: f64 = 20.0;
+
+fn transform(metric: &str, log: bool, v: f64) -> f64 {
+    match metric {
+        "train_acc" | "test_acc" => 100.0 * v,
+        "psi_norm" | "unitarity" | "hermiticity" => v.max(LOG_FLOOR).log10(),
+        _ if log => v.max(LOG_FLOOR).log10(),
+        _ => v,
+    }
+}
+
+/// A point of a band: epoch, mean, mean − std, mean + std (all transformed for drawing).
+#[derive(Debug, Clone, Copy)]
+struct BandPoint {
+    x: f64,
+    mean: f64,
+    lo: f64,
+    hi: f64,
+}
+
+/// One SVG: every group's `metric` per epoch with a ±1 std band, and the authors' curves.
+/// Returns `None` when no group has the metric.
+pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) -> Result<Option<String>, String> {
+    let raw = groups.iter().filter_map(|g| g.metrics.get(metric)).flat_map(|s| s.mean.iter().zip(&s.std).flat_map(|(m, sd)| [m + sd, (m - sd).max(m * 0.5)]).collect::<Vec<_>>());
+    let (rmin, rmax) = raw.fold((f64::INFINITY, 0.0f64), |(a, b), v| if v.is_finite() && v > 0.0 { (a.min(v), b.max(v)) } else { (a, b) });
+    let log = metric.ends_with("loss") && rmax > LOG_LOSS_RATIO * rmin;
+    let transform = |m: &str, v: f64| transform(m, log, v);
+    let mut series: Vec<(String, RGBColor, u32, Vec<BandPoint>)> = Vec::new();
+    for g in groups {
+        let Some(s) = g.metrics.get(metric) else { continue };
+        let pts = (0..s.mean.len())
+            .map(|e| {
+                let (m, sd) = (s.mean[e], s.std[e]);
+                let (a, b) = (transform(metric, m - sd), transform(metric, m + sd));
+                let mean = transform(metric, m);
+                BandPoint { x: e as f64 + 1.0, mean, lo: a.min(b).min(mean), hi: a.max(b).max(mean) }
+            })
+            .collect();
+        let width = if g.factor.is_none() { 4 } else { 2 };
+        series.push((g.variant.clone(), colour(&g.variant), width, pts));
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let epochs = series.iter().map(|s| s.3.len()).max().unwrap_or(1).max(2) as f64;
+    let mut authors: Vec<(String, RGBColor, Vec<(f64, f64)>)> = Vec::new();
+    for l in logs {
+        if let Some(v) = l.mean.get(metric) {
+            let pts: Vec<(f64, f64)> = v.iter().take(epochs as usize).enumerate().map(|(e, &y)| (e as f64 + 1.0, transform(metric, y))).collect();
+            if !pts.is_empty() {
+                let c = if l.framework == "pytorch" { RGBColor(90, 0, 0) } else { RGBColor(0, 0, 90) };
+                authors.push((format!("authors' {} ({} runs, full data)", l.framework, l.runs), c, pts));
+            }
+        }
+    }
+    let ys = series.iter().flat_map(|s| s.3.iter().flat_map(|p| [p.lo, p.hi]).collect::<Vec<_>>()).chain(authors.iter().flat_map(|a| a.2.iter().map(|p| p.1).collect::<Vec<_>>()));
+    let (mut lo, mut hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| if y.is_finite() { (a.min(y), b.max(y)) } else { (a, b) });
+    if !lo.is_finite() {
+        return Ok(None);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3 * hi.abs().max(1.0));
+    lo -= pad;
+    hi += pad;
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (960, 600)).into_drawing_area();
+        let e = |x: &dyn std::fmt::Display| x.to_string();
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(44)
+            .y_label_area_size(76)
+            .build_cartesian_2d(1f64..epochs, lo..hi)
+            .map_err(|x| e(&x))?;
+        let y_desc = if log { format!("log10 {}", label(metric)) } else { label(metric).to_string() };
+        chart
+            .configure_mesh()
+            .x_desc("epoch")
+            .y_desc(y_desc)
+            .x_labels(epochs as usize)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .light_line_style(WHITE)
+            .draw()
+            .map_err(|x| e(&x))?;
+        for (name, c, w, pts) in &series {
+            let (c, w) = (*c, *w);
+            let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.lo)).collect();
+            poly.extend(pts.iter().rev().map(|p| (p.x, p.hi)));
+            chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(|x| e(&x))?;
+            chart
+                .draw_series(LineSeries::new(pts.iter().map(|p| (p.x, p.mean)), c.stroke_width(w)))
+                .map_err(|x| e(&x))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(w)));
+        }
+        for (name, c, pts) in &authors {
+            let c = *c;
+            chart
+                .draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2)))
+                .map_err(|x| e(&x))?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|x| e(&x))?;
+        root.present().map_err(|x| e(&x))?;
+    }
+    Ok(Some(out))
+}

@@ -1,0 +1,696 @@
+//! The discrepancy study's results: per-cell records, their aggregation over seeds, the effect
+//! of every factor with a 95% interval, the computed conclusion, and `report.md`.
+//!
+//! ## `qcreep.study-cell/1` (`DIR/cells/NNNN.json`, one per finished cell, written atomically)
+//! ```text
+//! { "schema": "qcreep.study-cell/1", "study": name, "revision",
+//!   "index", "id": "<dataset>/level<L>/<variant>/seed<S>", "dataset", "level",
+//!   "variant", "anchor", "factor": name | null, "seed",
+//!   "config": { TrainConfig },          // what was trained (qcreep.train/1's config)
+//!   "data": [ SplitRecord ],            // files, images used, subset seed (train, test)
+//!   "initial_drift": { "psi_norm", "unitarity", "hermiticity" },   // before the first step
+//!   "epochs": [ { "epoch", "train_loss", "test_loss", "train_acc", "test_acc",
+//!                 "psi_norm", "unitarity", "hermiticity" } ],    // after each epoch
+//!   "seconds": f64 }                    // wall time (the only field that is not deterministic)
+//! ```
+//! Accuracies are fractions. Drift measures are `null` where the level has no such layer (see
+//! `qcreep_backends::drift`).
+//!
+//! ## `qcreep.study/1` (`DIR/study.json`, written by a run and by `qcreep study collect`)
+//! ```text
+//! { "schema": "qcreep.study/1", "name", "revision", "design": { … },
+//!   "cells_planned", "cells_done", "missing": [id],
+//!   "cells": [ cell record without "seconds" ],                  // by index
+//!   "groups": [ { "dataset", "level", "variant", "anchor", "factor", "seeds": [u64],
+//!                 "metrics": { name: { "mean": [f64], "std": [f64] } } } ],
+//!                 // per epoch over seeds; std is the sample standard deviation (n − 1)
+//!   "effects": [ { "dataset", "level", "anchor", "factor", "variant", "metric", "at",
+//!                  "n", "anchor_mean", "variant_mean", "mean_diff", "ci_low", "ci_high",
+//!                  "identical" } ],
+//!   "interval": "…",                    // how the intervals are computed
+//!   "conclusion": [ sentence ] }
+//! ```
+//! Everything in `study.json` is a function of the cell records minus their wall times, so a
+//! study run on a cluster and the same study run locally give byte-identical files.
+use crate::paper::PaperTables;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Schema of a finished cell.
+pub const CELL_SCHEMA: &str = "qcreep.study-cell/1";
+/// Schema of `study.json`.
+pub const STUDY_SCHEMA: &str = "qcreep.study/1";
+
+/// The metrics kept per epoch, in report order.
+pub const METRICS: [&str; 7] = ["train_loss", "test_loss", "train_acc", "test_acc", "psi_norm", "unitarity", "hermiticity"];
+
+/// The drift measures of a model.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct DriftRecord {
+    /// `max_b |‖ψ‖² − 1|` over a test batch.
+    pub psi_norm: Option<f64>,
+    /// `max ‖U†U − I‖_F` over the SU layers.
+    pub unitarity: Option<f64>,
+    /// `max ‖G − G†‖_F` over the generators.
+    pub hermiticity: Option<f64>,
+}
+
+/// The metrics after one epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// 1-based.
+    pub epoch: usize,
+    /// Mean over the epoch's batches of the batch loss.
+    pub train_loss: f64,
+    /// Test-sample mean loss after the epoch.
+    pub test_loss: f64,
+    /// Mean train accuracy of the epoch (fraction).
+    pub train_acc: f64,
+    /// Test accuracy after the epoch (fraction).
+    pub test_acc: f64,
+    /// Drift after the epoch.
+    #[serde(flatten)]
+    pub drift: DriftRecord,
+}
+
+impl EpochRecord {
+    /// A metric by name ([`METRICS`]).
+    pub fn get(&self, m: &str) -> Option<f64> {
+        match m {
+            "train_loss" => Some(self.train_loss),
+            "test_loss" => Some(self.test_loss),
+            "train_acc" => Some(self.train_acc),
+            "test_acc" => Some(self.test_acc),
+            "psi_norm" => self.drift.psi_norm,
+            "unitarity" => self.drift.unitarity,
+            "hermiticity" => self.drift.hermiticity,
+            _ => None,
+        }
+    }
+}
+
+/// One finished cell (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellRecord {
+    /// [`CELL_SCHEMA`].
+    pub schema: String,
+    /// The study's name.
+    pub study: String,
+    /// Git revision that ran it.
+    pub revision: String,
+    /// Position in the plan.
+    pub index: usize,
+    /// Stable identity.
+    pub id: String,
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Variant name (`torch`, `jax+init`, …).
+    pub variant: String,
+    /// Its anchor.
+    pub anchor: String,
+    /// The flipped factor (`None` for an anchor).
+    pub factor: Option<String>,
+    /// Seed.
+    pub seed: u64,
+    /// The training configuration.
+    pub config: serde_json::Value,
+    /// The data used.
+    pub data: serde_json::Value,
+    /// Drift of the initial parameters.
+    pub initial_drift: DriftRecord,
+    /// Metrics after each epoch.
+    pub epochs: Vec<EpochRecord>,
+    /// Wall time (not deterministic; left out of `study.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+}
+
+/// Mean and sample standard deviation per epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Series {
+    /// Mean over seeds.
+    pub mean: Vec<f64>,
+    /// Sample standard deviation over seeds (`n − 1`; 0 for one seed).
+    pub std: Vec<f64>,
+}
+
+/// The cells of one (dataset, level, variant) over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Group {
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Variant.
+    pub variant: String,
+    /// Anchor.
+    pub anchor: String,
+    /// Flipped factor.
+    pub factor: Option<String>,
+    /// Seeds present.
+    pub seeds: Vec<u64>,
+    /// Per-epoch series of every metric the level has.
+    pub metrics: BTreeMap<String, Series>,
+}
+
+/// The effect of flipping one factor of one anchor on one metric at one epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Effect {
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Anchor.
+    pub anchor: String,
+    /// Factor.
+    pub factor: String,
+    /// Variant name.
+    pub variant: String,
+    /// `test_loss`, `test_acc`, ….
+    pub metric: String,
+    /// `first` (after epoch 1) or `final` (after the last epoch).
+    pub at: String,
+    /// Seeds paired.
+    pub n: usize,
+    /// Mean of the anchor's cells.
+    pub anchor_mean: f64,
+    /// Mean of the variant's cells.
+    pub variant_mean: f64,
+    /// Mean of the paired differences `variant − anchor`.
+    pub mean_diff: f64,
+    /// 95% interval (`None` below two seeds).
+    pub ci_low: Option<f64>,
+    /// 95% interval (`None` below two seeds).
+    pub ci_high: Option<f64>,
+    /// Every paired run gave exactly the anchor's numbers: the factor does not act here.
+    pub identical: bool,
+}
+
+impl Effect {
+    /// The interval excludes zero.
+    pub fn separates(&self) -> bool {
+        match (self.ci_low, self.ci_high) {
+            (Some(lo), Some(hi)) => lo > 0.0 || hi < 0.0,
+            _ => false,
+        }
+    }
+}
+
+/// How the intervals are computed (stored in `study.json`).
+pub const INTERVAL: &str = "95% Student-t interval of the mean paired difference (variant − anchor, paired by seed), n − 1 degrees of freedom";
+
+/// `study.json` (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyReport {
+    /// [`STUDY_SCHEMA`].
+    pub schema: String,
+    /// The study's name.
+    pub name: String,
+    /// Revision of the cells (the first cell's; `mixed` when they differ).
+    pub revision: String,
+    /// The design.
+    pub design: serde_json::Value,
+    /// Cells in the plan.
+    pub cells_planned: usize,
+    /// Cells with results.
+    pub cells_done: usize,
+    /// Identities of planned cells without a result.
+    pub missing: Vec<String>,
+    /// The cells (wall times removed), by index.
+    pub cells: Vec<CellRecord>,
+    /// Aggregates over seeds.
+    pub groups: Vec<Group>,
+    /// Effects of every factor.
+    pub effects: Vec<Effect>,
+    /// [`INTERVAL`].
+    pub interval: String,
+    /// The conclusion, one sentence per dataset and level.
+    pub conclusion: Vec<String>,
+}
+
+/// The two-sided 97.5% quantile of Student's t with `df` degrees of freedom: exact to 3
+/// decimals from a table up to 30, then `1.96 + 2.5/df` (within 0.002 of the true value).
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+        2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        _ => 1.96 + 2.5 / df as f64,
+    }
+}
+
+/// Mean and sample standard deviation (`n − 1`; 0 for one value).
+pub fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    if x.len() < 2 {
+        return (m, 0.0);
+    }
+    (m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
+}
+
+/// Mean of `d` with its 95% t interval (`None` below two values).
+pub fn t_interval(d: &[f64]) -> (f64, Option<(f64, f64)>) {
+    let (m, s) = mean_std(d);
+    if d.len() < 2 {
+        return (m, None);
+    }
+    let h = t975(d.len() - 1) * s / (d.len() as f64).sqrt();
+    (m, Some((m - h, m + h)))
+}
+
+fn group_key(c: &CellRecord) -> (String, u8, String) {
+    (c.dataset.clone(), c.level, c.variant.clone())
+}
+
+/// Aggregate cells over seeds: one [`Group`] per (dataset, level, variant), in first-cell order.
+pub fn groups(cells: &[CellRecord]) -> Vec<Group> {
+    let mut order: Vec<(String, u8, String)> = Vec::new();
+    let mut by: BTreeMap<(String, u8, String), Vec<&CellRecord>> = BTreeMap::new();
+    for c in cells {
+        let k = group_key(c);
+        if !by.contains_key(&k) {
+            order.push(k.clone());
+        }
+        by.entry(k).or_default().push(c);
+    }
+    order
+        .into_iter()
+        .map(|k| {
+            let cs = &by[&k];
+            let epochs = cs.iter().map(|c| c.epochs.len()).min().unwrap_or(0);
+            let mut metrics = BTreeMap::new();
+            for m in METRICS {
+                let cols: Vec<Vec<f64>> = (0..epochs).map(|e| cs.iter().filter_map(|c| c.epochs[e].get(m)).collect()).collect();
+                if cols.iter().all(|v| v.len() == cs.len()) && epochs > 0 {
+                    let (mean, std) = cols.iter().map(|v| mean_std(v)).unzip();
+                    metrics.insert(m.to_string(), Series { mean, std });
+                }
+            }
+            Group { dataset: k.0.clone(), level: k.1, variant: k.2.clone(), anchor: cs[0].anchor.clone(), factor: cs[0].factor.clone(), seeds: cs.iter().map(|c| c.seed).collect(), metrics }
+        })
+        .collect()
+}
+
+/// The metrics whose effects are computed, and the epochs.
+pub const EFFECT_METRICS: [&str; 4] = ["test_loss", "test_acc", "train_loss", "train_acc"];
+
+/// The effect of every factor from every anchor (paired by seed), at the first and last epoch.
+pub fn effects(cells: &[CellRecord]) -> Vec<Effect> {
+    let mut out = Vec::new();
+    let anchors: Vec<&CellRecord> = cells.iter().filter(|c| c.factor.is_none()).collect();
+    let mut seen: Vec<(String, u8, String)> = Vec::new();
+    for v in cells.iter().filter(|c| c.factor.is_some()) {
+        let k = group_key(v);
+        if seen.contains(&k) {
+            continue;
+        }
+        seen.push(k.clone());
+        let pairs: Vec<(&CellRecord, &CellRecord)> = cells
+            .iter()
+            .filter(|c| group_key(c) == k)
+            .filter_map(|c| anchors.iter().find(|a| a.dataset == c.dataset && a.level == c.level && a.variant == c.anchor && a.seed == c.seed).map(|a| (*a, c)))
+            .collect();
+        if pairs.is_empty() {
+            continue;
+        }
+        let identical = pairs.iter().all(|(a, c)| a.epochs == c.epochs);
+        for m in EFFECT_METRICS {
+            for at in ["first", "final"] {
+                let pick = |c: &CellRecord| {
+                    let e = if at == "first" { c.epochs.first() } else { c.epochs.last() };
+                    e.and_then(|e| e.get(m))
+                };
+                let vals: Vec<(f64, f64)> = pairs.iter().filter_map(|(a, c)| Some((pick(a)?, pick(c)?))).collect();
+                if vals.is_empty() {
+                    continue;
+                }
+                let d: Vec<f64> = vals.iter().map(|(a, c)| c - a).collect();
+                let (mean_diff, ci) = t_interval(&d);
+                out.push(Effect {
+                    dataset: v.dataset.clone(),
+                    level: v.level,
+                    anchor: v.anchor.clone(),
+                    factor: v.factor.clone().unwrap_or_default(),
+                    variant: v.variant.clone(),
+                    metric: m.into(),
+                    at: at.into(),
+                    n: d.len(),
+                    anchor_mean: mean_std(&vals.iter().map(|p| p.0).collect::<Vec<_>>()).0,
+                    variant_mean: mean_std(&vals.iter().map(|p| p.1).collect::<Vec<_>>()).0,
+                    mean_diff,
+                    ci_low: ci.map(|c| c.0),
+                    ci_high: ci.map(|c| c.1),
+                    identical,
+                });
+            }
+        }
+    }
+    out
+}
+
+fn signed(x: f64, pct: bool) -> String {
+    if pct { format!("{:+.2} pt", 100.0 * x) } else { format!("{x:+.3}") }
+}
+
+fn interval(e: &Effect, pct: bool) -> String {
+    if e.identical {
+        return "0 (identical runs)".into();
+    }
+    let s = if pct { 100.0 } else { 1.0 };
+    match (e.ci_low, e.ci_high) {
+        (Some(lo), Some(hi)) if pct => format!("{} [{:+.2}, {:+.2}]", signed(e.mean_diff, true), s * lo, s * hi),
+        (Some(lo), Some(hi)) => format!("{} [{lo:+.3}, {hi:+.3}]", signed(e.mean_diff, false)),
+        _ => format!("{} (one seed: no interval)", signed(e.mean_diff, pct)),
+    }
+}
+
+/// The conclusion: for each dataset and level, which factor moves the final test loss (and
+/// accuracy) most among those whose interval excludes zero, and what initialisation does.
+pub fn conclusion(effects: &[Effect]) -> Vec<String> {
+    let mut keys: Vec<(String, u8)> = Vec::new();
+    for e in effects {
+        if !keys.contains(&(e.dataset.clone(), e.level)) {
+            keys.push((e.dataset.clone(), e.level));
+        }
+    }
+    let mut out = Vec::new();
+    for (ds, level) in keys {
+        for (metric, what, pct) in [("test_loss", "final test loss", false), ("test_acc", "final test accuracy", true)] {
+            let here: Vec<&Effect> = effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && e.at == "final").collect();
+            let mut factors: Vec<String> = here.iter().map(|e| e.factor.clone()).collect();
+            factors.sort();
+            factors.dedup();
+            let of = |f: &str| -> Vec<&Effect> { here.iter().copied().filter(|e| e.factor == f).collect() };
+            let describe = |f: &str| -> String { of(f).iter().map(|e| format!("{} from the {} anchor", interval(e, pct), e.anchor)).collect::<Vec<_>>().join(", ") };
+            let size = |f: &str| of(f).iter().filter(|e| e.separates()).map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
+            let mut sep: Vec<String> = factors.iter().filter(|f| of(f).iter().any(|e| e.separates())).cloned().collect();
+            sep.sort_by(|a, b| size(b).total_cmp(&size(a)));
+            let mut s = format!("{ds}, level {level}, {what}: ");
+            match sep.first() {
+                None => s.push_str("no factor's 95% interval excludes zero; nothing separates at this scale."),
+                Some(top) => {
+                    s.push_str(&format!("`{top}` moves it most, by {}.", describe(top)));
+                    if sep.len() > 1 {
+                        let rest: Vec<String> = sep[1..].iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
+                        s.push_str(&format!(" Also separating: {}.", rest.join("; ")));
+                    }
+                }
+            }
+            if factors.iter().any(|f| f == "init") && sep.first().map(String::as_str) != Some("init") {
+                let verdict = if of("init").iter().all(|e| e.identical) {
+                    "does not act at this level"
+                } else if of("init").iter().any(|e| e.separates()) {
+                    "separates too"
+                } else {
+                    "does not separate (its interval contains zero from every anchor)"
+                };
+                s.push_str(&format!(" Initialisation (`init`: {}) {verdict}.", describe("init")));
+            }
+            out.push(s);
+        }
+    }
+    out
+}
+
+/// Build `study.json` from the finished cells (any order; wall times dropped).
+pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: Vec<CellRecord>) -> StudyReport {
+    let mut cells: Vec<CellRecord> = cells.into_iter().map(|mut c| {
+        c.seconds = None;
+        c
+    }).collect();
+    cells.sort_by_key(|c| c.index);
+    let missing: Vec<String> = planned.iter().filter(|id| !cells.iter().any(|c| &&c.id == id)).cloned().collect();
+    let revs: Vec<&str> = cells.iter().map(|c| c.revision.as_str()).collect();
+    let revision = match revs.first() {
+        None => "none".into(),
+        Some(r) if revs.iter().all(|x| x == r) => r.to_string(),
+        Some(_) => "mixed".into(),
+    };
+    let effects = effects(&cells);
+    StudyReport {
+        schema: STUDY_SCHEMA.into(),
+        name: name.into(),
+        revision,
+        design,
+        cells_planned: planned.len(),
+        cells_done: cells.len(),
+        missing,
+        groups: groups(&cells),
+        conclusion: conclusion(&effects),
+        effects,
+        interval: INTERVAL.into(),
+        cells,
+    }
+}
+
+/// Per-epoch curves of the authors' own runs (`../shared/fixtures/authors-{torch,jax}`), mean
+/// over their repetitions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AuthorLog {
+    /// `pytorch` or `jax`.
+    pub framework: String,
+    /// qcreep's dataset name.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Repetitions averaged.
+    pub runs: usize,
+    /// Metric (qcreep's name) → mean per epoch.
+    pub mean: BTreeMap<String, Vec<f64>>,
+}
+
+/// Read the authors' logs under `dir` (`authors-torch/*.json`, `authors-jax/*.json`); files
+/// that do not parse are skipped with their reason in the second return value.
+pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
+    let mut runs: BTreeMap<(String, String, u8), Vec<BTreeMap<String, Vec<f64>>>> = BTreeMap::new();
+    let mut skipped = Vec::new();
+    for (sub, fw) in [("authors-torch", "pytorch"), ("authors-jax", "jax")] {
+        let Ok(rd) = std::fs::read_dir(dir.join(sub)) else { continue };
+        let mut paths: Vec<_> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json")).collect();
+        paths.sort();
+        for p in paths {
+            let name = p.file_name().and_then(|s| s.to_str()).unwrap_or_default().to_string();
+            let ds = if name.contains("FashionMNIST") {
+                "fashion-mnist"
+            } else if name.contains("CIFAR10") {
+                "cifar10"
+            } else if name.contains("MNIST") {
+                "mnist"
+            } else {
+                continue;
+            };
+            let Some(level) = name.split("lvl").nth(1).and_then(|s| s.trim_start_matches('_').chars().next()).and_then(|c| c.to_digit(10)) else { continue };
+            let parsed: Result<BTreeMap<String, Vec<f64>>, String> = std::fs::read_to_string(&p).map_err(|e| e.to_string()).and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()));
+            let raw = match parsed {
+                Ok(r) => r,
+                Err(e) => {
+                    skipped.push(format!("{}: {e}", p.display()));
+                    continue;
+                }
+            };
+            let mut m = BTreeMap::new();
+            for (k, v) in raw {
+                let key = match k.as_str() {
+                    "train_losses" | "train_loss" => "train_loss",
+                    "test_losses" | "test_loss" => "test_loss",
+                    "train_accs" | "train_acc" => "train_acc",
+                    "test_accs" | "test_acc" => "test_acc",
+                    _ => continue,
+                };
+                m.insert(key.to_string(), v);
+            }
+            runs.entry((fw.to_string(), ds.to_string(), level as u8)).or_default().push(m);
+        }
+    }
+    let logs = runs
+        .into_iter()
+        .map(|((fw, ds, level), rs)| {
+            let mut mean = BTreeMap::new();
+            for m in ["train_loss", "test_loss", "train_acc", "test_acc"] {
+                let len = rs.iter().map(|r| r.get(m).map_or(0, Vec::len)).min().unwrap_or(0);
+                if len > 0 {
+                    mean.insert(m.to_string(), (0..len).map(|e| rs.iter().map(|r| r[m][e]).sum::<f64>() / rs.len() as f64).collect());
+                }
+            }
+            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), mean }
+        })
+        .collect();
+    (logs, skipped)
+}
+
+/// The paper's dataset label for qcreep's dataset name.
+pub fn paper_dataset(ds: &str) -> &'static str {
+    match ds {
+        "mnist" => "MNIST",
+        "fashion-mnist" => "FashionMNIST",
+        "cifar10" => "CIFAR-10",
+        _ => "?",
+    }
+}
+
+fn fmt_metric(v: f64, pct: bool) -> String {
+    if pct { format!("{:.1}", 100.0 * v) } else { format!("{v:.3}") }
+}
+
+/// `report.md`: conclusion, effects, the paper's tables beside ours, drift, per-epoch anchors
+/// beside the authors' logs, plots.
+pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots: &[String], command: &str) -> String {
+    let mut s = String::new();
+    let d = &r.design;
+    s.push_str(&format!("# Discrepancy study `{}`\n\n", r.name));
+    s.push_str(&format!(
+        "Made by `{command}` at revision `{}`: {} of {} cells done. Design: datasets {}, levels {}, seeds {}, epochs {}, training sample {}, test sample {} (class-balanced, subset seed {}), device {} {}.\n\n",
+        r.revision,
+        r.cells_done,
+        r.cells_planned,
+        d["datasets"],
+        d["levels"],
+        d["seeds"],
+        d.get("epochs").map(|e| if e.is_null() { "the protocol's".to_string() } else { e.to_string() }).unwrap_or_default(),
+        d.get("limit_train").map(|v| if v.is_null() { "all".into() } else { v.to_string() }).unwrap_or_default(),
+        d.get("limit_test").map(|v| if v.is_null() { "all".into() } else { v.to_string() }).unwrap_or_default(),
+        d["subset_seed"],
+        d["device"].as_str().unwrap_or("?"),
+        d["dtype"].as_str().unwrap_or("?"),
+    ));
+    if !r.missing.is_empty() {
+        s.push_str(&format!("**Incomplete: {} cells missing** (first: `{}`); numbers below use the finished cells only.\n\n", r.missing.len(), r.missing[0]));
+    }
+    s.push_str("Anchors: **torch** = complex parameters, torch protocol (batch 200, lr 5e-4), torch init, train accuracy before the update, code convention; **jax** = real parameters, jax protocol (batch 1000, lr 5e-3), jax init, train accuracy after the update, code convention. A variant flips one factor of one anchor (SPEC §6).\n\n");
+    s.push_str("## Conclusion\n\n");
+    for c in &r.conclusion {
+        s.push_str(&format!("- {c}\n"));
+    }
+    s.push_str(&format!("\nIntervals: {}. \"identical runs\" means the factor does not act at that level (e.g. parameter dtype at level 0, which has no quantum parameter).\n\n", r.interval));
+    s.push_str("## Effects (variant − anchor)\n\n");
+    let mut keys: Vec<(String, u8)> = Vec::new();
+    for e in &r.effects {
+        if !keys.contains(&(e.dataset.clone(), e.level)) {
+            keys.push((e.dataset.clone(), e.level));
+        }
+    }
+    for (ds, level) in &keys {
+        s.push_str(&format!("### {ds}, level {level}\n\n| anchor | factor | first-epoch test loss | final test loss | first-epoch test acc | final test acc |\n|---|---|---|---|---|---|\n"));
+        let mut rows: Vec<(String, String)> = r.effects.iter().filter(|e| &e.dataset == ds && e.level == *level).map(|e| (e.anchor.clone(), e.factor.clone())).collect();
+        rows.dedup();
+        for (a, f) in rows {
+            let cell = |m: &str, at: &str, pct: bool| {
+                r.effects.iter().find(|e| &e.dataset == ds && e.level == *level && e.anchor == a && e.factor == f && e.metric == m && e.at == at).map(|e| {
+                    let t = interval(e, pct);
+                    if e.separates() { format!("**{t}**") } else { t }
+                }).unwrap_or_else(|| "—".into())
+            };
+            s.push_str(&format!("| {a} | {f} | {} | {} | {} | {} |\n", cell("test_loss", "first", false), cell("test_loss", "final", false), cell("test_acc", "first", true), cell("test_acc", "final", true)));
+        }
+        s.push_str("\nBold: the interval excludes zero. Accuracy differences in percentage points.\n\n");
+    }
+    s.push_str("## The paper's tables beside ours\n\nEach cell: **ours** (paper). Ours: mean over seeds of the anchor's cells at this study's scale (see the design above); the paper: 5 repetitions on the full datasets, 50 (PyTorch) or 100 (JAX) epochs. Accuracies in %.\n\n");
+    let group = |ds: &str, level: u8, variant: &str| r.groups.iter().find(|g| g.dataset == ds && g.level == level && g.variant == variant);
+    let datasets: Vec<String> = {
+        let mut v: Vec<String> = r.groups.iter().map(|g| g.dataset.clone()).collect();
+        v.dedup();
+        v
+    };
+    for (anchor, fw, suffix) in [("torch", "PyTorch", ""), ("jax", "JAX", "-jax")] {
+        let tables = [
+            ("average", format!("tab:res-avg{suffix}"), "final epoch, mean over seeds"),
+            ("standard_deviation", format!("tab:res-std{suffix}"), "final epoch, sample standard deviation over seeds"),
+            ("train_minus_test", format!("tab:res-train-test-diff{suffix}"), "final epoch, train − test of the means"),
+            ("first_iteration_average", format!("tab:res-avg-{}-first-iter", if anchor == "torch" { "torch" } else { "jax" }), "after the first epoch, mean over seeds"),
+        ];
+        for (stat, label, what) in tables {
+            let Some(t) = paper.tables.iter().find(|t| t.label == label) else { continue };
+            s.push_str(&format!("### {fw} (`{label}`) vs the {anchor} anchor: {what}\n\n| dataset | metric | level 0 | level 1 | level 2 |\n|---|---|---|---|---|\n"));
+            for row in &t.rows {
+                let ds = match row.dataset.as_str() {
+                    "MNIST" => "mnist",
+                    "FashionMNIST" => "fashion-mnist",
+                    _ => "cifar10",
+                };
+                let mut cells = Vec::new();
+                for level in 0..3u8 {
+                    let paper_v = row.levels.iter().position(|&l| l == level).map(|i| row.text[i].clone()).unwrap_or_else(|| "—".into());
+                    let ours = group(ds, level, anchor).and_then(|g| {
+                        let pct = row.percent;
+                        let last = |m: &str| g.metrics.get(m).and_then(|s| s.mean.last().copied());
+                        let v = match (stat, row.metric.as_str()) {
+                            ("average", m) | ("first_iteration_average", m) => {
+                                let key = metric_key(m)?;
+                                let ser = g.metrics.get(key)?;
+                                if stat == "average" { ser.mean.last().copied() } else { ser.mean.first().copied() }
+                            }
+                            ("standard_deviation", m) => g.metrics.get(metric_key(m)?)?.std.last().copied(),
+                            ("train_minus_test", "Loss") => Some(last("train_loss")? - last("test_loss")?),
+                            ("train_minus_test", "Accuracy") => Some(last("train_acc")? - last("test_acc")?),
+                            _ => None,
+                        }?;
+                        Some(fmt_metric(v, pct))
+                    });
+                    cells.push(match ours {
+                        Some(o) => format!("**{o}** ({paper_v})"),
+                        None => format!("— ({paper_v})"),
+                    });
+                }
+                if datasets.iter().any(|d| d == ds) || stat == "average" {
+                    s.push_str(&format!("| {} | {} | {} |\n", row.dataset, row.metric, cells.join(" | ")));
+                }
+            }
+            s.push('\n');
+        }
+    }
+    s.push_str("## Unitarity and normalisation drift\n\nMax over the SU layers of ‖U†U − I‖_F, max of ‖G − G†‖_F over the generators, max over a test batch of |‖ψ‖² − 1| (level 2): after the last epoch, mean ± std over seeds (— where the level has no such layer).\n\n| dataset | level | variant | ‖U†U − I‖_F | ‖G − G†‖_F | \\|‖ψ‖² − 1\\| |\n|---|---|---|---|---|---|\n");
+    for g in &r.groups {
+        let f = |m: &str| g.metrics.get(m).and_then(|s| Some(format!("{:.3e} ± {:.1e}", s.mean.last()?, s.std.last()?))).unwrap_or_else(|| "—".into());
+        s.push_str(&format!("| {} | {} | {} | {} | {} | {} |\n", g.dataset, g.level, g.variant, f("unitarity"), f("hermiticity"), f("psi_norm")));
+    }
+    s.push_str("\n## Per epoch: anchors beside the authors' own runs\n\nMean ± std over seeds (ours) and the mean of the authors' published per-epoch logs (`fixtures/authors-*`, full datasets) at the same epoch.\n\n");
+    for g in r.groups.iter().filter(|g| g.factor.is_none()) {
+        let fw = if g.anchor == "torch" { "pytorch" } else { "jax" };
+        let log = logs.iter().find(|l| l.framework == fw && l.dataset == g.dataset && l.level == g.level);
+        s.push_str(&format!(
+            "### {} level {}, {} anchor{}\n\n| epoch | test loss | test acc % | train loss | train acc % |\n|---|---|---|---|---|\n",
+            g.dataset,
+            g.level,
+            g.anchor,
+            log.map(|l| format!(" (authors' {fw}: {} runs)", l.runs)).unwrap_or_else(|| format!(" (no authors' {fw} log for this dataset and level)"))
+        ));
+        let n = g.metrics.get("test_loss").map_or(0, |s| s.mean.len());
+        for e in 0..n {
+            let c = |m: &str, pct: bool| {
+                let sr = &g.metrics[m];
+                let k = if pct { 100.0 } else { 1.0 };
+                let ours = if pct { format!("{:.2} ± {:.2}", k * sr.mean[e], k * sr.std[e]) } else { format!("{:.4} ± {:.4}", sr.mean[e], sr.std[e]) };
+                match log.and_then(|l| l.mean.get(m)).and_then(|v| v.get(e)) {
+                    Some(a) if pct => format!("{ours} ({:.2})", k * a),
+                    Some(a) => format!("{ours} ({a:.4})"),
+                    None => ours,
+                }
+            };
+            s.push_str(&format!("| {} | {} | {} | {} | {} |\n", e + 1, c("test_loss", false), c("test_acc", true), c("train_loss", false), c("train_acc", true)));
+        }
+        s.push('\n');
+    }
+    if !plots.is_empty() {
+        s.push_str("## Plots\n\nMean ± std bands over seeds per epoch; anchors thick, torch-side variants warm, jax-side cool; the authors' logs dashed (dark red PyTorch, dark blue JAX) where they exist.\n\n");
+        for p in plots {
+            s.push_str(&format!("![{p}]({p})\n"));
+        }
+    }
+    s
+}
+
+fn metric_key(paper_metric: &str) -> Option<&'static str> {
+    match paper_metric {
+        "Train Loss" => Some("train_loss"),
+        "Test Loss" => Some("test_loss"),
+        "Train Accuracy" => Some("train_acc"),
+        "Test Accuracy" => Some("test_acc"),
+        _ => None,
+    }
+}
