@@ -67,21 +67,49 @@ fn bad_files_name_the_key() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// Cases: `QCREEP_FUZZ_CASES` (default 10,000), as for every other reader (backends/tests/fuzz.rs).
+fn cases() -> u32 {
+    std::env::var("QCREEP_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(10_000)
+}
+
+/// A mutation of the good file: truncate, overwrite a byte, insert bytes.
+fn mutate(seed: &[u8], ms: &[(u8, usize, Vec<u8>)]) -> Vec<u8> {
+    let mut v = seed.to_vec();
+    for (kind, i, bytes) in ms {
+        let n = v.len().max(1);
+        match kind % 3 {
+            0 => v.truncate(i % n),
+            1 if !v.is_empty() => v[i % n] = bytes.first().copied().unwrap_or(0),
+            _ => {
+                let at = i % (v.len() + 1);
+                v.splice(at..at, bytes.iter().copied());
+            }
+        }
+    }
+    v
+}
+
+fn check(bytes: &[u8]) -> Result<(), TestCaseError> {
+    let text = String::from_utf8_lossy(bytes);
+    match StudySpec::from_toml(&text, "f.toml") {
+        Ok(s) => prop_assert!(s.validate().is_ok(), "accepted an invalid spec"),
+        Err(e) => prop_assert!(e.to_string().starts_with("f.toml"), "error does not name the file: {e}"),
+    }
+    Ok(())
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
-    /// Any bytes, and any single-byte corruption of a good file: an error or a valid spec.
+    #![proptest_config(ProptestConfig { cases: cases(), failure_persistence: None, ..ProptestConfig::default() })]
+    /// Arbitrary bytes: an error naming the file, or a valid spec; never a panic.
     #[test]
-    fn fuzzed_files_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200), at in 0usize..GOOD.len(), b in any::<u8>()) {
-        let text = String::from_utf8_lossy(&bytes);
-        if let Ok(s) = StudySpec::from_toml(&text, "f.toml") {
-            prop_assert!(s.validate().is_ok());
-        }
-        let mut g = GOOD.as_bytes().to_vec();
-        g[at] = b;
-        let text = String::from_utf8_lossy(&g);
-        if let Ok(s) = StudySpec::from_toml(&text, "f.toml") {
-            prop_assert!(s.validate().is_ok());
-        }
+    fn fuzzed_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
+        check(&bytes)?;
+    }
+
+    /// Mutations of a good file (values, keys and brackets broken one byte at a time).
+    #[test]
+    fn mutated_files_never_panic(ms in proptest::collection::vec((any::<u8>(), any::<usize>(), proptest::collection::vec(any::<u8>(), 1..8)), 1..4)) {
+        check(&mutate(GOOD.as_bytes(), &ms))?;
     }
 }
 

@@ -516,6 +516,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
+    // Reports name the sources this binary was built from (cli/build.rs), not the working tree
+    // it runs in.
+    let rev = env!("QCREEP_BUILD_REVISION");
+    if rev != "unknown" {
+        qcreep_reports::set_revision(rev);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(c) => c,

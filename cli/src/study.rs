@@ -185,6 +185,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         line(&bar, format!("resuming: {} of {} cells finished", done.len(), cells.len()));
     }
     let mut finished = done.len();
+    let started = std::time::Instant::now();
     for cell in todo {
         let base = bar.position();
         let w = weight(cell);
@@ -199,7 +200,10 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
                 finished += 1;
                 bar.set_position(base + w);
                 let last = r.epochs.last();
-                line(&bar, format!("{:>4}/{} {}: test loss {:.4}, acc {:.2}% ({:.1} s)", finished, cells.len(), r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0)));
+                // The ETA weighs the cells still to run by images × epochs × level cost.
+                let (run, left) = ((base + w - before) as f64, (total - base - w) as f64);
+                let eta = started.elapsed().as_secs_f64() * left / run.max(1.0);
+                line(&bar, format!("{:>4}/{} {}: test loss {:.4}, acc {:.2}% ({:.1} s; ETA {})", finished, cells.len(), r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0), hms(eta)));
             }
             Err(e) => {
                 bar.abandon();
@@ -213,6 +217,11 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command)?;
     print_conclusion(&c, &args.out);
     Ok(ExitCode::SUCCESS)
+}
+
+fn hms(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 /// A training fault exits 1; bad input or data exits 2.

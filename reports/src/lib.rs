@@ -181,8 +181,20 @@ impl ConformanceReport {
     }
 }
 
-/// The git revision of the working tree, or `unknown`.
+static BUILD_REVISION: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Set the revision every report names: the binary's build revision (the `qcreep` binary calls
+/// this first thing). Later calls are ignored.
+pub fn set_revision(rev: &str) {
+    let _ = BUILD_REVISION.set(rev.to_string());
+}
+
+/// The revision set by [`set_revision`], else the git revision of the current working tree, or
+/// `unknown`.
 pub fn revision() -> String {
+    if let Some(r) = BUILD_REVISION.get() {
+        return r.clone();
+    }
     std::process::Command::new("git")
         .args(["describe", "--always", "--dirty", "--abbrev=12"])
         .output()

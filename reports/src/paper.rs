@@ -7,8 +7,10 @@
 //!   "paper": "<citation>",
 //!   "tables": [ { "label": "tab:res-avg",     // the LaTeX \label
 //!                 "framework": "pytorch" | "jax",
-//!                 "statistic": "average" | "standard_deviation" | "train_minus_test"
+//!                 "statistic": "average" | "standard_deviation" | "test_minus_train"
 //!                            | "first_iteration_average",
+//!                 "scale": f64,                // the printed cells times this are the values
+//!                                              // (1e-3 for the "(×10⁻³)" std tables)
 //!                 "line": usize,               // line of the \label in the source
 //!                 "rows": [ { "dataset": "MNIST" | "FashionMNIST" | "CIFAR-10",
 //!                             "metric": "Train Loss" | "Test Loss" | "Train Accuracy"
@@ -20,9 +22,12 @@
 //!                             "text": [str; 3] // the cells as printed (trailing zeros kept)
 //!                           } ] } ] }
 //! ```
-//! Values are exactly as printed: accuracies with `percent` are percentages; the others are the
-//! paper's numbers without a unit (its standard-deviation and train − test tables do not say
-//! whether their accuracy rows are fractions or percentage points, so neither does this file).
+//! Values are exactly as printed (multiply by `scale` for the quantity): accuracies with
+//! `percent` are percentages; the standard-deviation and difference tables print accuracies
+//! without a `%`, as fractions (the difference table's accuracy rows equal the differences of the
+//! average table's percentages divided by 100, e.g. FashionMNIST level 0: 83.6 − 87.6 → −0.0393).
+//! The "train-test-diff" tables' column header is `test_metric-train_metric`: they hold
+//! test − train, which is what `test_minus_train` says (their labels notwithstanding).
 //! [`parse_latex`] reads the same tables out of the LaTeX independently of the script that wrote
 //! the file, and `reports/tests/paper.rs` holds the two against each other.
 use serde::{Deserialize, Serialize};
@@ -54,6 +59,8 @@ pub struct PaperTable {
     pub framework: String,
     /// What the cells are (module docs).
     pub statistic: String,
+    /// The printed cells times `scale` are the values (module docs).
+    pub scale: f64,
     /// Line of the label in the source.
     pub line: usize,
     /// Rows in the paper's order.
@@ -124,6 +131,37 @@ pub enum LatexError {
         /// The label.
         label: String,
     },
+}
+
+/// The header of every `tab:res-…` table: `(label, scale, difference)`: the `$\times 10^{k}$`
+/// factor of its cells (1 when there is none) and the difference formula of its header
+/// (`test_metric-train_metric`), if any.
+pub fn parse_headers(tex: &str) -> Vec<(String, f64, Option<String>)> {
+    let lines: Vec<&str> = tex.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let Some(start) = l.find("\\label{tab:res-") else { continue };
+        let rest = &l[start + "\\label{".len()..];
+        let label = rest[..rest.find('}').unwrap_or(rest.len())].to_string();
+        let (mut scale, mut diff) = (1.0, None);
+        for t in lines[i + 1..].iter().take_while(|t| !t.contains("\\midrule")) {
+            if let Some(k) = t.find("\\times 10^{") {
+                let e = &t[k + "\\times 10^{".len()..];
+                if let Ok(p) = e[..e.find('}').unwrap_or(e.len())].parse::<i32>() {
+                    scale = 10f64.powi(p);
+                }
+            }
+            if let Some(k) = t.find("\\texttt{") {
+                let e = &t[k + "\\texttt{".len()..];
+                let f = e[..e.find('}').unwrap_or(e.len())].replace("\\_", "_");
+                if f.contains('-') {
+                    diff = Some(f);
+                }
+            }
+        }
+        out.push((label, scale, diff));
+    }
+    out
 }
 
 /// Every table labelled `tab:res-…` in the LaTeX source: `(label, line, rows)`, rows as

@@ -208,7 +208,7 @@ pub struct StudyReport {
     pub schema: String,
     /// The study's name.
     pub name: String,
-    /// Revision of the cells (the first cell's; `mixed` when they differ).
+    /// Revision of the cells (`mixed: a, b` when they differ).
     pub revision: String,
     /// The design.
     pub design: serde_json::Value,
@@ -430,7 +430,12 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
     let revision = match revs.first() {
         None => "none".into(),
         Some(r) if revs.iter().all(|x| x == r) => r.to_string(),
-        Some(_) => "mixed".into(),
+        Some(_) => {
+            let mut d: Vec<&str> = revs.clone();
+            d.sort();
+            d.dedup();
+            format!("mixed: {}", d.join(", "))
+        }
     };
     let effects = effects(&cells);
     StudyReport {
@@ -600,8 +605,8 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     for (anchor, fw, suffix) in [("torch", "PyTorch", ""), ("jax", "JAX", "-jax")] {
         let tables = [
             ("average", format!("tab:res-avg{suffix}"), "final epoch, mean over seeds"),
-            ("standard_deviation", format!("tab:res-std{suffix}"), "final epoch, sample standard deviation over seeds"),
-            ("train_minus_test", format!("tab:res-train-test-diff{suffix}"), "final epoch, train − test of the means"),
+            ("standard_deviation", format!("tab:res-std{suffix}"), "final epoch, sample standard deviation over seeds, ×10⁻³ as the paper prints it (accuracies as fractions)"),
+            ("test_minus_train", format!("tab:res-train-test-diff{suffix}"), "final epoch, test − train of the means (the paper's header: test_metric − train_metric; accuracies as fractions)"),
             ("first_iteration_average", format!("tab:res-avg-{}-first-iter", if anchor == "torch" { "torch" } else { "jax" }), "after the first epoch, mean over seeds"),
         ];
         for (stat, label, what) in tables {
@@ -626,11 +631,12 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
                                 if stat == "average" { ser.mean.last().copied() } else { ser.mean.first().copied() }
                             }
                             ("standard_deviation", m) => g.metrics.get(metric_key(m)?)?.std.last().copied(),
-                            ("train_minus_test", "Loss") => Some(last("train_loss")? - last("test_loss")?),
-                            ("train_minus_test", "Accuracy") => Some(last("train_acc")? - last("test_acc")?),
+                            ("test_minus_train", "Loss") => Some(last("test_loss")? - last("train_loss")?),
+                            ("test_minus_train", "Accuracy") => Some(last("test_acc")? - last("train_acc")?),
                             _ => None,
                         }?;
-                        Some(fmt_metric(v, pct))
+                        // In the paper's printed unit: its cells times `scale` are the values.
+                        Some(fmt_metric(v / t.scale, pct))
                     });
                     cells.push(match ours {
                         Some(o) => format!("**{o}** ({paper_v})"),

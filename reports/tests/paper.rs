@@ -2,7 +2,7 @@
 //! LaTeX source in `../shared/seed/`: every `tab:res-…` table, every row, every cell as printed,
 //! with its line. The file was written by a one-off script; `parse_latex` reads the tables
 //! again, independently.
-use qcreep_reports::paper::{PaperTables, parse_latex};
+use qcreep_reports::paper::{PaperTables, parse_headers, parse_latex};
 
 fn seed() -> String {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/");
@@ -57,6 +57,36 @@ fn transcription_matches_the_latex_cell_by_cell() {
             assert!(r.percent && r.values.iter().all(|v| (0.0..=100.0).contains(v)), "{} {} {}: {:?}", t.label, r.dataset, r.metric, r.values);
         }
     }
+}
+
+#[test]
+fn scales_and_difference_direction_match_the_headers() {
+    let tables = PaperTables::bundled().unwrap();
+    let mut failures = Vec::new();
+    for (label, scale, diff) in parse_headers(&seed()) {
+        let Some(t) = tables.table(&label) else { continue };
+        if t.scale != scale {
+            failures.push(format!("{label}: header scale {scale}, file {}", t.scale));
+        }
+        let want = match diff.as_deref() {
+            Some("test_metric-train_metric") => "test_minus_train",
+            Some(f) => {
+                failures.push(format!("{label}: unknown difference {f}"));
+                continue;
+            }
+            None => t.statistic.as_str(),
+        };
+        if t.statistic != want || (diff.is_none() && t.statistic.contains("minus")) {
+            failures.push(format!("{label}: header {diff:?}, statistic {}", t.statistic));
+        }
+    }
+    // The standard-deviation tables are printed ×10⁻³; the difference tables are test − train:
+    // FashionMNIST level 0, 0.476 − 0.350 = 0.126 ≈ 0.125 as printed.
+    assert_eq!(tables.table("tab:res-std").map(|t| t.scale), Some(1e-3));
+    let avg = |m: &str| tables.value("tab:res-avg", "FashionMNIST", m, 0).unwrap().0;
+    let d = tables.value("tab:res-train-test-diff", "FashionMNIST", "Loss", 0).unwrap().0;
+    assert!((avg("Test Loss") - avg("Train Loss") - d).abs() < 2e-3, "test − train {} vs printed {d}", avg("Test Loss") - avg("Train Loss"));
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[test]

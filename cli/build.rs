@@ -1,0 +1,21 @@
+//! Records the git revision of the sources the binary is built from (`git describe --always
+//! --dirty`), so reports name the code that ran rather than the state of whatever working tree
+//! the binary happens to run in (a study's cells on a cluster, a tree edited during a long run).
+use std::process::Command;
+
+fn main() {
+    let rev = Command::new("git")
+        .args(["describe", "--always", "--dirty", "--abbrev=12"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into());
+    println!("cargo:rustc-env=QCREEP_BUILD_REVISION={rev}");
+    // Rerun when the commit, the index or any source of the workspace changes.
+    for p in ["../.git/HEAD", "../.git/index", "../Cargo.toml", "../backends/src", "../reference/src", "../conformance/src", "../reports/src", "../reports/paper", "../bench/src", "src"] {
+        println!("cargo:rerun-if-changed={p}");
+    }
+}
