@@ -70,8 +70,8 @@ impl StudySpec {
     ///
     /// - `quick`: real Fashion-MNIST, levels 0 and 2, every anchor and variant, 3 seeds,
     ///   3 epochs on a 2,000-image class-balanced training sample, scored on 1,000 test images:
-    ///   216 cells, sized to finish on a 2-core machine within 30 minutes (bench/README.md has
-    ///   the measured time).
+    ///   72 cells, sized to finish on a 2-core machine within 30 minutes (README.md has the
+    ///   measured time: 23 minutes).
     /// - `paper`: the full design: MNIST, Fashion-MNIST, CIFAR-10 × levels 0–2 × every variant ×
     ///   5 seeds, all images, each protocol's own epochs (50 / 100): 540 cells, for a cluster.
     pub fn preset(name: &str) -> Option<Self> {

@@ -94,7 +94,7 @@ fn load_spec(args: &StudyArgs, dir: &StudyDir) -> Result<StudySpec> {
 
 /// Relative cost of one training image at a level (for the ETA; bench/README.md step times).
 fn cost(level: u8) -> u64 {
-    if level == 2 { 35 } else { 1 }
+    if level == 2 { 70 } else { 1 }
 }
 
 /// Print a line above the bar, or plainly when the bar is hidden (stderr not a terminal: Slurm

@@ -133,6 +133,13 @@ pub enum LatexError {
     },
 }
 
+/// The `tab:res-…` label on a line, if any.
+fn result_label(line: &str) -> Option<String> {
+    let start = line.find("\\label{tab:res-")?;
+    let rest = &line[start + "\\label{".len()..];
+    Some(rest[..rest.find('}').unwrap_or(rest.len())].to_string())
+}
+
 /// The header of every `tab:res-…` table: `(label, scale, difference)`: the `$\times 10^{k}$`
 /// factor of its cells (1 when there is none) and the difference formula of its header
 /// (`test_metric-train_metric`), if any.
@@ -140,9 +147,7 @@ pub fn parse_headers(tex: &str) -> Vec<(String, f64, Option<String>)> {
     let lines: Vec<&str> = tex.lines().collect();
     let mut out = Vec::new();
     for (i, l) in lines.iter().enumerate() {
-        let Some(start) = l.find("\\label{tab:res-") else { continue };
-        let rest = &l[start + "\\label{".len()..];
-        let label = rest[..rest.find('}').unwrap_or(rest.len())].to_string();
+        let Some(label) = result_label(l) else { continue };
         let (mut scale, mut diff) = (1.0, None);
         for t in lines[i + 1..].iter().take_while(|t| !t.contains("\\midrule")) {
             if let Some(k) = t.find("\\times 10^{") {
@@ -172,9 +177,7 @@ pub fn parse_latex(tex: &str) -> Result<Vec<(String, usize, Vec<(String, String,
     let lines: Vec<&str> = tex.lines().collect();
     let mut out = Vec::new();
     for (i, l) in lines.iter().enumerate() {
-        let Some(start) = l.find("\\label{tab:res-") else { continue };
-        let rest = &l[start + "\\label{".len()..];
-        let label = rest[..rest.find('}').unwrap_or(rest.len())].to_string();
+        let Some(label) = result_label(l) else { continue };
         let mut rows = Vec::new();
         let mut dataset: Option<String> = None;
         let mut j = i + 1;

@@ -2,7 +2,7 @@
 //! bands over seeds per epoch, like the paper's figures. Anchors are drawn thick, the torch-side
 //! variants in warm colours, the jax-side ones in cool colours, the authors' own per-epoch logs
 //! dashed (dark red: PyTorch, dark blue: JAX); axes are labelled and every series is in the
-//! legend. A loss axis is log10 when one curve dwarfs the others ([`LOG_LOSS_RATIO`]).
+//! legend (a column of its own, so it hides no curve). A loss axis is log10 when one curve dwarfs the others ([`LOG_LOSS_RATIO`]).
 use crate::study::{AuthorLog, Group};
 use plotters::prelude::*;
 
@@ -64,6 +64,10 @@ struct BandPoint {
     hi: f64,
 }
 
+fn logged(metric: &str, log: bool) -> bool {
+    matches!(metric, "psi_norm" | "unitarity" | "hermiticity") || (log && metric.ends_with("loss"))
+}
+
 /// One SVG: every group's `metric` per epoch with a ±1 std band, and the authors' curves.
 /// Returns `None` when no group has the metric.
 pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) -> Result<Option<String>, String> {
@@ -77,7 +81,10 @@ pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) ->
         let pts = (0..s.mean.len())
             .map(|e| {
                 let (m, sd) = (s.mean[e], s.std[e]);
-                let (a, b) = (transform(metric, m - sd), transform(metric, m + sd));
+                // On a log axis a band edge at or below zero cannot be drawn: the lower edge
+                // stops at the mean there (the legend says so).
+                let lower = if logged(metric, log) && m - sd <= 0.0 { m } else { m - sd };
+                let (a, b) = (transform(metric, lower), transform(metric, m + sd));
                 let mean = transform(metric, m);
                 BandPoint { x: e as f64 + 1.0, mean, lo: a.min(b).min(mean), hi: a.max(b).max(mean) }
             })
@@ -109,17 +116,23 @@ pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) ->
     hi += pad;
     let mut out = String::new();
     {
-        let root = SVGBackend::with_string(&mut out, (960, 600)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut out, (1120, 600)).into_drawing_area();
         let e = |x: &dyn std::fmt::Display| x.to_string();
         root.fill(&WHITE).map_err(|x| e(&x))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
+        // The legend gets its own column on the right, so it never hides a curve.
+        let (plot, legend) = root.split_horizontally(880);
+        let mut chart = ChartBuilder::on(&plot)
+            .caption(title, ("sans-serif", 20))
             .margin(14)
             .x_label_area_size(44)
             .y_label_area_size(76)
             .build_cartesian_2d(1f64..epochs, lo..hi)
             .map_err(|x| e(&x))?;
-        let y_desc = if log { format!("log10 {}", label(metric)) } else { label(metric).to_string() };
+        let y_desc = match metric {
+            "psi_norm" | "unitarity" | "hermiticity" => format!("{} (0 drawn at {})", label(metric), LOG_FLOOR.log10()),
+            _ if log => format!("log10 {}", label(metric)),
+            _ => label(metric).to_string(),
+        };
         chart
             .configure_mesh()
             .x_desc("epoch")
@@ -129,33 +142,38 @@ pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) ->
             .light_line_style(WHITE)
             .draw()
             .map_err(|x| e(&x))?;
-        for (name, c, w, pts) in &series {
+        for (_, c, w, pts) in &series {
             let (c, w) = (*c, *w);
             let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.lo)).collect();
             poly.extend(pts.iter().rev().map(|p| (p.x, p.hi)));
             chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(|x| e(&x))?;
-            chart
-                .draw_series(LineSeries::new(pts.iter().map(|p| (p.x, p.mean)), c.stroke_width(w)))
-                .map_err(|x| e(&x))?
-                .label(name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(w)));
+            chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.x, p.mean)), c.stroke_width(w))).map_err(|x| e(&x))?;
         }
-        for (name, c, pts) in &authors {
-            let c = *c;
-            chart
-                .draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2)))
-                .map_err(|x| e(&x))?
-                .label(name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2)));
+        for (_, c, pts) in &authors {
+            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2))).map_err(|x| e(&x))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|x| e(&x))?;
+        let mut head = vec!["bands: ± 1 std over seeds"];
+        if logged(metric, log) {
+            head.extend(["(log axis: the lower edge stops", "at the mean where mean − std ≤ 0)"]);
+        }
+        let mut y = 14;
+        for h in head {
+            legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
+            y += 16;
+        }
+        y += 14;
+        for (name, c, w, _) in &series {
+            legend.draw(&PathElement::new(vec![(10, y), (40, y)], c.stroke_width(*w))).map_err(|x| e(&x))?;
+            legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
+            y += 22;
+        }
+        for (name, c, _) in &authors {
+            for x0 in [10, 24] {
+                legend.draw(&PathElement::new(vec![(x0, y), (x0 + 9, y)], c.stroke_width(2))).map_err(|x| e(&x))?;
+            }
+            legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
+            y += 22;
+        }
         root.present().map_err(|x| e(&x))?;
     }
     Ok(Some(out))
