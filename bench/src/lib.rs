@@ -51,6 +51,9 @@ pub enum BenchError {
     /// From the model or training code.
     #[error(transparent)]
     Backend(#[from] qcreep_backends::BackendError),
+    /// Writing a report or a study file.
+    #[error(transparent)]
+    Report(#[from] qcreep_reports::ReportError),
 }
 
 /// FLOP of one `exp(i s H)` with the real-arithmetic Taylor embedding for an `n × n` matrix.

@@ -291,12 +291,7 @@ impl StudyDir {
         if !p.exists() {
             return Ok(None);
         }
-        let text = std::fs::read_to_string(&p).map_err(|e| BenchError::Io { path: p.display().to_string(), source: e })?;
-        let d: DesignFile = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: p.display().to_string(), what: format!("not a {DESIGN_SCHEMA} file: {e}") })?;
-        if d.schema != DESIGN_SCHEMA {
-            return Err(BenchError::Format { path: p.display().to_string(), what: format!("schema: expected {DESIGN_SCHEMA}, found {}", d.schema) });
-        }
-        Ok(Some(d))
+        Ok(Some(read_versioned(&p, DESIGN_SCHEMA, |d: &DesignFile| &d.schema)?))
     }
 
     /// Create the folder for `spec` (or check that it holds the same study) and write
@@ -312,9 +307,10 @@ impl StudyDir {
             }
         } else {
             let d = DesignFile { schema: DESIGN_SCHEMA.into(), spec: spec.clone(), cells: spec.plan() };
-            qcreep_reports::write_json(&self.design(), &d).map_err(|e| BenchError::Config { what: e.to_string() })?;
+            qcreep_reports::write_json(&self.design(), &d)?;
         }
-        Ok(self.finished()?.into_iter().next().is_some() || std::fs::read_dir(self.root.join("work")).map(|mut r| r.next().is_some()).unwrap_or(false))
+        let non_empty = |d: PathBuf| std::fs::read_dir(d).map(|mut r| r.next().is_some()).unwrap_or(false);
+        Ok(non_empty(self.root.join("cells")) || non_empty(self.root.join("work")))
     }
 
     /// The finished cells' records, by index.
@@ -325,15 +321,22 @@ impl StudyDir {
         let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json") && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))).collect();
         paths.sort();
         for p in paths {
-            let text = std::fs::read_to_string(&p).map_err(|e| BenchError::Io { path: p.display().to_string(), source: e })?;
-            let c: CellRecord = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: p.display().to_string(), what: format!("not a {CELL_SCHEMA} file: {e}") })?;
-            if c.schema != CELL_SCHEMA {
-                return Err(BenchError::Format { path: p.display().to_string(), what: format!("schema: expected {CELL_SCHEMA}, found {}", c.schema) });
-            }
+            let c = read_versioned(&p, CELL_SCHEMA, |c: &CellRecord| &c.schema)?;
             out.insert(c.index, c);
         }
         Ok(out)
     }
+}
+
+/// Read a JSON file whose `schema` must be `schema`.
+fn read_versioned<T: serde::de::DeserializeOwned>(p: &Path, schema: &str, schema_of: impl Fn(&T) -> &String) -> Result<T, BenchError> {
+    let path = p.display().to_string();
+    let text = std::fs::read_to_string(p).map_err(|e| BenchError::Io { path: path.clone(), source: e })?;
+    let v: T = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: path.clone(), what: format!("not a {schema} file: {e}") })?;
+    if schema_of(&v) != schema {
+        return Err(BenchError::Format { path, what: format!("schema: expected {schema}, found {}", schema_of(&v)) });
+    }
+    Ok(v)
 }
 
 fn spec_difference(a: &StudySpec, b: &StudySpec) -> String {
@@ -411,7 +414,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
     let cfg = spec.config(cell);
     let (train, test) = data.get(&cell.dataset)?;
     let device = qcreep_backends::DeviceName::parse(&spec.device)?.probe()?;
-    let mut t = Trainer::new(cfg.clone(), train.c, device)?;
+    let fresh = || Trainer::new(cfg.clone(), train.c, device.clone());
     let test_idx = cfg.test_subset(test);
     let drift_idx: Vec<usize> = test_idx.iter().copied().take(DRIFT_BATCH).collect();
     let work = dir.work(cell.index);
@@ -419,18 +422,24 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
     std::fs::create_dir_all(&work).map_err(|e| io(&work, e))?;
     let (ckpt, part_path) = (work.join("checkpoint.npz"), work.join("progress.json"));
     let start = std::time::Instant::now();
-    let mut part = Partial { id: cell.id.clone(), initial_drift: drift_record(t.drift(test, &drift_idx)?), epochs: Vec::new(), seconds: 0.0 };
-    if let (true, Ok(text)) = (ckpt.exists(), std::fs::read_to_string(&part_path)) {
-        // A checkpoint whose progress file disagrees (killed between the two writes, or from
-        // another cell) is not trusted: the cell restarts from its initial parameters.
-        if let Ok(p) = serde_json::from_str::<Partial>(&text) {
-            if p.id == cell.id && t.load(&ckpt).is_ok() && t.epoch == p.epochs.len() {
-                part = p;
-            } else {
-                t = Trainer::new(cfg.clone(), train.c, qcreep_backends::DeviceName::parse(&spec.device)?.probe()?)?;
-            }
+    // Resume from the last epoch checkpoint when its progress file agrees with it. One that
+    // disagrees (killed between the two writes, or from another cell) is not trusted: the cell
+    // restarts from its initial parameters.
+    let resumed = match (ckpt.exists(), std::fs::read_to_string(&part_path)) {
+        (true, Ok(text)) => serde_json::from_str::<Partial>(&text).ok().filter(|p| p.id == cell.id).and_then(|p| {
+            let mut t = fresh().ok()?;
+            (t.load(&ckpt).is_ok() && t.epoch == p.epochs.len()).then_some((t, p))
+        }),
+        _ => None,
+    };
+    let (mut t, mut part) = match resumed {
+        Some(r) => r,
+        None => {
+            let t = fresh()?;
+            let initial_drift = drift_record(t.drift(test, &drift_idx)?);
+            (t, Partial { id: cell.id.clone(), initial_drift, epochs: Vec::new(), seconds: 0.0 })
         }
-    }
+    };
     let base = part.seconds;
     while t.epoch < cfg.epochs {
         let epochs = cfg.epochs;
@@ -447,7 +456,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
         });
         part.seconds = base + start.elapsed().as_secs_f64();
         t.save(&ckpt)?;
-        qcreep_reports::write_json(&part_path, &part).map_err(|e| BenchError::Config { what: e.to_string() })?;
+        qcreep_reports::write_json(&part_path, &part)?;
     }
     let data_rec = vec![SplitRecord::new("train", train, &cfg.train_subset(train), cfg.subset_seed()), SplitRecord::new("test", test, &test_idx, cfg.subset_seed())];
     let rec = CellRecord {
@@ -468,7 +477,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
         epochs: part.epochs,
         seconds: Some(part.seconds),
     };
-    qcreep_reports::write_json(&dir.cell(cell.index), &rec).map_err(|e| BenchError::Config { what: e.to_string() })?;
+    qcreep_reports::write_json(&dir.cell(cell.index), &rec)?;
     let _ = std::fs::remove_dir_all(&work);
     Ok(rec)
 }
@@ -534,7 +543,6 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
             keys.push((g.dataset.clone(), g.level));
         }
     }
-    let w = |e: qcreep_reports::ReportError| BenchError::Config { what: e.to_string() };
     for (ds, level) in &keys {
         let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
@@ -543,15 +551,15 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
             let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
             if let Some(svg) = qcreep_reports::plot::svg(&title, m, &gs, &logs_here).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
                 let name = format!("plots/{ds}-level{level}-{m}.svg");
-                qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes()).map_err(w)?;
+                qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes())?;
                 plots.push(name);
             }
         }
     }
-    qcreep_reports::write_json(&out.join("study.json"), &report).map_err(w)?;
+    qcreep_reports::write_json(&out.join("study.json"), &report)?;
     let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
     let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command);
-    qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes()).map_err(w)?;
+    qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(Collected { report, plots, skipped_logs })
 }
 
@@ -585,7 +593,7 @@ pub fn emit_slurm(spec: &StudySpec, dir: &StudyDir, exe: &Path) -> Result<Vec<Pa
     let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
     let cells = spec.plan();
     let mut written = Vec::new();
-    let w = |p: &Path, s: &str| qcreep_reports::write_atomic(p, s.as_bytes()).map_err(|e| BenchError::Config { what: e.to_string() });
+    let w = |p: &Path, s: &str| qcreep_reports::write_atomic(p, s.as_bytes()).map_err(BenchError::from);
     let mut levels_sh = String::new();
     for &level in &spec.design.levels {
         let (cpus, mem, minutes) = slurm_resources(spec, level);

@@ -158,8 +158,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             }
         }) {
             Ok(r) => {
-                let last = r.epochs.last();
-                eprintln!("{}: test loss {:.4}, test accuracy {:.2}% ({:.1} s)", r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0));
+                eprintln!("{}", summary(&r));
                 Ok(ExitCode::SUCCESS)
             }
             Err(e) => fault(e),
@@ -199,11 +198,10 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             Ok(r) => {
                 finished += 1;
                 bar.set_position(base + w);
-                let last = r.epochs.last();
                 // The ETA weighs the cells still to run by images × epochs × level cost.
                 let (run, left) = ((base + w - before) as f64, (total - base - w) as f64);
                 let eta = started.elapsed().as_secs_f64() * left / run.max(1.0);
-                line(&bar, format!("{:>4}/{} {}: test loss {:.4}, acc {:.2}% ({:.1} s; ETA {})", finished, cells.len(), r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0), hms(eta)));
+                line(&bar, format!("{:>4}/{} {}; ETA {}", finished, cells.len(), summary(&r), hms(eta)));
             }
             Err(e) => {
                 bar.abandon();
@@ -217,6 +215,12 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command)?;
     print_conclusion(&c, &args.out);
     Ok(ExitCode::SUCCESS)
+}
+
+/// A finished cell in one line: its final test loss and accuracy, its wall time.
+fn summary(r: &qcreep_reports::study::CellRecord) -> String {
+    let last = r.epochs.last();
+    format!("{}: test loss {:.4}, acc {:.2}% ({:.1} s)", r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0))
 }
 
 fn hms(s: f64) -> String {
