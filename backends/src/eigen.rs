@@ -10,8 +10,9 @@
 //!
 //! # Where it runs
 //! The eigendecomposition runs on the host, in float64, with faer's self-adjoint solver (chosen
-//! by measurement: see `bench/README.md`), one sample a task over the machine's cores; the
-//! factors go back to the device in the model's dtype, and everything else (applying `W`, the
+//! by measurement: see `bench/README.md`), a block of samples a thread over the machine's cores;
+//! the factors are written in the model's dtype on the host and go to the device without a
+//! conversion pass, and everything else (applying `W`, the
 //! backward) is ordinary Burn tensor arithmetic on the device. So float32 models get factors
 //! accurate to float64 and rounded once, and the result is unitary to the dtype's rounding by
 //! construction (no squarings to amplify it).
@@ -27,6 +28,16 @@
 //! vector–Jacobian product through it is exactly the adjoint of `Df(H)`:
 //! `H̄ = V⁻ᴴ (F̄ ∘ (Vᴴ W̄ V⁻ᴴ)) Vᴴ`, accumulated over every use of `W` before it is formed once.
 //! `V`, `Λ` and `F` are constants of the graph.
+//!
+//! # The deferred adjoint (training)
+//! The zero-valued term costs two `N³` products per sample in the forward (of a zero matrix), a
+//! values-only pre-pass of the re-uploads and an upload of the complex `F`; only its backward is
+//! needed. [`EighEmbedding::factors_deferred`] and [`EigenEmbedded::run_deferred`] leave it out:
+//! each `z_i = e^{isΛ} ∘ a_i` gets a zero-valued leaf added, the loss's backward leaves `z̄_i` in
+//! the leaves' gradients, and [`Deferred::adjoint`] forms `H̄` from them and the kept `a_i`
+//! (formula there). `HybridNet::loss_and_grads` then seeds the feature layers' backward with it:
+//! two backward passes, the same gradients (`backends/tests/deferred.rs`; conformance
+//! `grad.level2` and `grad.level2.single_pass`).
 use crate::complex::CTensor;
 use crate::expm::{DataEmbedding, Embedded, ExpPrecision, MatrixExp, TaylorExp, unit_roundoff};
 use burn::tensor::{Tensor, TensorData};
@@ -204,6 +215,143 @@ fn upload<const D: usize>(v: Vec<f64>, shape: [usize; D], like: &Tensor<3>) -> T
     Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
 }
 
+/// What [`EighEmbedding`]'s host pass computes per sample besides `V` and `e^{isΛ}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Extra {
+    /// Nothing (inference).
+    None,
+    /// The divided differences `F = (F_re, F_im)` (`N × N`), for the zero-valued Daleckii–Krein
+    /// term that autodiff differentiates ([`EigenEmbedded::k`]).
+    DividedDifferences,
+    /// The real symmetric `S_jk = sinc(a_j − a_k)` (`N × N`) and the half phases `e^{ia}` (`N`),
+    /// `a = sλ/2`, for the deferred adjoint ([`Deferred`]): `F = i s D_h S D_h`.
+    Sinc,
+}
+
+/// The host arrays of a batch in the model's element type (written in place, one thread per
+/// block of samples), ready to upload without a conversion pass.
+struct HostFactors<E> {
+    v: Vec<E>,
+    er: Vec<E>,
+    ei: Vec<E>,
+    /// `F_re` or `S` (`B·N·N`), empty for [`Extra::None`].
+    m1: Vec<E>,
+    /// `F_im` (`B·N·N`), empty unless [`Extra::DividedDifferences`].
+    m2: Vec<E>,
+    /// `Re e^{ia}`, `Im e^{ia}` (`B·N`), empty unless [`Extra::Sinc`].
+    hr: Vec<E>,
+    hi: Vec<E>,
+}
+
+/// Split `buf` into consecutive slices of `per · count` elements for each count.
+fn split_blocks<'a, E>(mut buf: &'a mut [E], per: usize, counts: &[usize]) -> Vec<&'a mut [E]> {
+    let mut out = Vec::with_capacity(counts.len());
+    for &c in counts {
+        let (head, tail) = buf.split_at_mut((per * c).min(buf.len()));
+        out.push(head);
+        buf = tail;
+    }
+    out
+}
+
+impl<E: burn::tensor::Element + Copy + Send + Sync + Default> HostFactors<E> {
+    /// Eigendecompose every `n × n` matrix of `host` (row-major, lower triangle read) in float64
+    /// and write the factors of `exp(i s H)` rounded once to `E`.
+    fn compute(host: &[f64], n: usize, s: f64, extra: Extra, cast: impl Fn(f64) -> E + Sync) -> Self {
+        let b = host.len() / (n * n);
+        let nn = n * n;
+        let size = |on: bool, per: usize| if on { b * per } else { 0 };
+        let mut f = HostFactors {
+            v: vec![E::default(); b * nn],
+            er: vec![E::default(); b * n],
+            ei: vec![E::default(); b * n],
+            m1: vec![E::default(); size(extra != Extra::None, nn)],
+            m2: vec![E::default(); size(extra == Extra::DividedDifferences, nn)],
+            hr: vec![E::default(); size(extra == Extra::Sinc, n)],
+            hi: vec![E::default(); size(extra == Extra::Sinc, n)],
+        };
+        let threads = std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1).min(b).max(1);
+        let chunk = b.div_ceil(threads);
+        let counts: Vec<usize> = (0..threads).map(|t| chunk.min(b.saturating_sub(t * chunk))).collect();
+        let m1_per = if f.m1.is_empty() { 0 } else { nn };
+        let m2_per = if f.m2.is_empty() { 0 } else { nn };
+        let h_per = if f.hr.is_empty() { 0 } else { n };
+        let blocks = split_blocks(&mut f.v, nn, &counts)
+            .into_iter()
+            .zip(split_blocks(&mut f.er, n, &counts))
+            .zip(split_blocks(&mut f.ei, n, &counts))
+            .zip(split_blocks(&mut f.m1, m1_per, &counts))
+            .zip(split_blocks(&mut f.m2, m2_per, &counts))
+            .zip(split_blocks(&mut f.hr, h_per, &counts))
+            .zip(split_blocks(&mut f.hi, h_per, &counts));
+        let cast = &cast;
+        std::thread::scope(|sc| {
+            for (t, ((((((v, er), ei), m1), m2), hr), hi)) in blocks.enumerate() {
+                let (lo, count) = (t * chunk, counts[t]);
+                sc.spawn(move || {
+                    for (j, g) in (lo..lo + count).enumerate() {
+                        let (lam, vecs) = eigh_real(n, &host[g * nn..(g + 1) * nn]);
+                        for (o, x) in v[j * nn..(j + 1) * nn].iter_mut().zip(&vecs) {
+                            *o = cast(*x);
+                        }
+                        for (k, l) in lam.iter().enumerate() {
+                            let (si, co) = (s * l).sin_cos();
+                            er[j * n + k] = cast(co);
+                            ei[j * n + k] = cast(si);
+                        }
+                        match extra {
+                            Extra::None => {}
+                            Extra::DividedDifferences => {
+                                let (_, _, fr, fi) = phases_and_divided_differences(&lam, s);
+                                for (o, x) in m1[j * nn..(j + 1) * nn].iter_mut().zip(&fr) {
+                                    *o = cast(*x);
+                                }
+                                for (o, x) in m2[j * nn..(j + 1) * nn].iter_mut().zip(&fi) {
+                                    *o = cast(*x);
+                                }
+                            }
+                            Extra::Sinc => {
+                                let (sa, ca) = sinc_matrix_into(&lam, s, &mut m1[j * nn..(j + 1) * nn], cast);
+                                for k in 0..n {
+                                    hr[j * n + k] = cast(ca[k]);
+                                    hi[j * n + k] = cast(sa[k]);
+                                }
+                            }
+                        }
+                    }
+                });
+            }
+        });
+        f
+    }
+}
+
+/// `S_jk = sinc(a_j − a_k)`, `a = sλ/2`, written row-major into `out` (`n × n`), with the same
+/// cancellation-free evaluation as [`phases_and_divided_differences`]; returns `(sin a, cos a)`.
+fn sinc_matrix_into<E>(lam: &[f64], s: f64, out: &mut [E], cast: impl Fn(f64) -> E) -> (Vec<f64>, Vec<f64>) {
+    let n = lam.len();
+    let a: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
+    let (sa, ca): (Vec<f64>, Vec<f64>) = a.iter().map(|x| x.sin_cos()).unzip();
+    for j in 0..n {
+        for k in 0..n {
+            let x = a[j] - a[k];
+            let sinc = if x.abs() >= 0.125 {
+                (sa[j] * ca[k] - ca[j] * sa[k]) / x
+            } else {
+                let x2 = x * x;
+                1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))
+            };
+            out[j * n + k] = cast(sinc);
+        }
+    }
+    (sa, ca)
+}
+
+/// A host array as a tensor of the dtype `like` has, without a conversion pass where `E` is it.
+fn upload_e<E: burn::tensor::Element, const D: usize>(v: Vec<E>, shape: [usize; D], like: &Tensor<3>) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
+}
+
 /// The factors of `exp(i s H)` for a batch, in the model's dtype on the model's device.
 #[derive(Debug, Clone)]
 pub struct EigenEmbedded {
@@ -216,6 +364,9 @@ pub struct EigenEmbedded {
     /// `F ∘ (Vᵀ Δ V) (B, N, N)`: zero-valued, carries the gradient to `H`; `None` when `H` is
     /// not tracked by autodiff (inference), which saves its products.
     pub k: Option<CTensor<3>>,
+    /// For the deferred adjoint ([`EighEmbedding::factors_deferred`]): `S (B, N, N)`, the half
+    /// phases `e^{ia} (B, N, 1)`, and `s`.
+    pub sinc: Option<(Tensor<3>, CTensor<3>, f64)>,
 }
 
 impl EigenEmbedded {
@@ -284,6 +435,42 @@ impl EigenEmbedded {
         psi
     }
 
+    /// The re-upload loop `ψ ← step(i, W ψ)` with the adjoint with respect to `H` deferred
+    /// (factors from [`EighEmbedding::factors_deferred`]).
+    ///
+    /// Every `z_i = e^{isΛ} ∘ a_i` (`a_i = Vᵀψ_{i−1}`) gets a zero-valued leaf `ε_i` added, so the
+    /// loss's backward leaves `z̄_i` in the leaves' gradients, and `a_i` is kept (without a graph).
+    /// One pass, `2L` batched products, nothing formed from `H`; [`Deferred::adjoint`] then gives
+    /// `∂L/∂H` from those gradients. `None` when the factors were not made for it or the states
+    /// are not on an autodiff device.
+    ///
+    /// # Shapes
+    /// `psi (B, N, 1)` → `(B, N, 1)`.
+    pub fn run_deferred(&self, psi: CTensor<3>, layers: usize, step: &dyn Fn(usize, CTensor<3>, bool) -> CTensor<3>) -> Option<(CTensor<3>, Deferred)> {
+        let (sinc, half, s) = self.sinc.clone()?;
+        if !psi.re.is_autodiff() {
+            return None;
+        }
+        let [b, n, _] = psi.re.dims();
+        let split = |t: Tensor<3>| CTensor::new(t.clone().slice([0..b, 0..n, 0..1]), t.slice([0..b, 0..n, 1..2]));
+        let stack = |p: CTensor<3>| Tensor::cat(vec![p.re, p.im], 2);
+        let (dev, dtype) = (psi.re.device(), psi.re.dtype());
+        let (mut a_re, mut a_im, mut eps) = (Vec::with_capacity(layers), Vec::with_capacity(layers), Vec::with_capacity(layers));
+        let mut psi = psi;
+        for i in 0..layers {
+            let a = split(self.vt.clone().matmul(stack(psi)));
+            a_re.push(a.re.clone().inner());
+            a_im.push(a.im.clone().inner());
+            let leaf = || Tensor::<3>::zeros([b, n, 1], (&dev, dtype)).require_grad();
+            let e = CTensor::new(leaf(), leaf());
+            let z = self.phase.clone().mul(a).add(e.clone());
+            eps.push(e);
+            psi = step(i, split(self.v.clone().matmul(stack(z))), false);
+        }
+        let a = CTensor::new(Tensor::cat(a_re, 2), Tensor::cat(a_im, 2));
+        Some((psi, Deferred { v: self.v.clone().inner(), sinc: sinc.inner(), half: half.map(|t| t.inner()), s, a, eps }))
+    }
+
     /// `W` itself (for checks and benches).
     ///
     /// # Shapes
@@ -300,36 +487,109 @@ impl EigenEmbedded {
     }
 }
 
+/// The Daleckii–Krein adjoint of an embedding run by [`EigenEmbedded::run_deferred`], waiting for
+/// the loss's backward.
+///
+/// With `f(x) = e^{isx}` and `K̄ = Σ_i z̄_i a_iᴴ` (complex; `z̄` the cotangent of `z = Re + i Im`
+/// as the real pair `(∂L/∂Re z, ∂L/∂Im z)`), the adjoint of `Df(H)` is
+/// `H̄ = V Re(conj(F) ∘ K̄) Vᵀ`, and with `F = i s D_h S D_h` (`h = e^{ia}`, `a = sλ/2`, `S_jk =
+/// sinc(a_j − a_k)` real symmetric):
+/// `Re(conj(F) ∘ K̄) = s · S ∘ Im(Σ_i p_i q_iᵀ)`, `p_i = conj(h) ∘ z̄_i`, `q_i = conj(h ∘ a_i)`,
+/// i.e. `s · S ∘ ([P_im, P_re] · [Q_re, Q_im]ᵀ)`: one `(B, N, 2L) × (B, 2L, N)` product, one
+/// Hadamard product and `V · Vᵀ`, the two `N³` products per sample that the backward of the
+/// zero-valued term costs too, without its two forward products, its `L` re-upload pre-pass and
+/// the upload of the complex `F`. Same values as that term's autodiff up to rounding
+/// (conformance `grad.level2` and `grad.level2.single_pass` against the reference).
+#[derive(Debug)]
+pub struct Deferred {
+    v: Tensor<3>,
+    sinc: Tensor<3>,
+    half: CTensor<3>,
+    s: f64,
+    a: CTensor<3>,
+    eps: Vec<CTensor<3>>,
+}
+
+impl Deferred {
+    /// `∂L/∂H` from the gradients of the loss's backward, without autodiff.
+    ///
+    /// # Shapes
+    /// → `(B, N, N)`.
+    pub fn adjoint(&self, grads: &burn::tensor::Gradients) -> Tensor<3> {
+        let grad = |t: &Tensor<3>| t.grad(grads).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
+        let zr = Tensor::cat(self.eps.iter().map(|e| grad(&e.re)).collect(), 2);
+        let zi = Tensor::cat(self.eps.iter().map(|e| grad(&e.im)).collect(), 2);
+        let (hr, hi) = (self.half.re.clone(), self.half.im.clone());
+        let (ar, ai) = (self.a.re.clone(), self.a.im.clone());
+        // p = conj(h) ∘ z̄, q = conj(h ∘ a)
+        let p_re = hr.clone() * zr.clone() + hi.clone() * zi.clone();
+        let p_im = hr.clone() * zi - hi.clone() * zr;
+        let q_re = hr.clone() * ar.clone() - hi.clone() * ai.clone();
+        let q_im = (hr * ai + hi * ar).neg();
+        let lhs = Tensor::cat(vec![p_im, p_re], 2);
+        let rhs = Tensor::cat(vec![q_re, q_im], 2).swap_dims(1, 2);
+        let mbar = (self.sinc.clone() * lhs.matmul(rhs)).mul_scalar(self.s);
+        self.v.clone().matmul(mbar).matmul(self.v.clone().swap_dims(1, 2))
+    }
+}
+
 /// `exp(i s H)` for real symmetric `H` by a host eigendecomposition (see the module docs).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EighEmbedding;
 
 impl EighEmbedding {
-    /// The factors of `exp(i s H)`, differentiable in `H`.
+    /// The host pass: eigendecompose `h` in float64 and upload the factors in `h`'s dtype.
+    fn host_pass(h: &Tensor<3>, s: f64, extra: Extra) -> (Tensor<3>, CTensor<3>, Option<Tensor<3>>, Option<Tensor<3>>, Option<CTensor<3>>) {
+        let [b, n, _] = h.dims();
+        let host: Vec<f64> = h.to_data().iter::<f64>().collect();
+        macro_rules! go {
+            ($e:ty) => {{
+                let f = HostFactors::<$e>::compute(&host, n, s, extra, |x| x as $e);
+                let m1 = (!f.m1.is_empty()).then(|| upload_e(f.m1, [b, n, n], h));
+                let m2 = (!f.m2.is_empty()).then(|| upload_e(f.m2, [b, n, n], h));
+                let half = (!f.hr.is_empty()).then(|| CTensor::new(upload_e(f.hr, [b, n, 1], h), upload_e(f.hi, [b, n, 1], h)));
+                (upload_e(f.v, [b, n, n], h), CTensor::new(upload_e(f.er, [b, n, 1], h), upload_e(f.ei, [b, n, 1], h)), m1, m2, half)
+            }};
+        }
+        match h.dtype() {
+            burn::tensor::DType::F32 => go!(f32),
+            _ => go!(f64),
+        }
+    }
+
+    /// The factors of `exp(i s H)`, differentiable in `H` (through the zero-valued
+    /// Daleckii–Krein term `K` when `H` is tracked).
     ///
     /// # Shapes
     /// `h (B, N, N)` real symmetric.
     pub fn factors(&self, h: Tensor<3>, s: f64) -> EigenEmbedded {
-        let [b, n, _] = h.dims();
-        let host: Vec<f64> = h.to_data().iter::<f64>().collect();
-        let mats: Vec<&[f64]> = host.chunks(n * n).collect();
-        let parts = par_map(&mats, |m| {
-            let (lam, v) = eigh_real(n, m);
-            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, s);
-            [v, er, ei, fr, fi]
-        });
-        let [v, er, ei, fr, fi] = concat(parts);
-        let v: Tensor<3> = upload(v, [b, n, n], &h);
+        let tracked = h.is_tracked();
+        let (v, phase, fr, fi, _) = Self::host_pass(&h, s, if tracked { Extra::DividedDifferences } else { Extra::None });
         // Vᵀ as a view on the device instead of a host transpose and a second upload.
         let vt = v.clone().swap_dims(1, 2);
-        let phase = CTensor::new(upload(er, [b, n, 1], &h), upload(ei, [b, n, 1], &h));
         // Δ = H − stop_gradient(H): zero, but tracked.
-        let k = h.is_tracked().then(|| {
-            let delta = h.clone() - h.detach();
-            let m = vt.clone().matmul(delta).matmul(v.clone());
-            CTensor::new(upload::<3>(fr, [b, n, n], &m) * m.clone(), upload::<3>(fi, [b, n, n], &m) * m)
-        });
-        EigenEmbedded { v, vt, phase, k }
+        let k = match (fr, fi) {
+            (Some(fr), Some(fi)) => {
+                let delta = h.clone() - h.detach();
+                let m = vt.clone().matmul(delta).matmul(v.clone());
+                Some(CTensor::new(fr * m.clone(), fi * m))
+            }
+            _ => None,
+        };
+        EigenEmbedded { v, vt, phase, k, sinc: None }
+    }
+
+    /// The factors of `exp(i s H)` for a deferred adjoint: no graph from `H` (which may be
+    /// detached); [`EigenEmbedded::run_deferred`] records what [`Deferred::adjoint`] needs to
+    /// give `∂L/∂H` once the loss's backward has run.
+    ///
+    /// # Shapes
+    /// `h (B, N, N)` real symmetric.
+    pub fn factors_deferred(&self, h: Tensor<3>, s: f64) -> EigenEmbedded {
+        let (v, phase, sinc, _, half) = Self::host_pass(&h, s, Extra::Sinc);
+        let vt = v.clone().swap_dims(1, 2);
+        let sinc = sinc.zip(half).map(|(m, h)| (m, h, s));
+        EigenEmbedded { v, vt, phase, k: None, sinc }
     }
 }
 
@@ -339,6 +599,9 @@ impl DataEmbedding for EighEmbedding {
     }
     fn embed(&self, h: Tensor<3>, s: f64) -> Embedded {
         Embedded::Eigen(self.factors(h, s))
+    }
+    fn embed_deferred(&self, h: Tensor<3>, s: f64) -> Option<crate::eigen::EigenEmbedded> {
+        Some(self.factors_deferred(h, s))
     }
     fn name(&self) -> String {
         "eigh".into()

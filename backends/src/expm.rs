@@ -51,6 +51,17 @@ pub trait DataEmbedding: Debug + Send + Sync {
     fn embed(&self, h: Tensor<3>, s: f64) -> Embedded {
         Embedded::Dense(self.exp_i(h, s))
     }
+    /// `W` in factors whose adjoint with respect to `H` is deferred until after the loss's
+    /// backward ([`crate::eigen::EigenEmbedded::run_deferred`], [`crate::eigen::Deferred`]);
+    /// `None` (the default) where the embedding has none, and the model differentiates through
+    /// [`Self::embed`] instead.
+    ///
+    /// # Shapes
+    /// `h (B, N, N)`.
+    fn embed_deferred(&self, h: Tensor<3>, s: f64) -> Option<crate::eigen::EigenEmbedded> {
+        let _ = (h, s);
+        None
+    }
     /// A short name for reports.
     fn name(&self) -> String;
 }

@@ -127,45 +127,82 @@ pub enum ConvPath {
     /// is one affine map of the image. It is evaluated as such: the head's rows are pushed back
     /// through the adjoint convolutions (`conv_transpose2d`, 10 "images" instead of B), and the
     /// logits are one `(B, C·H·W) × (C·H·W, 10)` product plus the propagated biases. Exact (a
-    /// reordering of the same sums); see [`crate::model::HybridNet::forward`]. A single layer, and
-    /// level 2 (whose head is not linear), use Burn's `conv2d`, except for an untracked input with
-    /// at most 3 channels (the images entering the first layer), which goes through
-    /// [`ConvPath::Gemm`].
+    /// reordering of the same sums); see [`crate::model::HybridNet::forward`]. At level 2 (whose
+    /// head is not linear) the two feature layers are composed into one 5×5 convolution of the
+    /// image ([`crate::model::HybridNet::features_composed`]). A single layer uses Burn's
+    /// `conv2d`, except for an untracked input with at most 3 channels (the images), which goes
+    /// through [`im2col_images`].
     Collapsed,
 }
 
 /// The convolution paths by name (`--conv`).
 pub const CONVS: [&str; 3] = ["collapsed", "burn", "gemm"];
 
-/// 3×3 cross-correlation, stride 1, no padding.
+/// 3×3 cross-correlation, stride 1, no padding ([`conv_square`] with a 3×3 kernel).
 ///
 /// # Shapes
 /// `x (B, C_in, H, W)`, `w (C_out, C_in, 3, 3)`, `bias (C_out)` → `(B, C_out, H−2, W−2)`.
 pub fn conv3x3(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
+    conv_square(path, x, w, bias)
+}
+
+/// Square-kernel (`k × k`) cross-correlation, stride 1, no padding, by `path`.
+///
+/// An untracked input with at most 3 channels (the images entering the first layer, or the
+/// composed 5×5 feature stack of level 2: only the weight gradient is needed) goes through
+/// [`im2col_images`] under [`ConvPath::Collapsed`]: 19 ms against Burn's 48 ms for the first
+/// 3×3 layer's forward + weight gradient at batch 200 (flex, 1 → 32 channels, 32×32;
+/// bench/README.md).
+///
+/// # Shapes
+/// `x (B, C_in, H, W)`, `w (C_out, C_in, k, k)`, `bias (C_out)` → `(B, C_out, H−k+1, W−k+1)`.
+pub fn conv_square(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
     match path {
-        // An untracked input with few channels (the images entering the first layer: only the
-        // weight gradient is needed) goes through im2col + GEMM, which needs no backward through
-        // the im2col: 19 ms against Burn's 48 ms for forward + weight gradient at batch 200
-        // (flex, 1 → 32 channels, 32×32; bench/README.md).
-        ConvPath::Collapsed if !x.is_tracked() && x.dims()[1] <= 3 => conv3x3(ConvPath::Gemm, x, w, bias),
+        ConvPath::Collapsed if !x.is_tracked() && x.dims()[1] <= 3 => im2col_images(x, w, bias),
         ConvPath::Burn | ConvPath::Collapsed => conv2d(x, w, Some(bias), ConvOptions::new([1, 1], [0, 0], [1, 1], 1)),
         ConvPath::Gemm => {
             let [b, c, h, wd] = x.dims();
-            let [co, _, _, _] = w.dims();
-            let (ho, wo) = (h - 2, wd - 2);
-            let mut views = Vec::with_capacity(9);
-            for j in 0..3 {
-                for k in 0..3 {
+            let [co, _, kk, _] = w.dims();
+            let (ho, wo) = (h - kk + 1, wd - kk + 1);
+            let mut views = Vec::with_capacity(kk * kk);
+            for j in 0..kk {
+                for k in 0..kk {
                     views.push(x.clone().slice([0..b, 0..c, j..j + ho, k..k + wo]));
                 }
             }
-            // (B, C, 9, Ho, Wo): row (c, j, k) matches the kernel's (C_in, 3, 3) flattening.
-            let cols = Tensor::stack::<5>(views, 2).reshape([b, c * 9, ho * wo]);
-            let k = w.reshape([1, co, c * 9]).expand([b, co, c * 9]);
-            let y = k.matmul(cols).reshape([b, co, ho, wo]);
+            // (B, C, k², Ho, Wo): row (c, j, k) matches the kernel's (C_in, k, k) flattening.
+            let cols = Tensor::stack::<5>(views, 2).reshape([b, c * kk * kk, ho * wo]);
+            let kmat = w.reshape([1, co, c * kk * kk]).expand([b, co, c * kk * kk]);
+            let y = kmat.matmul(cols).reshape([b, co, ho, wo]);
             y + bias.reshape([1, co, 1, 1])
         }
     }
+}
+
+/// Square-kernel cross-correlation of images that need no gradient, as one GEMM: the `k²` shifted
+/// views of the channel-major images are stacked into `(C_in·k², B·Ho·Wo)` and the kernel
+/// `(C_out, C_in·k²)` meets the whole batch in a single product (the weight gradient is then one
+/// product too, `Ȳ·colsᵀ`); nothing is scattered back through the views.
+///
+/// Multiply–adds: `B·C_out·C_in·k²·Ho·Wo`, as direct convolution.
+///
+/// # Shapes
+/// `x (B, C_in, H, W)`, `w (C_out, C_in, k, k)`, `bias (C_out)` → `(B, C_out, H−k+1, W−k+1)`.
+pub fn im2col_images(x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> Tensor<4> {
+    let [b, c, h, wd] = x.dims();
+    let [co, _, kk, _] = w.dims();
+    let (ho, wo) = (h - kk + 1, wd - kk + 1);
+    let xc = x.swap_dims(0, 1); // (C, B, H, W)
+    let mut views = Vec::with_capacity(kk * kk);
+    for j in 0..kk {
+        for k in 0..kk {
+            views.push(xc.clone().slice([0..c, 0..b, j..j + ho, k..k + wo]));
+        }
+    }
+    // (C, k², B, Ho, Wo): row (c, j, k) matches the kernel's (C_in, k, k) flattening.
+    let cols = Tensor::stack::<5>(views, 1).reshape([c * kk * kk, b * ho * wo]);
+    let y = w.reshape([co, c * kk * kk]).matmul(cols) + bias.reshape([co, 1]);
+    y.reshape([co, b, ho, wo]).swap_dims(0, 1)
 }
 
 /// Conv2d 3×3, stride 1, no padding (cross-correlation, PyTorch layout).
@@ -376,17 +413,32 @@ impl DataReUploadingLinear {
         (m.clone() + m.swap_dims(1, 2)).mul_scalar(0.5)
     }
 
+    /// The adjoint of [`Self::data_hamiltonian`]: `∂L/∂v` from `∂L/∂H`.
+    ///
+    /// # Shapes
+    /// `hbar (B, 2^n, 2^n)` → `(B, F)`.
+    pub fn hamiltonian_cotangent(hbar: Tensor<3>, features: usize) -> Tensor<2> {
+        let [b, d, _] = hbar.dims();
+        let m = (hbar.clone() + hbar.swap_dims(1, 2)).mul_scalar(0.5);
+        m.reshape([b, d * d]).slice([0..b, 0..features])
+    }
+
     /// The final state `ψ_L` of every input.
     ///
     /// # Shapes
     /// `(B, F)` → `(B, 2^n)` complex.
     pub fn state(&self, v: Tensor<2>) -> CTensor<2> {
+        let [layers, _] = self.omega_re.dims();
+        let w = self.prims.embed.embed(Self::data_hamiltonian(v.clone(), self.qubits), self.convention.embedding_scale(layers));
+        self.reupload(v, &|psi, step| w.run(psi, layers, step))
+    }
+
+    /// The re-upload loop from `|+⟩^n`, with the embedding's loop `run`.
+    fn reupload(&self, v: Tensor<2>, run: &dyn Fn(CTensor<3>, &dyn Fn(usize, CTensor<3>, bool) -> CTensor<3>) -> CTensor<3>) -> CTensor<2> {
         let [b, _] = v.dims();
         let d = 1usize << self.qubits;
-        let [layers, _] = self.omega_re.dims();
         let dev = v.device();
         let dtype = v.dtype();
-        let w = self.prims.embed.embed(Self::data_hamiltonian(v, self.qubits), self.convention.embedding_scale(layers));
         let us = self.unitaries();
         let psi = CTensor::from_real(Tensor::<3>::ones([b, d, 1], (&dev, dtype)).mul_scalar(1.0 / (d as f64).sqrt()));
         let step = |i: usize, u: CTensor<3>, detached: bool| {
@@ -396,20 +448,50 @@ impl DataReUploadingLinear {
             let row = u.map(|t| t.reshape([b, d]));
             row.matmul(ui.transpose()).map(|t| t.reshape([b, d, 1]))
         };
-        w.run(psi, layers, &step).map(|t| t.reshape([b, d]))
+        run(psi, &step).map(|t| t.reshape([b, d]))
     }
 
+    /// The readout of the final states.
+    ///
     /// # Shapes
-    /// `(B, F)` → `(B, K)`.
-    pub fn forward(&self, v: Tensor<2>) -> Tensor<2> {
-        let [b, _] = v.dims();
+    /// `(B, 2^n)` complex → `(B, K)`.
+    fn readout(&self, psi: CTensor<2>) -> Tensor<2> {
+        let [b, _] = psi.re.dims();
         let d = 1usize << self.qubits;
         let [k] = self.bias_re.dims();
-        let prob = self.state(v).norm_sqr();
+        let prob = psi.norm_sqr();
         let p = match self.convention {
             Convention::Code => prob.slice([0..b, 0..k]),
             Convention::Paper => prob.reshape([b, 16, d / 16]).sum_dim(2).reshape([b, 16]).slice([0..b, 0..k]),
         };
         p + self.bias_re.val().unsqueeze::<2>()
+    }
+
+    /// # Shapes
+    /// `(B, F)` → `(B, K)`.
+    pub fn forward(&self, v: Tensor<2>) -> Tensor<2> {
+        self.readout(self.state(v))
+    }
+
+    /// The forward pass with the adjoint with respect to the input deferred
+    /// ([`crate::eigen::Deferred`]): `v` enters as a constant (detach it first), and after the
+    /// loss's backward `Deferred::adjoint` and [`Self::hamiltonian_cotangent`] give `∂L/∂v`.
+    /// `None` where the embedding has no deferred adjoint or `v` is not on an autodiff device.
+    ///
+    /// # Shapes
+    /// `(B, F)` → `(B, K)`.
+    pub fn forward_deferred(&self, v: Tensor<2>) -> Option<(Tensor<2>, crate::eigen::Deferred)> {
+        let [layers, _] = self.omega_re.dims();
+        if !v.is_autodiff() {
+            return None;
+        }
+        let e = self.prims.embed.embed_deferred(Self::data_hamiltonian(v.clone(), self.qubits), self.convention.embedding_scale(layers))?;
+        let out = std::cell::RefCell::new(None);
+        let psi = self.reupload(v, &|psi, step| {
+            let (psi, deferred) = e.run_deferred(psi, layers, step).expect("factors made for the deferred adjoint, on an autodiff device");
+            *out.borrow_mut() = Some(deferred);
+            psi
+        });
+        Some((self.readout(psi), out.into_inner()?))
     }
 }

@@ -161,15 +161,16 @@ impl HybridNet {
 
     /// Forward pass.
     ///
-    /// With a linear head (levels 0, 1) and [`ConvPath::Collapsed`] this is
-    /// [`Self::forward_collapsed`]; otherwise the layers run one after the other
-    /// ([`Self::forward_traced`]).
+    /// With [`ConvPath::Collapsed`] this is [`Self::forward_collapsed`] for a linear head (levels
+    /// 0, 1) and the head on [`Self::features_composed`] at level 2; otherwise the layers run one
+    /// after the other ([`Self::forward_traced`]).
     ///
     /// # Shapes
     /// `(B, C, 32, 32)` → `(B, 10)`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         match &self.head {
             Head::Linear(l) if self.layer0.conv_path() == ConvPath::Collapsed => self.forward_collapsed(x, l),
+            Head::Dru(d) => d.forward(self.features(x).flatten(1, 3)),
             _ => self.forward_traced(x).0,
         }
     }
@@ -212,6 +213,83 @@ impl HybridNet {
             + per_channel(a_img, c1).matmul(b1.reshape([c1, 1])).reshape([k])
             + per_channel(u1, c0).matmul(b0.reshape([c0, 1])).reshape([k]);
         x.reshape([b, c * h * w]).matmul(u0.reshape([k, c * h * w]).transpose()) + offset.unsqueeze::<2>()
+    }
+
+    /// The two feature layers' output: [`Self::features_composed`] under [`ConvPath::Collapsed`],
+    /// the layers one after the other otherwise.
+    ///
+    /// # Shapes
+    /// `(B, C, H, W)` → `(B, C_1, H−4, W−4)`.
+    pub fn features(&self, x: Tensor<4>) -> Tensor<4> {
+        if self.layer0.conv_path() == ConvPath::Collapsed {
+            self.features_composed(x)
+        } else {
+            self.layer1.forward(self.layer0.forward(x))
+        }
+    }
+
+    /// The mean cross-entropy of the logits against `labels`, the logits (host, row-major) and
+    /// every parameter's gradient: what a training step needs.
+    ///
+    /// At level 2 with an embedding that defers its adjoint (the default `eigh`;
+    /// [`crate::eigen::Deferred`]) this runs two backward passes instead of one: the head on
+    /// the detached features first, then `∂L/∂v` from the recorded cotangents, then the
+    /// feature layers' backward seeded with it. The gradients are the same as one backward
+    /// through [`Self::forward`] (which differentiates the embedding through its zero-valued
+    /// Daleckii–Krein term), at about half the cost of the embedding's part (bench/README.md).
+    /// Otherwise it is that one backward.
+    pub fn loss_and_grads(&self, x: Tensor<4>, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
+        let device = x.device();
+        if let Head::Dru(d) = &self.head {
+            let feats: Tensor<2> = self.features(x.clone()).flatten(1, 3);
+            if feats.is_tracked() {
+                let [_, f] = feats.dims();
+                if let Some((logits, deferred)) = d.forward_deferred(feats.clone().detach()) {
+                    let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+                    let vbar = DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&g1), f);
+                    let g2 = (feats * vbar).sum().backward();
+                    let mut grads = self.grads_state(&g1);
+                    for (k, g) in self.grads_state(&g2) {
+                        let a = grads.get_mut(&k).expect("the same parameters");
+                        a.re.iter_mut().zip(&g.re).for_each(|(x, y)| *x += y);
+                        if let (Some(ai), Some(gi)) = (a.im.as_mut(), g.im.as_ref()) {
+                            ai.iter_mut().zip(gi).for_each(|(x, y)| *x += y);
+                        }
+                    }
+                    return (loss, h, grads);
+                }
+            }
+        }
+        let (loss, h, g) = crate::train::backward_cross_entropy(self.forward(x), labels, &device, p);
+        (loss, h, self.grads_state(&g))
+    }
+
+    /// The two feature layers as the one convolution they compose to.
+    ///
+    /// Both are valid (unpadded) 3×3 cross-correlations with biases and nothing between them, so
+    /// `F_1(F_0(x)) = K ⋆ x + β` exactly (a reordering of the same sums), with the 5×5 kernel
+    /// `K[o, c, a+i, b+j] = Σ_m K_1[o, m, i, j]·K_0[m, c, a, b]` (one `conv_transpose2d` of the
+    /// kernels, a few thousand multiply–adds) and `β[o] = b_1[o] + Σ_{m,i,j} K_1[o, m, i, j]·b_0[m]`.
+    /// The images then meet a `C_1 × C·25` kernel instead of a `C_0 × C·9` one followed by a
+    /// `C_1 × C_0·9` one: multiply–adds per image `C_1·C·25·(H−4)(W−4)` (0.31 M at C = 1, H = W = 32) instead of `C_0·C·9·(H−2)(W−2) + C_1·C_0·9·(H−4)(W−4)` (3.87 M), and
+    /// the backward needs no gradient with respect to the intermediate feature map. Autodiff
+    /// differentiates the composition, so the gradients of both layers' kernels (and through them
+    /// of θ) are those of the layered network up to rounding (`backends/tests/collapsed.rs`;
+    /// conformance `forward/grad.level2` against `.layered`).
+    ///
+    /// # Shapes
+    /// `(B, C, H, W)` → `(B, C_1, H−4, W−4)`.
+    pub fn features_composed(&self, x: Tensor<4>) -> Tensor<4> {
+        let (k0, b0) = self.layer0.affine();
+        let (k1, b1) = self.layer1.affine();
+        let [c0, _, _, _] = k0.dims();
+        let [c1, _, _, _] = k1.dims();
+        let opts = ConvTransposeOptions::new([1, 1], [0, 0], [0, 0], [1, 1], 1);
+        // out[c, o, a+i, b+j] = Σ_m in[c, m, a, b]·w[m, o, i, j], in = K_0 as (C, C_0, 3, 3),
+        // w = K_1 as (C_0, C_1, 3, 3).
+        let k = conv_transpose2d(k0.swap_dims(0, 1), k1.clone().swap_dims(0, 1), None, opts).swap_dims(0, 1);
+        let beta = b1 + k1.sum_dim(3).sum_dim(2).reshape([c1, c0]).matmul(b0.reshape([c0, 1])).reshape([c1]);
+        crate::layers::conv_square(self.layer0.conv_path(), x, k, beta)
     }
 
     /// Forward pass keeping every layer's output, flattened to `(B, ·)`:

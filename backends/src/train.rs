@@ -572,11 +572,10 @@ impl Trainer {
         let (e, s) = at;
         let device = x.device();
         let model = HybridNet::from_state(self.cfg.level, &self.params, &device, self.precision, &self.opts)?;
-        let (loss, logits, grads) = backward_cross_entropy(model.forward(x.clone()), labels, &device, self.precision);
+        let (loss, logits, g) = model.loss_and_grads(x.clone(), labels, self.precision);
         if !loss.is_finite() {
             return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
         }
-        let g = model.grads_state(&grads);
         if let Some((k, i)) = first_non_finite(&g) {
             return Err(BackendError::Fault { epoch: e + 1, step: s + 1, what: format!("gradient of {k} is non-finite at flat index {i}") });
         }

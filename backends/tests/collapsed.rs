@@ -1,7 +1,7 @@
-//! `ConvPath::Collapsed` (levels 0 and 1 as one affine map) against the layers run one after the
-//! other, on the same parameters and images: logits and every parameter's gradient, float64,
-//! relative 2-norm error. Both are also compared to the float64 reference by the conformance rows
-//! `forward.level{0,1}[.layered]` and `grad.level{0,1}[.layered]`.
+//! `ConvPath::Collapsed` (levels 0 and 1 as one affine map; level 2's feature layers as one
+//! composed 5×5 convolution) against the layers run one after the other, on the same parameters
+//! and images: logits and every parameter's gradient, float64, relative 2-norm error. Both are also compared to the float64 reference by the conformance rows
+//! `forward.level{0,1,2}[.layered]` and `grad.level{0,1,2}[.layered]`.
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::device::DeviceName;
 use qcreep_backends::layers::{ConvPath, Primitives};
@@ -20,7 +20,7 @@ fn collapsed_stack_equals_the_layers_in_value_and_gradient() {
     let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
     let p = Precision::F64;
     let mut failures = Vec::new();
-    for (level, c, dtype) in [(0u8, 1usize, ParamDtype::Real), (0, 3, ParamDtype::Real), (1, 1, ParamDtype::Real), (1, 3, ParamDtype::Complex)] {
+    for (level, c, dtype) in [(0u8, 1usize, ParamDtype::Real), (0, 3, ParamDtype::Real), (1, 1, ParamDtype::Real), (1, 3, ParamDtype::Complex), (2, 1, ParamDtype::Real), (2, 3, ParamDtype::Complex)] {
         let sd = init_params(level, c, dtype, Init::Torch, 7 + level as u64, p);
         let mut r = SplitMix64(11);
         let b = 5;

@@ -126,20 +126,25 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   (30²·32·9·1 and 28²·16·9·32); backward twice the forward for the second layer (input and
 ///   weight gradients) and once for the first (weight gradient only): `3·F₂ + 2·F₁`;
 /// - Linear head (levels 0, 1): `2·B·12544·10` forward, ×3 with the backward;
-/// - DataReUploadingLinear (level 2, eigh primitives): per sample one 128×128 symmetric
-///   eigendecomposition (`9N³`, the usual estimate for tridiagonalisation + divide and conquer +
-///   back-transformation), the zero-valued Daleckii–Krein factor `Vᵀ Δ V` (`2·2N³`), its
-///   backward (`2·2N³`), and per re-upload 8 real matrix–vector products for `V e^{iΛ} Vᵀ ψ`
-///   plus 4 for `(F∘M)a` and 8 for `U_i ψ` (`20·2N²`), ×3 with the backward; per step
-///   `L = 10` Hermitian eigendecompositions (`4·9N³`) and, for each, 4 complex matrix products
-///   (`4·8N³`) forward and 4 backward. The `taylor` embedding instead costs the series of
-///   [`crate::embedding_flop`] per sample, ×3.
+/// - DataReUploadingLinear (level 2, eigh primitives, the deferred adjoint that training uses,
+///   `HybridNet::loss_and_grads`): per sample one 128×128 symmetric eigendecomposition (`9N³`,
+///   the usual estimate for tridiagonalisation + divide and conquer + back-transformation); per
+///   re-upload 2 products of `V` or `Vᵀ` with the real and imaginary parts (`2·2·2N²`) forward
+///   and 2 backward, and the `U_i ψ` product (4 real matrix–vector products, `4·2N²`) ×3 with the
+///   backward; the adjoint `V (s·S ∘ (P·Qᵀ)) Vᵀ` (`2·N·2L·N + 2·2N³`). Per sample
+///   `13N³ + 44·L·N²`. Per step `L = 10` Hermitian eigendecompositions (`4·9N³`) and, for each,
+///   4 complex matrix products (`4·8N³`) forward and 4 backward. The `taylor` embedding instead
+///   costs the series of [`crate::embedding_flop`] per sample, ×3.
 /// - Adam: ~10 FLOP per parameter.
 /// - `conv = "collapsed"` at levels 0 and 1 (`HybridNet::forward_collapsed`): instead of the
 ///   convolutions and the head above, the head's 10 rows go back through the two adjoint
 ///   convolutions (`2·10·784·16·9·32` and `2·10·900·32·9`), each ×3 with the backward (input and
 ///   weight gradients), and the batch meets the result in one product `2·B·1024·10`, ×2 with the
 ///   backward (weight side only; the images are not tracked).
+/// - `conv = "collapsed"` at level 2 (`HybridNet::features_composed`): the two feature layers as
+///   one 5×5 convolution of the image, `2·B·28²·16·25·C` forward and once more for its weight
+///   gradient (the images are not tracked, and the intermediate map does not exist), plus the
+///   kernel composition (`2·C·32·16·81`, negligible).
 pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
     let b = batch as f64;
     let f1 = 2.0 * b * 900.0 * 32.0 * 9.0;
@@ -156,11 +161,12 @@ pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
     } else {
         let per_sample = match embedding {
             "taylor" => 3.0 * crate::embedding_flop(128, crate::plan_f64(10.0)),
-            _ => 9.0 * n.powi(3) + 2.0 * 2.0 * 2.0 * n.powi(3) + 3.0 * 10.0 * 20.0 * 2.0 * n * n,
-        };
+            _ => 13.0 * n.powi(3) + (2.0 * 2.0 * 2.0 * 2.0 + 2.0 * 2.0) * 10.0 * n * n,
+        } + 3.0 * 10.0 * 4.0 * 2.0 * n * n;
         let su = 10.0 * (4.0 * 9.0 * n.powi(3) + 8.0 * 8.0 * n.powi(3));
         (b * per_sample + su, 163_830.0 + 10.0 + 32.0 * 15.0 + 512.0 * 15.0)
     };
+    let convs = if level == 2 && conv == "collapsed" { 2.0 * (2.0 * b * 784.0 * 16.0 * 25.0) + 2.0 * 32.0 * 16.0 * 81.0 } else { convs };
     convs + head + 10.0 * params
 }
 

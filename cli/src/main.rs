@@ -54,8 +54,9 @@ pub(crate) struct PrimitiveArgs {
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EXPM)]
     pub expm: String,
     /// 3×3 convolutions: collapsed (levels 0/1: the linear network as one affine map, the head
-    /// pushed back through the adjoint convolutions; level 2 uses burn), burn (the device's conv2d
-    /// per image) or gemm (im2col + batched GEMM).
+    /// pushed back through the adjoint convolutions; level 2: the two feature layers composed into
+    /// one 5×5 convolution of the image), burn (the device's conv2d per image, layer by layer) or
+    /// gemm (im2col + batched GEMM, layer by layer).
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
     pub conv: String,
 }

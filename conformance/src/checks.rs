@@ -613,8 +613,13 @@ struct ModelCase {
     /// The Taylor primitives (device-resident path) instead of the default eigh ones.
     taylor: bool,
     /// The layers one after the other (Burn's conv2d per image) instead of the default
-    /// collapsed affine map of levels 0 and 1 (`ConvPath::Collapsed`).
+    /// collapsed affine map of levels 0 and 1 and the composed 5×5 feature stack of level 2
+    /// (`ConvPath::Collapsed`).
     layered: bool,
+    /// Gradients from one backward through `HybridNet::forward` (the embedding differentiated
+    /// through its zero-valued Daleckii–Krein term) instead of the training path
+    /// `HybridNet::loss_and_grads` (at level 2, the deferred adjoint and two backward passes).
+    single_pass: bool,
     /// Standard deviation of the imaginary parts of the DRU parameters `ω` (complex mode), instead
     /// of `random_params`' near-unitary 0.003: 0.3 is what long PyTorch-mode training drifts
     /// towards (issue 8), generators far from anti-Hermitian and SU(128) "unitaries" that grow
@@ -663,8 +668,12 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
         let xt = tensor(x.iter().copied().collect(), [2, c, 32, 32], &device, p);
         if grads {
             let (_, _, want) = net.loss_and_grads(&x, &labels)?;
-            let (_, _, g) = backward_cross_entropy(model.forward(xt), &labels, &device, p);
-            let got = model.grads_state(&g);
+            let got = if mc.single_pass {
+                let (_, _, g) = backward_cross_entropy(model.forward(xt), &labels, &device, p);
+                model.grads_state(&g)
+            } else {
+                model.loss_and_grads(xt, &labels, p).2
+            };
             for (k, w) in &want {
                 let gk = &got[k];
                 let (a, rl) = err_r(&gk.re, &w.re.iter().copied().collect::<Vec<_>>());
@@ -745,44 +754,47 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
 pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
-    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $layered:expr, $grads:expr;)*) => {
+    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $layered:expr, $single:expr, $grads:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, layered: $layered, drift: None }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, layered: $layered, single_pass: $single, drift: None }, $grads)
         })*
     };
 }
 
 model_checks! {
-    fwd_l0, 0, false, false, false, false, false;
-    fwd_l0s, 0, false, false, false, true, false;
-    fwd_l1, 1, false, false, false, false, false;
-    fwd_l1s, 1, false, false, false, true, false;
-    fwd_l1c, 1, true, false, false, false, false;
-    fwd_l2, 2, false, false, false, false, false;
-    fwd_l2c, 2, true, false, false, false, false;
-    fwd_l2p, 2, false, true, false, false, false;
-    fwd_l2t, 2, false, false, true, false, false;
-    grad_l0, 0, false, false, false, false, true;
-    grad_l0s, 0, false, false, false, true, true;
-    grad_l1, 1, false, false, false, false, true;
-    grad_l1s, 1, false, false, false, true, true;
-    grad_l1c, 1, true, false, false, false, true;
-    grad_l2, 2, false, false, false, false, true;
-    grad_l2c, 2, true, false, false, false, true;
-    grad_l2p, 2, false, true, false, false, true;
-    grad_l2t, 2, false, false, true, false, true;
+    fwd_l0, 0, false, false, false, false, false, false;
+    fwd_l0s, 0, false, false, false, true, false, false;
+    fwd_l1, 1, false, false, false, false, false, false;
+    fwd_l1s, 1, false, false, false, true, false, false;
+    fwd_l1c, 1, true, false, false, false, false, false;
+    fwd_l2, 2, false, false, false, false, false, false;
+    fwd_l2s, 2, false, false, false, true, false, false;
+    fwd_l2c, 2, true, false, false, false, false, false;
+    fwd_l2p, 2, false, true, false, false, false, false;
+    fwd_l2t, 2, false, false, true, false, false, false;
+    grad_l0, 0, false, false, false, false, false, true;
+    grad_l0s, 0, false, false, false, true, false, true;
+    grad_l1, 1, false, false, false, false, false, true;
+    grad_l1s, 1, false, false, false, true, false, true;
+    grad_l1c, 1, true, false, false, false, false, true;
+    grad_l2, 2, false, false, false, false, false, true;
+    grad_l2s, 2, false, false, false, true, false, true;
+    grad_l2_single, 2, false, false, false, false, true, true;
+    grad_l2c, 2, true, false, false, false, false, true;
+    grad_l2p, 2, false, true, false, false, false, true;
+    grad_l2t, 2, false, false, true, false, false, true;
 }
 
 fn nonnormal_fwd(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, drift: Some(0.3) }, false)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, single_pass: false, drift: Some(0.3) }, false)
 }
 
 fn nonnormal_grad(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, drift: Some(0.3) }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
 }
 
 fn nonnormal_grad_taylor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, layered: false, drift: Some(0.3) }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, layered: false, single_pass: false, drift: Some(0.3) }, true)
 }
 
 /// Every check, in report order.
@@ -817,6 +829,7 @@ pub fn catalogue() -> Vec<Check> {
         c("forward.level1.layered", "forward", fwd_l1s),
         c("forward.level1.complex", "forward", fwd_l1c),
         c("forward.level2", "forward", fwd_l2),
+        c("forward.level2.layered", "forward", fwd_l2s),
         c("forward.level2.complex", "forward", fwd_l2c),
         c("forward.level2.paper", "forward", fwd_l2p),
         c("forward.level2.taylor", "forward", fwd_l2t),
@@ -826,6 +839,8 @@ pub fn catalogue() -> Vec<Check> {
         c("grad.level1.layered", "grad", grad_l1s),
         c("grad.level1.complex", "grad", grad_l1c),
         c("grad.level2", "grad", grad_l2),
+        c("grad.level2.layered", "grad", grad_l2s),
+        c("grad.level2.single_pass", "grad", grad_l2_single),
         c("grad.level2.complex", "grad", grad_l2c),
         c("grad.level2.paper", "grad", grad_l2p),
         c("grad.level2.taylor", "grad", grad_l2t),

@@ -5,7 +5,10 @@
 use qcreep_reports::paper::{PaperTables, parse_headers, parse_latex};
 
 fn seed() -> String {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/");
+    // The manifest directory at run time (cargo test sets it): a test binary reused from a build
+    // of the same sources at another path (a shared target directory) still finds this checkout.
+    let manifest = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_string());
+    let root = format!("{manifest}/../../shared/");
     let tables = PaperTables::bundled().expect("the bundled transcription parses");
     let path = format!("{root}{}", tables.source.trim_start_matches("shared/"));
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e} (the paper's LaTeX must be present)"))

@@ -1,5 +1,7 @@
-//! DataReUploadingLinear (12544 → 10, 7 qubits, L = 10), forward and forward + backward, with the
-//! default (eigh) and the Taylor primitives.
+//! DataReUploadingLinear (12544 → 10, 7 qubits, L = 10), forward and forward + backward (to ω and
+//! to the input features), with the default (eigh) and the Taylor primitives; for eigh also the
+//! deferred adjoint that training uses (`eigh/deferred`: the head's backward, then `∂L/∂v` from
+//! the recorded cotangents, `DataReUploadingLinear::forward_deferred`).
 use super::{devices, full, sync, uniform};
 use burn::module::Param;
 use criterion::{BenchmarkId, Criterion, criterion_group};
@@ -36,9 +38,20 @@ fn dru(c: &mut Criterion) {
                 g.bench_with_input(BenchmarkId::new(format!("{}/{name}/backward", dev.as_str()), b), &va, |bn, v| {
                     bn.iter(|| {
                         let grads = la.forward(v.clone()).sum().backward();
-                        sync(la.omega_re.grad(&grads).expect("ω has a gradient"))
+                        sync(la.omega_re.grad(&grads).expect("ω has a gradient"));
+                        sync(v.grad(&grads).expect("the input has a gradient"))
                     })
                 });
+                if name == "eigh" {
+                    g.bench_with_input(BenchmarkId::new(format!("{}/eigh/deferred", dev.as_str()), b), &va, |bn, v| {
+                        bn.iter(|| {
+                            let (y, deferred) = la.forward_deferred(v.clone().detach()).expect("eigh defers its adjoint");
+                            let grads = y.sum().backward();
+                            sync(la.omega_re.grad(&grads).expect("ω has a gradient"));
+                            sync(DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&grads), 12544))
+                        })
+                    });
+                }
             }
         }
     }

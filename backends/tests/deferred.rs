@@ -1,0 +1,57 @@
+//! The deferred Daleckii–Krein adjoint of the level-2 embedding (`HybridNet::loss_and_grads`, two
+//! backward passes) against one backward through `HybridNet::forward` (the zero-valued term
+//! differentiated by autodiff), on the same parameters and images: loss, logits and every
+//! parameter's gradient, float64, relative 2-norm error. Both are also compared to the float64
+//! reference by the conformance rows `grad.level2*`.
+use burn::tensor::{Tensor, TensorData};
+use qcreep_backends::Precision;
+use qcreep_backends::device::DeviceName;
+use qcreep_backends::layers::{ConvPath, Primitives};
+use qcreep_backends::model::{HybridNet, ModelOptions};
+use qcreep_backends::rng::SplitMix64;
+use qcreep_backends::train::{Init, ParamDtype, backward_cross_entropy, init_params};
+
+fn rel(a: &[f64], b: &[f64]) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    d / b.iter().map(|y| y * y).sum::<f64>().sqrt().max(f64::MIN_POSITIVE)
+}
+
+#[test]
+fn deferred_adjoint_equals_one_backward_through_the_embedding() {
+    let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
+    let p = Precision::F64;
+    let mut failures = Vec::new();
+    for (c, dtype, conv) in [(1usize, ParamDtype::Real, ConvPath::Collapsed), (3, ParamDtype::Complex, ConvPath::Collapsed), (1, ParamDtype::Real, ConvPath::Burn)] {
+        let sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
+        let mut r = SplitMix64(13);
+        let b = 3;
+        let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
+        let labels: Vec<usize> = (0..b).map(|i| (i * 7 + 1) % 10).collect();
+        let mut prims = Primitives::default();
+        prims.conv = conv;
+        let opts = ModelOptions { prims, ..Default::default() };
+        let model = HybridNet::from_state(2, &sd, &device, p, &opts).unwrap();
+        let xt = || Tensor::<4>::from_data(TensorData::new(x.clone(), [b, c, 32, 32]), (&device, p.dtype()));
+        let (la, ha, ga) = model.loss_and_grads(xt(), &labels, p);
+        let (lb, hb, g) = backward_cross_entropy(model.forward(xt()), &labels, &device, p);
+        let gb = model.grads_state(&g);
+        let what = format!("C = {c}, {dtype:?}, {conv:?}");
+        if (la - lb).abs() > 1e-13 * lb.abs() || rel(&ha, &hb) > 1e-13 {
+            failures.push(format!("{what}: loss {la} vs {lb}, logits ‖Δ‖₂/‖z‖₂ = {:.2e}", rel(&ha, &hb)));
+        }
+        for (k, want) in &gb {
+            let e = rel(&ga[k].re, &want.re);
+            // Every gradient is non-zero here, so a missing contribution (a pass left out) shows.
+            if e > 1e-11 || want.re.iter().all(|v| *v == 0.0) {
+                failures.push(format!("{what}: grad {k} ‖Δ‖₂/‖g‖₂ = {e:.2e}"));
+            }
+            if let (Some(gi), Some(wi)) = (&ga[k].im, &want.im) {
+                let e = rel(gi, wi);
+                if e > 1e-11 && !k.ends_with("bias") {
+                    failures.push(format!("{what}: grad Im {k} ‖Δ‖₂/‖g‖₂ = {e:.2e}"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "deferred ≠ single backward:\n{}", failures.join("\n"));
+}
