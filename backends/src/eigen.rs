@@ -64,8 +64,17 @@ fn evd<T: faer::traits::ComplexField>(a: faer::MatRef<'_, T>) -> (faer::Mat<T>, 
 }
 
 /// `(λ, V)` of a real symmetric `n × n` matrix (row-major, lower triangle read): eigenvalues
-/// ascending, `V` row-major with the eigenvectors as columns.
+/// ascending, `V` row-major with the eigenvectors as columns. The embedding's solver:
+/// [`eigh_real_ql`] (about 25% faster than [`eigh_real_faer`] for the 128×128 data
+/// Hamiltonians, bench/README.md; both are checked against each other and for their residuals
+/// in `backends/tests/eigen.rs`).
 pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    eigh_real_ql(n, a)
+}
+
+/// `(λ, V)` of a real symmetric matrix by faer's self-adjoint solver (tridiagonalisation, divide
+/// and conquer, back-transformation), as [`eigh_real`] lays them out.
+pub fn eigh_real_faer(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
     let (u, lam) = evd(m.as_ref());
     let mut v = vec![0.0; n * n];
@@ -75,6 +84,217 @@ pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
         }
     }
     (lam, v)
+}
+
+/// `(λ, V)` of a real symmetric `n × n` matrix (row-major, lower triangle read) by faer's
+/// Householder tridiagonalisation, the implicit QL algorithm with Wilkinson shifts on the
+/// tridiagonal matrix (EISPACK's `tql2`), its rotations applied to the eigenvector columns in
+/// AVX-512 / AVX2 where the CPU has them (detected at run time), and faer's blocked Householder
+/// back-transformation. Eigenvalues ascending, `V` row-major with the eigenvectors as columns;
+/// non-finite input gives NaN factors (the model's loss is then non-finite, which training
+/// reports), as does a QL iteration that does not converge in `30·n` sweeps per eigenvalue.
+pub fn eigh_real_ql(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let (lam, vt) = eigh_real_ql_cols(n, a);
+    let mut v = vec![0.0; n * n];
+    transpose_square(&vt, &mut v, n);
+    (lam, v)
+}
+
+/// [`eigh_real_ql`] with `V` column-major (row `j` of the result is eigenvector `j`: `Vᵀ`
+/// row-major), as the solver produces it.
+pub fn eigh_real_ql_cols(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    if n == 0 {
+        return (vec![], vec![]);
+    }
+    let nan = || (vec![f64::NAN; n], vec![f64::NAN; n * n]);
+    let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if !scale.is_finite() {
+        return nan();
+    }
+    if scale == 0.0 || n == 1 {
+        let mut v = vec![0.0; n * n];
+        (0..n).for_each(|i| v[i * n + i] = 1.0);
+        return ((0..n).map(|i| a[i * n + i]).collect(), v);
+    }
+    // Scaled to max |a| = 1: no overflow or underflow in the rotations' square roots.
+    let inv = 1.0 / scale;
+    let mut t = faer::Mat::<f64>::from_fn(n, n, |i, j| if i >= j { a[i * n + j] * inv } else { 0.0 });
+    let par = faer::Par::Seq;
+    let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<f64>(n, n);
+    let mut hh = faer::Mat::<f64>::zeros(bs, n - 1);
+    let req = faer::linalg::evd::tridiag::tridiag_in_place_scratch::<f64>(n, par, Default::default())
+        .or(faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(n - 1, bs, n));
+    let mut mem = MemBuffer::new(req);
+    faer::linalg::evd::tridiag::tridiag_in_place(t.as_mut(), hh.as_mut(), par, MemStack::new(&mut mem), Default::default());
+    let mut d: Vec<f64> = (0..n).map(|i| t[(i, i)]).collect();
+    // e[i] = T[i+1, i], e[n−1] = 0 (tql2's layout after its shift).
+    let mut e: Vec<f64> = (0..n).map(|i| if i + 1 < n { t[(i + 1, i)] } else { 0.0 }).collect();
+    // Column-major eigenvectors of the tridiagonal matrix, from the identity.
+    let mut z = vec![0.0f64; n * n];
+    (0..n).for_each(|i| z[i * n + i] = 1.0);
+    if !tql2(n, &mut d, &mut e, &mut z) {
+        return nan();
+    }
+    // z is column-major: the Householder sequence is applied to it in place.
+    faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
+        t.as_ref().submatrix(1, 0, n - 1, n - 1),
+        hh.as_ref(),
+        faer::Conj::No,
+        faer::MatMut::from_column_major_slice_mut(&mut z, n, n).subrows_mut(1, n - 1),
+        par,
+        MemStack::new(&mut mem),
+    );
+    (d.iter().map(|x| x * scale).collect(), z)
+}
+
+/// `B = Aᵀ` for a row-major `n × n` matrix, in 16 × 16 tiles (a plain strided loop was a
+/// visible part of the host re-upload pass).
+pub fn transpose_square<T: Copy>(a: &[T], b: &mut [T], n: usize) {
+    const T_: usize = 16;
+    for i0 in (0..n).step_by(T_) {
+        for j0 in (0..n).step_by(T_) {
+            for i in i0..(i0 + T_).min(n) {
+                for j in j0..(j0 + T_).min(n) {
+                    b[j * n + i] = a[i * n + j];
+                }
+            }
+        }
+    }
+}
+
+/// The implicit QL algorithm with Wilkinson shifts (EISPACK `tql2`, Bowdler–Martin–Reinsch–
+/// Wilkinson 1968) on the symmetric tridiagonal `(d, e)` (`e[i] = T[i+1, i]`, `e[n−1] = 0`),
+/// accumulating its rotations into the column-major `z`; eigenvalues sorted ascending with their
+/// columns. `false` when an eigenvalue takes more than `30·n` sweeps.
+fn tql2(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
+    struct Op<'a>(usize, &'a mut [f64], &'a mut [f64], &'a mut [f64]);
+    impl pulp::WithSimd for Op<'_> {
+        type Output = bool;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _: S) -> bool {
+            // Inlined into pulp's `#[target_feature]` entry point: the rotation loop is
+            // vectorised for the CPU's widest instruction set.
+            tql2_body(self.0, self.1, self.2, self.3)
+        }
+    }
+    pulp::Arch::new().dispatch(Op(n, d, e, z))
+}
+
+/// Apply the rotations `G_i` on columns `(i, i+1)`, `i = m−1` down to `l`, to the column-major
+/// `z` (`n` rows): `z_{i+1} ← s_i z_i + c_i z_{i+1}`, `z_i ← c_i z_i − s_i z_{i+1}`. Rows go in
+/// blocks of 32 (four AVX-512 vectors: four independent chains) with the column that the next
+/// rotation reads kept in registers, so each rotation costs one load and one store per row
+/// instead of two of each.
+#[inline(always)]
+fn apply_rotations(n: usize, l: usize, m: usize, rc: &[f64], rs: &[f64], z: &mut [f64]) {
+    const W: usize = 32;
+    let full = n / W * W;
+    for k0 in (0..full).step_by(W) {
+        let mut carry: [f64; W] = z[m * n + k0..m * n + k0 + W].try_into().expect("W rows");
+        for i in (l..m).rev() {
+            let (c, s) = (rc[i], rs[i]);
+            let zi: [f64; W] = z[i * n + k0..i * n + k0 + W].try_into().expect("W rows");
+            // Fused multiply–adds (the dispatch enables FMA wherever the CPU has it).
+            let up: [f64; W] = std::array::from_fn(|j| s.mul_add(zi[j], c * carry[j]));
+            z[(i + 1) * n + k0..(i + 1) * n + k0 + W].copy_from_slice(&up);
+            carry = std::array::from_fn(|j| c.mul_add(zi[j], -(s * carry[j])));
+        }
+        z[l * n + k0..l * n + k0 + W].copy_from_slice(&carry);
+    }
+    for k in full..n {
+        let mut carry = z[m * n + k];
+        for i in (l..m).rev() {
+            let (c, s) = (rc[i], rs[i]);
+            let zi = z[i * n + k];
+            z[(i + 1) * n + k] = s * zi + c * carry;
+            carry = c * zi - s * carry;
+        }
+        z[l * n + k] = carry;
+    }
+}
+
+#[inline(always)]
+fn tql2_body(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
+    let eps = f64::EPSILON;
+    let (mut f, mut tst1) = (0.0f64, 0.0f64);
+    let (mut rc, mut rs) = (vec![0.0f64; n], vec![0.0f64; n]);
+    for l in 0..n {
+        tst1 = tst1.max(d[l].abs() + e[l].abs());
+        let mut m = l;
+        while m < n - 1 && e[m].abs() > eps * tst1 {
+            m += 1;
+        }
+        if m > l {
+            let mut sweeps = 0;
+            loop {
+                sweeps += 1;
+                if sweeps > 30 * n {
+                    return false;
+                }
+                // The implicit shift.
+                let g = d[l];
+                let mut p = (d[l + 1] - g) / (2.0 * e[l]);
+                let mut r = (p * p + 1.0).sqrt();
+                if p < 0.0 {
+                    r = -r;
+                }
+                d[l] = e[l] / (p + r);
+                d[l + 1] = e[l] * (p + r);
+                let dl1 = d[l + 1];
+                let h = g - d[l];
+                for x in d[l + 2..n].iter_mut() {
+                    *x -= h;
+                }
+                f += h;
+                // The implicit QL transformation: the rotations of the sweep first (a scalar
+                // recurrence), then all of them applied to the columns l..=m of z at once.
+                p = d[m];
+                let (mut c, mut c2, mut c3) = (1.0f64, 1.0f64, 1.0f64);
+                let el1 = e[l + 1];
+                let (mut s, mut s2) = (0.0f64, 0.0f64);
+                for i in (l..m).rev() {
+                    c3 = c2;
+                    c2 = c;
+                    s2 = s;
+                    let g = c * e[i];
+                    let h = c * p;
+                    r = (p * p + e[i] * e[i]).sqrt();
+                    e[i + 1] = s * r;
+                    s = e[i] / r;
+                    c = p / r;
+                    p = c * d[i] - s * g;
+                    d[i + 1] = h + s * (c * g + s * d[i]);
+                    rc[i] = c;
+                    rs[i] = s;
+                }
+                apply_rotations(n, l, m, &rc, &rs, z);
+                p = -s * s2 * c3 * el1 * e[l] / dl1;
+                e[l] = s * p;
+                d[l] = c * p;
+                if e[l].abs() <= eps * tst1 {
+                    break;
+                }
+            }
+        }
+        d[l] += f;
+        e[l] = 0.0;
+    }
+    // Ascending, columns with them (selection sort: n swaps at most).
+    for i in 0..n.saturating_sub(1) {
+        let mut k = i;
+        for j in i + 1..n {
+            if d[j] < d[k] {
+                k = j;
+            }
+        }
+        if k != i {
+            d.swap(i, k);
+            let (lo, hi) = z.split_at_mut(k * n);
+            lo[i * n..(i + 1) * n].swap_with_slice(&mut hi[..n]);
+        }
+    }
+    d.iter().all(|x| x.is_finite())
 }
 
 /// `(λ, V)` of a complex Hermitian `n × n` matrix given as row-major real and imaginary parts:
@@ -152,8 +372,16 @@ pub fn exp_divided_differences(lr: &[f64], li: &[f64]) -> (Vec<f64>, Vec<f64>, V
     (e.iter().map(|z| z.re).collect(), e.iter().map(|z| z.im).collect(), fr, fi)
 }
 
-/// Run `f` on every item, spread over the machine's cores (scoped threads, order kept).
+/// Run `f` on every item, spread over the machine's cores (rayon's pool, Burn's own workers;
+/// order kept).
 pub fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    use rayon::prelude::*;
+    let f = &f;
+    items.par_iter().map(f).collect()
+}
+
+/// [`par_map`] on scoped threads of its own (kept to compare against: bench/README.md).
+pub fn par_map_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len()).max(1);
     if threads == 1 {
         return items.iter().map(f).collect();
@@ -270,56 +498,50 @@ impl<E: burn::tensor::Element + Copy + Send + Sync + Default> HostFactors<E> {
             hr: vec![E::default(); size(extra == Extra::Sinc, n)],
             hi: vec![E::default(); size(extra == Extra::Sinc, n)],
         };
-        let threads = std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1).min(b).max(1);
-        let chunk = b.div_ceil(threads);
-        let counts: Vec<usize> = (0..threads).map(|t| chunk.min(b.saturating_sub(t * chunk))).collect();
+        // One task a sample on rayon's pool (Burn's own workers).
+        let counts = vec![1usize; b];
         let m1_per = if f.m1.is_empty() { 0 } else { nn };
         let m2_per = if f.m2.is_empty() { 0 } else { nn };
         let h_per = if f.hr.is_empty() { 0 } else { n };
-        let blocks = split_blocks(&mut f.v, nn, &counts)
+        let blocks: Vec<_> = split_blocks(&mut f.v, nn, &counts)
             .into_iter()
             .zip(split_blocks(&mut f.er, n, &counts))
             .zip(split_blocks(&mut f.ei, n, &counts))
             .zip(split_blocks(&mut f.m1, m1_per, &counts))
             .zip(split_blocks(&mut f.m2, m2_per, &counts))
             .zip(split_blocks(&mut f.hr, h_per, &counts))
-            .zip(split_blocks(&mut f.hi, h_per, &counts));
-        let cast = &cast;
-        std::thread::scope(|sc| {
-            for (t, ((((((v, er), ei), m1), m2), hr), hi)) in blocks.enumerate() {
-                let (lo, count) = (t * chunk, counts[t]);
-                sc.spawn(move || {
-                    for (j, g) in (lo..lo + count).enumerate() {
-                        let (lam, vecs) = eigh_real(n, &host[g * nn..(g + 1) * nn]);
-                        for (o, x) in v[j * nn..(j + 1) * nn].iter_mut().zip(&vecs) {
-                            *o = cast(*x);
-                        }
-                        for (k, l) in lam.iter().enumerate() {
-                            let (si, co) = (s * l).sin_cos();
-                            er[j * n + k] = cast(co);
-                            ei[j * n + k] = cast(si);
-                        }
-                        match extra {
-                            Extra::None => {}
-                            Extra::DividedDifferences => {
-                                let (_, _, fr, fi) = phases_and_divided_differences(&lam, s);
-                                for (o, x) in m1[j * nn..(j + 1) * nn].iter_mut().zip(&fr) {
-                                    *o = cast(*x);
-                                }
-                                for (o, x) in m2[j * nn..(j + 1) * nn].iter_mut().zip(&fi) {
-                                    *o = cast(*x);
-                                }
-                            }
-                            Extra::Sinc => {
-                                let (sa, ca) = sinc_matrix_into(&lam, s, &mut m1[j * nn..(j + 1) * nn], cast);
-                                for k in 0..n {
-                                    hr[j * n + k] = cast(ca[k]);
-                                    hi[j * n + k] = cast(sa[k]);
-                                }
-                            }
-                        }
+            .zip(split_blocks(&mut f.hi, h_per, &counts))
+            .enumerate()
+            .collect();
+        use rayon::prelude::*;
+        blocks.into_par_iter().for_each(|(g, ((((((v, er), ei), m1), m2), hr), hi))| {
+            let (lam, vecs) = eigh_real(n, &host[g * nn..(g + 1) * nn]);
+            for (o, x) in v.iter_mut().zip(&vecs) {
+                *o = cast(*x);
+            }
+            for (k, l) in lam.iter().enumerate() {
+                let (si, co) = (s * l).sin_cos();
+                er[k] = cast(co);
+                ei[k] = cast(si);
+            }
+            match extra {
+                Extra::None => {}
+                Extra::DividedDifferences => {
+                    let (_, _, fr, fi) = phases_and_divided_differences(&lam, s);
+                    for (o, x) in m1.iter_mut().zip(&fr) {
+                        *o = cast(*x);
                     }
-                });
+                    for (o, x) in m2.iter_mut().zip(&fi) {
+                        *o = cast(*x);
+                    }
+                }
+                Extra::Sinc => {
+                    let (sa, ca) = sinc_matrix_into(&lam, s, m1, &cast);
+                    for k in 0..n {
+                        hr[k] = cast(ca[k]);
+                        hi[k] = cast(sa[k]);
+                    }
+                }
             }
         });
         f
@@ -541,14 +763,22 @@ impl EighEmbedding {
     /// The host pass: eigendecompose `h` in float64 and upload the factors in `h`'s dtype.
     fn host_pass(h: &Tensor<3>, s: f64, extra: Extra) -> (Tensor<3>, CTensor<3>, Option<Tensor<3>>, Option<Tensor<3>>, Option<CTensor<3>>) {
         let [b, n, _] = h.dims();
-        let host: Vec<f64> = h.to_data().iter::<f64>().collect();
+        let data = h.to_data();
+        // A slice of the stored dtype where it is f32 or f64 (a per-element iterator with dtype
+        // dispatch took ~20 ms for the 3.3 M entries of a batch of 200).
+        let host: Vec<f64> = match (data.as_slice::<f32>(), data.as_slice::<f64>()) {
+            (Ok(x), _) => x.iter().map(|&v| v as f64).collect(),
+            (_, Ok(x)) => x.to_vec(),
+            _ => data.iter::<f64>().collect(),
+        };
         macro_rules! go {
             ($e:ty) => {{
                 let f = HostFactors::<$e>::compute(&host, n, s, extra, |x| x as $e);
                 let m1 = (!f.m1.is_empty()).then(|| upload_e(f.m1, [b, n, n], h));
                 let m2 = (!f.m2.is_empty()).then(|| upload_e(f.m2, [b, n, n], h));
                 let half = (!f.hr.is_empty()).then(|| CTensor::new(upload_e(f.hr, [b, n, 1], h), upload_e(f.hi, [b, n, 1], h)));
-                (upload_e(f.v, [b, n, n], h), CTensor::new(upload_e(f.er, [b, n, 1], h), upload_e(f.ei, [b, n, 1], h)), m1, m2, half)
+                let r = (upload_e(f.v, [b, n, n], h), CTensor::new(upload_e(f.er, [b, n, 1], h), upload_e(f.ei, [b, n, 1], h)), m1, m2, half);
+                        r
             }};
         }
         match h.dtype() {
@@ -604,7 +834,7 @@ impl DataEmbedding for EighEmbedding {
         Some(self.factors_deferred(h, s))
     }
     fn name(&self) -> String {
-        "eigh".into()
+        "eigh-tensor".into()
     }
 }
 

@@ -62,6 +62,11 @@ pub trait DataEmbedding: Debug + Send + Sync {
         let _ = (h, s);
         None
     }
+    /// Whether DataReUploadingLinear runs its whole re-upload loop on the host with this
+    /// embedding ([`crate::hostdru`]); `false` (the default) keeps the loop in device tensors.
+    fn host_loop(&self) -> bool {
+        false
+    }
     /// A short name for reports.
     fn name(&self) -> String;
 }

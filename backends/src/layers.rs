@@ -62,10 +62,12 @@ pub struct Primitives {
     pub conv: ConvPath,
 }
 
-/// The data embeddings by name (`--embedding`): `eigh` (host eigendecomposition, analytic
-/// backward; the default) and `taylor` (device-resident Taylor series, float64 on the device
+/// The data embeddings by name (`--embedding`): `eigh` (host eigendecomposition, and the whole
+/// re-upload loop on the host with a hand-written adjoint, [`crate::hostdru`]; the default),
+/// `eigh-tensor` (the same factors, the loop in device tensors, the Daleckii–Krein adjoint
+/// deferred, [`crate::eigen`]) and `taylor` (device-resident Taylor series, float64 on the device
 /// for float32 models).
-pub const EMBEDDINGS: [&str; 2] = ["eigh", "taylor"];
+pub const EMBEDDINGS: [&str; 3] = ["eigh", "eigh-tensor", "taylor"];
 
 /// The SU(N) exponentials by name (`--expm`): `eigh` (Hermitian eigendecomposition on the host
 /// for real parameters, Taylor for drifted complex ones; the default) and `taylor`.
@@ -102,7 +104,8 @@ impl Primitives {
         };
         let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };
         let embed: Arc<dyn DataEmbedding> = match embedding {
-            "eigh" => Arc::new(crate::eigen::EighEmbedding),
+            "eigh" => Arc::new(crate::hostdru::EighHostLoop),
+            "eigh-tensor" => Arc::new(crate::eigen::EighEmbedding),
             "taylor" => Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
             e => return Err(crate::BackendError::format("--embedding", format!("expected one of {}, found {e:?}", EMBEDDINGS.join(", ")))),
         };
@@ -387,13 +390,20 @@ impl DataReUploadingLinear {
     /// # Shapes
     /// → `(L, 2^n, 2^n)` complex.
     pub fn unitaries(&self) -> CTensor<3> {
+        self.prims.expm.expm(self.generators().mul_i())
+    }
+
+    /// The generators `G_i = Σ_j ω_ij P_j` of the unitaries (`U_i = exp(i G_i)`).
+    ///
+    /// # Shapes
+    /// → `(L, 2^n, 2^n)` complex.
+    pub fn generators(&self) -> CTensor<3> {
         let re = self.omega_re.val();
         let im = match &self.omega_im {
             Some(t) => t.val(),
             None => re.zeros_like(),
         };
-        let h = self.prims.pauli.generator(CTensor::new(re, im), self.qubits);
-        self.prims.expm.expm(h.mul_i())
+        self.prims.pauli.generator(CTensor::new(re, im), self.qubits)
     }
 
     /// `H_M = (M + Mᵀ)/2` of each input, zero-padded to `4^n` and reshaped row-major.
@@ -429,6 +439,12 @@ impl DataReUploadingLinear {
     /// `(B, F)` → `(B, 2^n)` complex.
     pub fn state(&self, v: Tensor<2>) -> CTensor<2> {
         let [layers, _] = self.omega_re.dims();
+        if self.prims.embed.host_loop() && !v.is_tracked() {
+            let us = self.unitaries();
+            if !us.re.is_tracked() && !us.im.is_tracked() {
+                return crate::hostdru::HostRun::forward(&v, &us, self.qubits, self.convention.embedding_scale(layers)).0;
+            }
+        }
         let w = self.prims.embed.embed(Self::data_hamiltonian(v.clone(), self.qubits), self.convention.embedding_scale(layers));
         self.reupload(v, &|psi, step| w.run(psi, layers, step))
     }
@@ -455,7 +471,7 @@ impl DataReUploadingLinear {
     ///
     /// # Shapes
     /// `(B, 2^n)` complex → `(B, K)`.
-    fn readout(&self, psi: CTensor<2>) -> Tensor<2> {
+    pub fn readout(&self, psi: CTensor<2>) -> Tensor<2> {
         let [b, _] = psi.re.dims();
         let d = 1usize << self.qubits;
         let [k] = self.bias_re.dims();
@@ -476,11 +492,15 @@ impl DataReUploadingLinear {
     /// The forward pass with the adjoint with respect to the input deferred
     /// ([`crate::eigen::Deferred`]): `v` enters as a constant (detach it first), and after the
     /// loss's backward `Deferred::adjoint` and [`Self::hamiltonian_cotangent`] give `∂L/∂v`.
-    /// `None` where the embedding has no deferred adjoint or `v` is not on an autodiff device.
+    /// `None` where the embedding has no deferred adjoint, runs its loop on the host (see
+    /// `HybridNet::loss_and_grads`), or `v` is not on an autodiff device.
     ///
     /// # Shapes
     /// `(B, F)` → `(B, K)`.
     pub fn forward_deferred(&self, v: Tensor<2>) -> Option<(Tensor<2>, crate::eigen::Deferred)> {
+        if self.prims.embed.host_loop() {
+            return None;
+        }
         let [layers, _] = self.omega_re.dims();
         if !v.is_autodiff() {
             return None;

@@ -24,6 +24,7 @@ pub mod drift;
 pub mod eigen;
 pub mod expm;
 pub mod fetch;
+pub mod hostdru;
 pub mod interop;
 pub mod layers;
 pub mod model;

@@ -242,6 +242,9 @@ impl HybridNet {
         let device = x.device();
         if let Head::Dru(d) = &self.head {
             let feats: Tensor<2> = self.features(x.clone()).flatten(1, 3);
+            if feats.is_tracked() && d.prims.embed.host_loop() {
+                return self.loss_and_grads_host(d, feats, labels, p);
+            }
             if feats.is_tracked() {
                 let [_, f] = feats.dims();
                 if let Some((logits, deferred)) = d.forward_deferred(feats.clone().detach()) {
@@ -262,6 +265,43 @@ impl HybridNet {
         }
         let (loss, h, g) = crate::train::backward_cross_entropy(self.forward(x), labels, &device, p);
         (loss, h, self.grads_state(&g))
+    }
+
+    /// [`Self::loss_and_grads`] with the re-upload loop on the host ([`crate::hostdru`]): the
+    /// head's loop and its adjoint by hand, the readout's backward by autodiff (zero-valued leaves
+    /// on the final states collect `ψ̄_L`), then one backward of `Σ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩` for `ω`
+    /// and the feature layers.
+    fn loss_and_grads_host(&self, d: &DataReUploadingLinear, feats: Tensor<2>, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
+        let device = feats.device();
+        let [layers, _] = d.omega_re.dims();
+        let us = d.unitaries();
+        let (psi, run) = crate::hostdru::HostRun::forward(&feats, &us, d.qubits, d.convention.embedding_scale(layers));
+        let leaf = || psi.re.zeros_like().require_grad();
+        let (er, ei) = (leaf(), leaf());
+        let logits = d.readout(crate::complex::CTensor::new(psi.re.clone() + er.clone(), psi.im.clone() + ei.clone()));
+        let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+        let grad = |t: &Tensor<2>| t.grad(&g1).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
+        let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
+        let (ubar, vbar) = run.backward(&gbar, &feats);
+        let mut root = (feats * vbar).sum();
+        if us.re.is_tracked() {
+            root = root + (us.re * ubar.re).sum();
+        }
+        if us.im.is_tracked() {
+            root = root + (us.im * ubar.im).sum();
+        }
+        let mut grads = self.grads_state(&g1);
+        if root.is_tracked() {
+            let g2 = root.backward();
+            for (k, g) in self.grads_state(&g2) {
+                let a = grads.get_mut(&k).expect("the same parameters");
+                a.re.iter_mut().zip(&g.re).for_each(|(x, y)| *x += y);
+                if let (Some(ai), Some(gi)) = (a.im.as_mut(), g.im.as_ref()) {
+                    ai.iter_mut().zip(gi).for_each(|(x, y)| *x += y);
+                }
+            }
+        }
+        (loss, h, grads)
     }
 
     /// The two feature layers as the one convolution they compose to.

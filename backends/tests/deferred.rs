@@ -1,8 +1,10 @@
-//! The deferred Daleckii–Krein adjoint of the level-2 embedding (`HybridNet::loss_and_grads`, two
-//! backward passes) against one backward through `HybridNet::forward` (the zero-valued term
-//! differentiated by autodiff), on the same parameters and images: loss, logits and every
-//! parameter's gradient, float64, relative 2-norm error. Both are also compared to the float64
-//! reference by the conformance rows `grad.level2*`.
+//! The training path of level 2 (`HybridNet::loss_and_grads`, two backward passes) with each
+//! eigh embedding — `eigh` (the re-upload loop and its adjoint on the host, `hostdru`) and
+//! `eigh-tensor` (the loop in device tensors, the Daleckii–Krein adjoint deferred) — against one
+//! backward through `HybridNet::forward` (the zero-valued term differentiated by autodiff), on
+//! the same parameters and images: loss, logits and every parameter's gradient, float64, relative
+//! 2-norm error. All are also compared to the float64 reference by the conformance rows
+//! `grad.level2*`.
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::Precision;
 use qcreep_backends::device::DeviceName;
@@ -21,13 +23,14 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
     let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
     let p = Precision::F64;
     let mut failures = Vec::new();
-    for (c, dtype, conv) in [(1usize, ParamDtype::Real, ConvPath::Collapsed), (3, ParamDtype::Complex, ConvPath::Collapsed), (1, ParamDtype::Real, ConvPath::Burn)] {
+    let cases = [(1usize, ParamDtype::Real, ConvPath::Collapsed), (3, ParamDtype::Complex, ConvPath::Collapsed), (1, ParamDtype::Real, ConvPath::Burn)];
+    for (embedding, (c, dtype, conv)) in ["eigh", "eigh-tensor"].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
         let sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
         let mut r = SplitMix64(13);
         let b = 3;
         let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
         let labels: Vec<usize> = (0..b).map(|i| (i * 7 + 1) % 10).collect();
-        let mut prims = Primitives::default();
+        let mut prims = Primitives::named(embedding, "eigh", "collapsed").unwrap();
         prims.conv = conv;
         let opts = ModelOptions { prims, ..Default::default() };
         let model = HybridNet::from_state(2, &sd, &device, p, &opts).unwrap();
@@ -35,7 +38,7 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
         let (la, ha, ga) = model.loss_and_grads(xt(), &labels, p);
         let (lb, hb, g) = backward_cross_entropy(model.forward(xt()), &labels, &device, p);
         let gb = model.grads_state(&g);
-        let what = format!("C = {c}, {dtype:?}, {conv:?}");
+        let what = format!("{embedding}, C = {c}, {dtype:?}, {conv:?}");
         if (la - lb).abs() > 1e-13 * lb.abs() || rel(&ha, &hb) > 1e-13 {
             failures.push(format!("{what}: loss {la} vs {lb}, logits ‖Δ‖₂/‖z‖₂ = {:.2e}", rel(&ha, &hb)));
         }

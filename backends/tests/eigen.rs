@@ -1,7 +1,98 @@
 //! The eigendecomposition primitives' own invariants: residuals of the host solvers
 //! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`) and the divided differences against their definition.
-use qcreep_backends::eigen::{eigh_hermitian, eigh_real, phases_and_divided_differences};
+use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
 use qcreep_backends::rng::SplitMix64;
+
+/// `(‖AV − VΛ‖_F/‖A‖_F, ‖VᵀV − I‖_F/√n)` (the residual absolute where `A = 0`).
+fn residuals(n: usize, a: &[f64], lam: &[f64], v: &[f64]) -> (f64, f64) {
+    let (mut res, mut orth, mut norm) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        for j in 0..n {
+            let av: f64 = (0..n).map(|k| a[i * n + k] * v[k * n + j]).sum();
+            res += (av - v[i * n + j] * lam[j]).powi(2);
+            norm += a[i * n + j].powi(2);
+            let vtv: f64 = (0..n).map(|k| v[k * n + i] * v[k * n + j]).sum();
+            orth += (vtv - if i == j { 1.0 } else { 0.0 }).powi(2);
+        }
+    }
+    let norm = if norm > 0.0 { norm } else { 1.0 };
+    ((res / norm).sqrt(), (orth / n as f64).sqrt())
+}
+
+/// Symmetric test matrices: random, the data Hamiltonians' zero-padded shape, and the hard cases
+/// of a tridiagonal QL solver (repeated and clustered eigenvalues, a huge spread, rank one,
+/// zero, the smallest sizes, Wilkinson's W⁺₂₁ with its nearly equal pairs).
+fn catalogue() -> Vec<(String, usize, Vec<f64>)> {
+    let mut r = SplitMix64(23);
+    let sym = |n: usize, m: &[f64]| -> Vec<f64> { (0..n * n).map(|k| 0.5 * (m[k] + m[(k % n) * n + k / n])).collect() };
+    let mut out = Vec::new();
+    for n in [1usize, 2, 3, 17, 64, 128] {
+        let m: Vec<f64> = (0..n * n).map(|_| r.normal()).collect();
+        out.push((format!("random normal n={n}"), n, sym(n, &m)));
+    }
+    let n = 128;
+    let m: Vec<f64> = (0..n * n).map(|k| if k / n < 98 { 3.0 * (2.0 * r.uniform() - 1.0) + 0.3 } else { 0.0 }).collect();
+    out.push(("data Hamiltonian shape (98 of 128 rows, offset 0.3)".into(), n, sym(n, &m)));
+    let diag = |n: usize, d: &dyn Fn(usize) -> f64| -> Vec<f64> { (0..n * n).map(|k| if k / n == k % n { d(k / n) } else { 0.0 }).collect() };
+    out.push(("3·I, n=50".into(), 50, diag(50, &|_| 3.0)));
+    out.push(("zero, n=20".into(), 20, vec![0.0; 400]));
+    out.push(("diagonal, duplicates and 1e-8..1e8".into(), 30, diag(30, &|i| [1e-8, 1.0, 1.0, -1e8, 5.0, 1e8][i % 6])));
+    out.push(("ones (rank one), n=33".into(), 33, vec![1.0; 33 * 33]));
+    // A rotated cluster: Q diag(1, 1 + 1e-12, …, 2, …) Qᵀ with Q from a Householder reflector.
+    let n = 40;
+    let w: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+    let ww: f64 = w.iter().map(|x| x * x).sum();
+    let q = |i: usize, j: usize| (if i == j { 1.0 } else { 0.0 }) - 2.0 * w[i] * w[j] / ww;
+    let lam: Vec<f64> = (0..n).map(|i| if i < 20 { 1.0 + 1e-12 * i as f64 } else { 2.0 + i as f64 }).collect();
+    let a: Vec<f64> = (0..n * n).map(|k| (0..n).map(|t| q(k / n, t) * lam[t] * q(k % n, t)).sum()).collect();
+    out.push(("rotated cluster of 20 within 2e-11".into(), n, sym(n, &a)));
+    // Wilkinson's W⁺₂₁: tridiagonal, diagonal |10 − i|, off-diagonal 1.
+    let n: usize = 21;
+    let wk: Vec<f64> = (0..n * n).map(|k| {
+        let (i, j) = (k / n, k % n);
+        if i == j { (10.0 - i as f64).abs() } else if i.abs_diff(j) == 1 { 1.0 } else { 0.0 }
+    }).collect();
+    out.push(("Wilkinson W+21".into(), n, wk));
+    out
+}
+
+#[test]
+fn both_real_eigensolvers_have_small_residuals_and_agree_on_every_case() {
+    let u = f64::EPSILON / 2.0;
+    let mut failures = Vec::new();
+    for (name, n, a) in catalogue() {
+        let tol = 8.0 * n.max(2) as f64 * u;
+        let mut spectra = Vec::new();
+        for (solver, f) in [("ql", eigh_real_ql as fn(usize, &[f64]) -> (Vec<f64>, Vec<f64>)), ("faer", eigh_real_faer)] {
+            let (lam, v) = f(n, &a);
+            let (res, orth) = residuals(n, &a, &lam, &v);
+            if !(res <= tol && orth <= tol) {
+                failures.push(format!("{name}, {solver}: ‖AV − VΛ‖_F/‖A‖_F = {res:.1e}, ‖VᵀV − I‖_F/√n = {orth:.1e} (tolerance 8·n·u = {tol:.1e})"));
+            }
+            if !lam.windows(2).all(|w| w[0] <= w[1]) {
+                failures.push(format!("{name}, {solver}: eigenvalues not ascending"));
+            }
+            spectra.push(lam);
+        }
+        // Eigenvalues are perfectly conditioned: |λ_ql − λ_faer| ≤ tol·‖A‖_F.
+        let norm = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let d = spectra[0].iter().zip(&spectra[1]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        if d > tol * norm.max(1.0) {
+            failures.push(format!("{name}: max |λ_ql − λ_faer| = {d:.1e} > {:.1e}", tol * norm.max(1.0)));
+        }
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+}
+
+#[test]
+fn ql_eigensolver_returns_nan_factors_for_non_finite_input_instead_of_panicking() {
+    for bad in [f64::NAN, f64::INFINITY] {
+        let mut a = vec![0.5; 16];
+        a[5] = bad;
+        let (lam, v) = eigh_real_ql(4, &a);
+        assert!(lam.iter().chain(&v).all(|x| x.is_nan()), "{bad} in the input: every factor is NaN");
+    }
+}
 
 #[test]
 fn real_and_hermitian_eigensolvers_have_small_residuals() {

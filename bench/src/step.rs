@@ -126,12 +126,14 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   (30²·32·9·1 and 28²·16·9·32); backward twice the forward for the second layer (input and
 ///   weight gradients) and once for the first (weight gradient only): `3·F₂ + 2·F₁`;
 /// - Linear head (levels 0, 1): `2·B·12544·10` forward, ×3 with the backward;
-/// - DataReUploadingLinear (level 2, eigh primitives, the deferred adjoint that training uses,
-///   `HybridNet::loss_and_grads`): per sample one 128×128 symmetric eigendecomposition (`9N³`,
+/// - DataReUploadingLinear (level 2, the `eigh` and `eigh-tensor` embeddings with the deferred
+///   adjoint that training uses, `HybridNet::loss_and_grads`: the same products, on the host or
+///   as device tensors): per sample one 128×128 symmetric eigendecomposition (`9N³`,
 ///   the usual estimate for tridiagonalisation + divide and conquer + back-transformation); per
 ///   re-upload 2 products of `V` or `Vᵀ` with the real and imaginary parts (`2·2·2N²`) forward
 ///   and 2 backward, and the `U_i ψ` product (4 real matrix–vector products, `4·2N²`) ×3 with the
-///   backward; the adjoint `V (s·S ∘ (P·Qᵀ)) Vᵀ` (`2·N·2L·N + 2·2N³`). Per sample
+///   backward (on the host, `Ū_i` as products over the batch: the same count); the adjoint
+///   `V (s·S ∘ (P·Qᵀ)) Vᵀ` (`2·N·2L·N + 2·2N³`). Per sample
 ///   `13N³ + 44·L·N²`. Per step `L = 10` Hermitian eigendecompositions (`4·9N³`) and, for each,
 ///   4 complex matrix products (`4·8N³`) forward and 4 backward. The `taylor` embedding instead
 ///   costs the series of [`crate::embedding_flop`] per sample, ×3.

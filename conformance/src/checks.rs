@@ -612,6 +612,9 @@ struct ModelCase {
     paper: bool,
     /// The Taylor primitives (device-resident path) instead of the default eigh ones.
     taylor: bool,
+    /// The `eigh-tensor` embedding (the re-upload loop in device tensors, the Daleckii–Krein
+    /// adjoint deferred) instead of the default `eigh` (the loop and its adjoint on the host).
+    tensor_loop: bool,
     /// The layers one after the other (Burn's conv2d per image) instead of the default
     /// collapsed affine map of levels 0 and 1 and the composed 5×5 feature stack of level 2
     /// (`ConvPath::Collapsed`).
@@ -629,7 +632,13 @@ struct ModelCase {
 
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
-    let mut prims = if mc.taylor { Primitives::taylor() } else { Primitives::default() };
+    let mut prims = if mc.taylor {
+        Primitives::taylor()
+    } else if mc.tensor_loop {
+        Primitives::named("eigh-tensor", qcreep_backends::layers::DEFAULT_EXPM, qcreep_backends::layers::DEFAULT_CONV)?
+    } else {
+        Primitives::default()
+    };
     if mc.layered {
         prims.conv = qcreep_backends::layers::ConvPath::Burn;
     }
@@ -756,7 +765,7 @@ pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 macro_rules! model_checks {
     ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $layered:expr, $single:expr, $grads:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, layered: $layered, single_pass: $single, drift: None }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, tensor_loop: false, layered: $layered, single_pass: $single, drift: None }, $grads)
         })*
     };
 }
@@ -785,16 +794,28 @@ model_checks! {
     grad_l2t, 2, false, false, true, false, false, true;
 }
 
+fn fwd_l2_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: false, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, false)
+}
+
+fn grad_l2_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: false, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, true)
+}
+
+fn grad_l2c_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, true)
+}
+
 fn nonnormal_fwd(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, single_pass: false, drift: Some(0.3) }, false)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, false)
 }
 
 fn nonnormal_grad(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
 }
 
 fn nonnormal_grad_taylor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, layered: false, single_pass: false, drift: Some(0.3) }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
 }
 
 /// Every check, in report order.
@@ -833,6 +854,7 @@ pub fn catalogue() -> Vec<Check> {
         c("forward.level2.complex", "forward", fwd_l2c),
         c("forward.level2.paper", "forward", fwd_l2p),
         c("forward.level2.taylor", "forward", fwd_l2t),
+        c("forward.level2.eigh_tensor", "forward", fwd_l2_tensor),
         c("grad.level0", "grad", grad_l0),
         c("grad.level0.layered", "grad", grad_l0s),
         c("grad.level1", "grad", grad_l1),
@@ -844,6 +866,8 @@ pub fn catalogue() -> Vec<Check> {
         c("grad.level2.complex", "grad", grad_l2c),
         c("grad.level2.paper", "grad", grad_l2p),
         c("grad.level2.taylor", "grad", grad_l2t),
+        c("grad.level2.eigh_tensor", "grad", grad_l2_tensor),
+        c("grad.level2.complex.eigh_tensor", "grad", grad_l2c_tensor),
         c("nonnormal.forward.level2", "nonnormal", nonnormal_fwd),
         c("nonnormal.grad.level2", "nonnormal", nonnormal_grad),
         c("nonnormal.grad.level2.taylor", "nonnormal", nonnormal_grad_taylor),

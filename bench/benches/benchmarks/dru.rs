@@ -1,7 +1,9 @@
 //! DataReUploadingLinear (12544 → 10, 7 qubits, L = 10), forward and forward + backward (to ω and
-//! to the input features), with the default (eigh) and the Taylor primitives; for eigh also the
-//! deferred adjoint that training uses (`eigh/deferred`: the head's backward, then `∂L/∂v` from
-//! the recorded cotangents, `DataReUploadingLinear::forward_deferred`).
+//! to the input features), with the default (`eigh`: the re-upload loop on the host, `hostdru`),
+//! `eigh-tensor` and Taylor primitives: `…/forward` (untracked), `…/backward` (one autodiff
+//! backward through the device-tensor loop), `eigh-tensor/deferred` (its deferred adjoint,
+//! `DataReUploadingLinear::forward_deferred`) and `eigh/host` (the host loop and its hand-written
+//! adjoint, `hostdru::HostRun`, what training uses).
 use super::{devices, full, sync, uniform};
 use burn::module::Param;
 use criterion::{BenchmarkId, Criterion, criterion_group};
@@ -25,7 +27,8 @@ fn dru(c: &mut Criterion) {
     let batches: Vec<usize> = if full() { vec![8, 200] } else { vec![1] };
     for (dev, device) in devices("dru") {
         for &b in &batches {
-            for (name, prims) in [("eigh", Primitives::default()), ("taylor", Primitives::taylor())] {
+            let tensor = Primitives::named("eigh-tensor", "eigh", "collapsed").expect("the names exist");
+            for (name, prims) in [("eigh", Primitives::default()), ("eigh-tensor", tensor), ("taylor", Primitives::taylor())] {
                 if name == "taylor" && b > 8 {
                     continue;
                 }
@@ -43,9 +46,20 @@ fn dru(c: &mut Criterion) {
                     })
                 });
                 if name == "eigh" {
-                    g.bench_with_input(BenchmarkId::new(format!("{}/eigh/deferred", dev.as_str()), b), &va, |bn, v| {
+                    g.bench_with_input(BenchmarkId::new(format!("{}/eigh/host", dev.as_str()), b), &va, |bn, v| {
                         bn.iter(|| {
-                            let (y, deferred) = la.forward_deferred(v.clone().detach()).expect("eigh defers its adjoint");
+                            let us = la.unitaries();
+                            let (psi, run) = qcreep_backends::hostdru::HostRun::forward(v, &us, 7, 0.1);
+                            let (ubar, vbar) = run.backward(&psi, v);
+                            sync(ubar.re);
+                            sync(vbar)
+                        })
+                    });
+                }
+                if name == "eigh-tensor" {
+                    g.bench_with_input(BenchmarkId::new(format!("{}/eigh-tensor/deferred", dev.as_str()), b), &va, |bn, v| {
+                        bn.iter(|| {
+                            let (y, deferred) = la.forward_deferred(v.clone().detach()).expect("eigh-tensor defers its adjoint");
                             let grads = y.sum().backward();
                             sync(la.omega_re.grad(&grads).expect("ω has a gradient"));
                             sync(DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&grads), 12544))

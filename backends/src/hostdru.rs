@@ -1,0 +1,504 @@
+//! The re-upload loop of DataReUploadingLinear on the host, per sample, with its hand-written
+//! adjoint: the default `eigh` embedding on CPU devices (`--embedding eigh`; the device-tensor
+//! loop is `eigh-tensor`).
+//!
+//! # Why
+//! The loop `ψ ← U_i V (e^{isΛ} ∘ (Vᵀ ψ))` reads each sample's `V` 20 times forward and 20 times
+//! backward. As batched device products every read streams `V` from memory (13 MB a batch of
+//! 200 in f32; ~2.4 ms a product here, 5 GB/s). Per sample on the host, `V` (64 KB in f32) and
+//! the `L` unitaries (1.3 MB) stay in cache for all 40 products, and the eigendecomposition that
+//! makes `V` is already there.
+//!
+//! # What runs where
+//! Burn computes the features, the unitaries `U_i` (tracked, from `ω`) and the readout. The host
+//! pass ([`HostReupload::forward`]), a rayon task a sample: the data Hamiltonian, its float64
+//! eigendecomposition ([`crate::eigen::eigh_real`]), `V` rounded once to the model's dtype, and
+//! the loop, keeping `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
+//! meet zero-valued leaves, so the loss's backward leaves `ψ̄_L` in their gradients.
+//! [`HostReupload::backward`] then runs the adjoint per sample (`x̄` is the real pair
+//! `(∂L/∂Re x, ∂L/∂Im x)` as a complex number):
+//! - `w̄_i = U_iᴴ ψ̄_i`, `z̄_i = Vᵀ w̄_i`, `ψ̄_{i−1} = V (conj(e^{isΛ}) ∘ z̄_i)`;
+//! - `Ū_i = Σ_b ψ̄_{b,i} w_{b,i}ᴴ` (four real products over the batch a layer);
+//! - `∂L/∂H = V (s·S ∘ Im(Σ_i p_i q_iᵀ)) Vᵀ` with `p_i = conj(h) ∘ z̄_i`, `q_i = conj(h ∘ a_i)`,
+//!   `h = e^{isλ/2}`, `S_jk = sinc(s(λ_j − λ_k)/2)` (the Daleckii–Krein adjoint of
+//!   [`crate::eigen::Deferred`]), then `∂L/∂v` by the adjoint of the zero-padded symmetrisation.
+//!
+//! `HybridNet::loss_and_grads` seeds a second backward with `Σ ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩`, which carries
+//! the gradients to `ω` and to the feature layers. Same values and gradients as the tensor loop
+//! up to rounding: `backends/tests/deferred.rs` against one autodiff backward, and the
+//! conformance rows `forward/grad.level2*` against the float64 reference.
+use crate::complex::CTensor;
+use crate::expm::DataEmbedding;
+use burn::tensor::{DType, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// The model's element type on the host: f32 or f64.
+pub trait Elem:
+    faer::traits::ComplexField
+    + burn::tensor::Element
+    + Copy
+    + Default
+    + Send
+    + Sync
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Neg<Output = Self>
+    + std::ops::AddAssign
+{
+    /// Rounded from f64.
+    fn of(x: f64) -> Self;
+    /// As f64.
+    fn f64(self) -> f64;
+}
+
+impl Elem for f32 {
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+    fn f64(self) -> f64 {
+        self as f64
+    }
+}
+
+impl Elem for f64 {
+    fn of(x: f64) -> Self {
+        x
+    }
+    fn f64(self) -> f64 {
+        self
+    }
+}
+
+/// `out += c · row`.
+#[inline(always)]
+fn axpy<E: Elem>(out: &mut [E], c: E, row: &[E]) {
+    for (o, x) in out.iter_mut().zip(row) {
+        *o += c * *x;
+    }
+}
+
+/// What the forward pass keeps for the backward, per sample `b` (row-major, `N = 2^n`).
+#[derive(Debug)]
+pub struct HostReupload<E> {
+    n: usize,
+    layers: usize,
+    b: usize,
+    s: f64,
+    features: usize,
+    /// Eigenvalues, `B·N` (float64).
+    lam: Vec<f64>,
+    /// `V`, `B·N·N`, and `Vᵀ`.
+    v: Vec<E>,
+    vt: Vec<E>,
+    /// `a_i` and `w_i`, `B·L·N` each part.
+    a: [Vec<E>; 2],
+    w: [Vec<E>; 2],
+    /// `U_i`, `L·N·N` each part.
+    u: [Vec<E>; 2],
+}
+
+/// One sample's forward pass: eigendecomposition and loop, writing `V`, `Vᵀ`, `λ`, the kept
+/// vectors and the final state into the given slices.
+struct SampleForward<'a, E> {
+    n: usize,
+    layers: usize,
+    s: f64,
+    h: &'a [f64],
+    ut: &'a [Vec<E>; 2],
+    lam: &'a mut [f64],
+    v: &'a mut [E],
+    vt: &'a mut [E],
+    a: [&'a mut [E]; 2],
+    w: [&'a mut [E]; 2],
+    psi: [&'a mut [E]; 2],
+}
+
+impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let SampleForward { n, layers, s, h, ut, lam, v, vt, a, w, psi } = self;
+        let (l, cols) = crate::eigen::eigh_real_ql_cols(n, h);
+        lam.copy_from_slice(&l);
+        // The solver's column-major V is Vᵀ row-major.
+        for (o, x) in vt.iter_mut().zip(&cols) {
+            *o = E::of(*x);
+        }
+        crate::eigen::transpose_square(vt, v, n);
+        let (pr, pi): (Vec<E>, Vec<E>) = l.iter().map(|x| ((s * x).cos(), (s * x).sin())).map(|(c, si)| (E::of(c), E::of(si))).unzip();
+        let [ar, ai] = a;
+        let [wr, wi] = w;
+        let [psr, psi_] = psi;
+        let mut yr = vec![E::of(1.0 / (n as f64).sqrt()); n];
+        let mut yi = vec![E::of(0.0); n];
+        let (mut zr, mut zi) = (vec![E::of(0.0); n], vec![E::of(0.0); n]);
+        let (ur, ui) = (&ut[0], &ut[1]);
+        for i in 0..layers {
+            let (xr, xi) = (&mut ar[i * n..(i + 1) * n], &mut ai[i * n..(i + 1) * n]);
+            xr.fill(E::of(0.0));
+            xi.fill(E::of(0.0));
+            // a = Vᵀ y: the rows of V scaled by y_k.
+            for k in 0..n {
+                let row = &v[k * n..(k + 1) * n];
+                axpy(xr, yr[k], row);
+                axpy(xi, yi[k], row);
+            }
+            // z = e^{isΛ} ∘ a
+            for k in 0..n {
+                zr[k] = pr[k] * xr[k] - pi[k] * xi[k];
+                zi[k] = pr[k] * xi[k] + pi[k] * xr[k];
+            }
+            // w = V z: the rows of Vᵀ scaled by z_j.
+            let (gr, gi) = (&mut wr[i * n..(i + 1) * n], &mut wi[i * n..(i + 1) * n]);
+            gr.fill(E::of(0.0));
+            gi.fill(E::of(0.0));
+            for j in 0..n {
+                let row = &vt[j * n..(j + 1) * n];
+                axpy(gr, zr[j], row);
+                axpy(gi, zi[j], row);
+            }
+            // y = U_i w: the rows of U_iᵀ scaled by w_j (complex).
+            yr.fill(E::of(0.0));
+            yi.fill(E::of(0.0));
+            let o = i * n * n;
+            for j in 0..n {
+                let (rr, ri) = (&ur[o + j * n..o + (j + 1) * n], &ui[o + j * n..o + (j + 1) * n]);
+                axpy(&mut yr, gr[j], rr);
+                axpy(&mut yr, -gi[j], ri);
+                axpy(&mut yi, gr[j], ri);
+                axpy(&mut yi, gi[j], rr);
+            }
+        }
+        psr.copy_from_slice(&yr);
+        psi_.copy_from_slice(&yi);
+    }
+}
+
+/// One sample's backward pass: the loop's adjoint from `ψ̄_L`, then `∂L/∂v`.
+struct SampleBackward<'a, E> {
+    n: usize,
+    layers: usize,
+    s: f64,
+    features: usize,
+    lam: &'a [f64],
+    v: &'a [E],
+    vt: &'a [E],
+    a: [&'a [E]; 2],
+    u: &'a [Vec<E>; 2],
+    gbar: [&'a [E]; 2],
+    /// `ψ̄_i` out, `L·N` each part.
+    pbar: [&'a mut [E]; 2],
+    vbar: &'a mut [E],
+}
+
+impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        let SampleBackward { n, layers, s, features, lam, v, vt, a, u, gbar, pbar, vbar } = self;
+        let zero = E::of(0.0);
+        let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((s * x).cos()), E::of((s * x).sin()))).unzip();
+        let (mut yr, mut yi) = (gbar[0].to_vec(), gbar[1].to_vec());
+        let (mut wr, mut wi) = (vec![zero; n], vec![zero; n]);
+        let (mut zbr, mut zbi) = (vec![zero; layers * n], vec![zero; layers * n]);
+        let [pbr, pbi] = pbar;
+        let (ur, ui) = (&u[0], &u[1]);
+        for i in (0..layers).rev() {
+            pbr[i * n..(i + 1) * n].copy_from_slice(&yr);
+            pbi[i * n..(i + 1) * n].copy_from_slice(&yi);
+            // w̄ = U_iᴴ ψ̄: the rows of U_i, conjugated, scaled by ψ̄_k.
+            wr.fill(zero);
+            wi.fill(zero);
+            let o = i * n * n;
+            for k in 0..n {
+                let (rr, ri) = (&ur[o + k * n..o + (k + 1) * n], &ui[o + k * n..o + (k + 1) * n]);
+                axpy(&mut wr, yr[k], rr);
+                axpy(&mut wr, yi[k], ri);
+                axpy(&mut wi, yi[k], rr);
+                axpy(&mut wi, -yr[k], ri);
+            }
+            // z̄ = Vᵀ w̄
+            let (zr, zi) = (&mut zbr[i * n..(i + 1) * n], &mut zbi[i * n..(i + 1) * n]);
+            for k in 0..n {
+                let row = &v[k * n..(k + 1) * n];
+                axpy(zr, wr[k], row);
+                axpy(zi, wi[k], row);
+            }
+            // ψ̄ = V (conj(e^{isΛ}) ∘ z̄)
+            yr.fill(zero);
+            yi.fill(zero);
+            for j in 0..n {
+                let (br, bi) = (pr[j] * zr[j] + pi[j] * zi[j], pr[j] * zi[j] - pi[j] * zr[j]);
+                let row = &vt[j * n..(j + 1) * n];
+                axpy(&mut yr, br, row);
+                axpy(&mut yi, bi, row);
+            }
+        }
+        // X = Σ_i Im(p_i q_iᵀ), p = conj(h) ∘ z̄, q = conj(h ∘ a), h = e^{isλ/2}.
+        let (hr, hi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((0.5 * s * x).cos()), E::of((0.5 * s * x).sin()))).unzip();
+        // [P_im, P_re] and [Q_re, Q_im], N × 2L row-major, then X = [P_im, P_re]·[Q_re, Q_im]ᵀ.
+        let l2 = 2 * layers;
+        let (mut pm, mut qm) = (vec![zero; n * l2], vec![zero; n * l2]);
+        for i in 0..layers {
+            let (ar, ai) = (&a[0][i * n..(i + 1) * n], &a[1][i * n..(i + 1) * n]);
+            let (zr, zi) = (&zbr[i * n..(i + 1) * n], &zbi[i * n..(i + 1) * n]);
+            for k in 0..n {
+                pm[k * l2 + i] = hr[k] * zi[k] - hi[k] * zr[k];
+                pm[k * l2 + layers + i] = hr[k] * zr[k] + hi[k] * zi[k];
+                qm[k * l2 + i] = hr[k] * ar[k] - hi[k] * ai[k];
+                qm[k * l2 + layers + i] = -(hr[k] * ai[k] + hi[k] * ar[k]);
+            }
+        }
+        let mut xm = faer::Mat::<E>::zeros(n, n);
+        faer::linalg::matmul::matmul(
+            xm.as_mut(),
+            faer::Accum::Replace,
+            faer::MatRef::from_row_major_slice(&pm, n, l2),
+            faer::MatRef::from_row_major_slice(&qm, n, l2).transpose(),
+            E::of(1.0),
+            faer::Par::Seq,
+        );
+        let mut x: Vec<E> = (0..n * n).map(|k| xm[(k / n, k % n)]).collect();
+        // m̄ = s·S ∘ X, S_jk = sinc(α_j − α_k), α = sλ/2 (as in eigen::phases_and_divided_differences),
+        // both branches evaluated and one selected, so the row loop vectorises.
+        let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
+        let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
+        let mut srow = vec![0.0f64; n];
+        for j in 0..n {
+            let (aj, sj, cj) = (al[j], sa[j], ca[j]);
+            for (k, o) in srow.iter_mut().enumerate() {
+                let d = aj - al[k];
+                let d2 = d * d;
+                let series = 1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
+                let exact = (sj * ca[k] - cj * sa[k]) / if d.abs() >= 0.125 { d } else { 1.0 };
+                *o = s * if d.abs() >= 0.125 { exact } else { series };
+            }
+            for (xk, sk) in x[j * n..(j + 1) * n].iter_mut().zip(&srow) {
+                *xk = E::of(*sk) * *xk;
+            }
+        }
+        // H̄ = V m̄ Vᵀ
+        let vm = faer::MatRef::from_row_major_slice(v, n, n);
+        let mut t = faer::Mat::<E>::zeros(n, n);
+        faer::linalg::matmul::matmul(t.as_mut(), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
+        let mut hb = faer::Mat::<E>::zeros(n, n);
+        faer::linalg::matmul::matmul(hb.as_mut(), faer::Accum::Replace, t.as_ref(), vm.transpose(), E::of(1.0), faer::Par::Seq);
+        // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major.
+        for (k, o) in vbar.iter_mut().enumerate().take(features) {
+            let (i, j) = (k / n, k % n);
+            *o = E::of(0.5) * (hb[(i, j)] + hb[(j, i)]);
+        }
+    }
+}
+
+/// Split `buf` into `count` consecutive slices of `per` elements.
+fn chunks<E>(buf: &mut [E], per: usize) -> Vec<&mut [E]> {
+    buf.chunks_mut(per.max(1)).collect()
+}
+
+impl<E: Elem> HostReupload<E> {
+    /// The forward pass of a batch: `v (B·F)` features (row-major), the unitaries `u (L·N·N)`
+    /// (re, im, row-major), `s` the embedding scale. Returns the final states `(re, im)`, `B·N`.
+    pub fn forward(v: &[f64], b: usize, features: usize, qubits: usize, u: [Vec<E>; 2], s: f64) -> ([Vec<E>; 2], Self) {
+        let n = 1usize << qubits;
+        let nn = n * n;
+        let layers = u[0].len() / nn;
+        // U_iᵀ for the forward products (rows of Uᵀ are columns of U).
+        let transpose = |m: &Vec<E>| {
+            let mut t = vec![E::of(0.0); m.len()];
+            for i in 0..layers {
+                for r in 0..n {
+                    for c in 0..n {
+                        t[i * nn + c * n + r] = m[i * nn + r * n + c];
+                    }
+                }
+            }
+            t
+        };
+        let ut = [transpose(&u[0]), transpose(&u[1])];
+        let mut st = HostReupload {
+            n,
+            layers,
+            b,
+            s,
+            features,
+            lam: vec![0.0; b * n],
+            v: vec![E::of(0.0); b * nn],
+            vt: vec![E::of(0.0); b * nn],
+            a: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
+            w: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
+            u,
+        };
+        let mut psi = [vec![E::of(0.0); b * n], vec![E::of(0.0); b * n]];
+        {
+            let [ar, ai] = &mut st.a;
+            let [wr, wi] = &mut st.w;
+            let [pr, pi] = &mut psi;
+            let tasks: Vec<_> = chunks(&mut st.lam, n)
+                .into_iter()
+                .zip(chunks(&mut st.v, nn))
+                .zip(chunks(&mut st.vt, nn))
+                .zip(chunks(ar, layers * n).into_iter().zip(chunks(ai, layers * n)))
+                .zip(chunks(wr, layers * n).into_iter().zip(chunks(wi, layers * n)))
+                .zip(chunks(pr, n).into_iter().zip(chunks(pi, n)))
+                .enumerate()
+                .collect();
+            let ut = &ut;
+            tasks.into_par_iter().for_each(|(g, (((((lam, vv), vt), (ar, ai)), (wr, wi)), (pr, pi)))| {
+                // The data Hamiltonian (M + Mᵀ)/2 of the zero-padded features.
+                let m = |i: usize, j: usize| {
+                    let k = i * n + j;
+                    if k < features { v[g * features + k] } else { 0.0 }
+                };
+                let h: Vec<f64> = (0..nn).map(|k| 0.5 * (m(k / n, k % n) + m(k % n, k / n))).collect();
+                pulp::Arch::new().dispatch(SampleForward { n, layers, s, h: &h, ut, lam, v: vv, vt, a: [ar, ai], w: [wr, wi], psi: [pr, pi] });
+            });
+        }
+        (psi, st)
+    }
+
+    /// The backward pass from `ψ̄_L` (`B·N`, re and im): `(Ū (L·N·N re, im), v̄ (B·F))`.
+    pub fn backward(&self, gbar: [&[E]; 2]) -> ([Vec<E>; 2], Vec<E>) {
+        let (n, layers, b, features) = (self.n, self.layers, self.b, self.features);
+        let nn = n * n;
+        let mut pbar = [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]];
+        let mut vbar = vec![E::of(0.0); b * features];
+        {
+            let [pr, pi] = &mut pbar;
+            let tasks: Vec<_> = chunks(pr, layers * n).into_iter().zip(chunks(pi, layers * n)).zip(chunks(&mut vbar, features)).enumerate().collect();
+            tasks.into_par_iter().for_each(|(g, ((pr, pi), vb))| {
+                let ln = layers * n;
+                pulp::Arch::new().dispatch(SampleBackward {
+                    n,
+                    layers,
+                    s: self.s,
+                    features,
+                    lam: &self.lam[g * n..(g + 1) * n],
+                    v: &self.v[g * nn..(g + 1) * nn],
+                    vt: &self.vt[g * nn..(g + 1) * nn],
+                    a: [&self.a[0][g * ln..(g + 1) * ln], &self.a[1][g * ln..(g + 1) * ln]],
+                    u: &self.u,
+                    gbar: [&gbar[0][g * n..(g + 1) * n], &gbar[1][g * n..(g + 1) * n]],
+                    pbar: [pr, pi],
+                    vbar: vb,
+                });
+            });
+        }
+        // Ū_i = Σ_b ψ̄_{b,i} w_{b,i}ᴴ: re = P_r W_rᵀ + P_i W_iᵀ, im = P_i W_rᵀ − P_r W_iᵀ, with
+        // P, W the (B × N) matrices of layer i (row stride L·N in the per-sample layout).
+        let ub: Vec<[Vec<E>; 2]> = (0..layers)
+            .into_par_iter()
+            .map(|i| {
+                fn view<E>(x: &[E], off: usize, b: usize, n: usize, stride: usize) -> faer::MatRef<'_, E> {
+                    faer::MatRef::from_row_major_slice_with_stride(&x[off..], b, n, stride)
+                }
+                let (o, ln) = (i * n, layers * n);
+                let (p_r, p_i, w_r, w_i) = (view(&pbar[0], o, b, n, ln), view(&pbar[1], o, b, n, ln), view(&self.w[0], o, b, n, ln), view(&self.w[1], o, b, n, ln));
+                let mut re = faer::Mat::<E>::zeros(n, n);
+                let mut im = faer::Mat::<E>::zeros(n, n);
+                use faer::linalg::matmul::matmul;
+                matmul(re.as_mut(), faer::Accum::Replace, p_r.transpose(), w_r, E::of(1.0), faer::Par::Seq);
+                matmul(re.as_mut(), faer::Accum::Add, p_i.transpose(), w_i, E::of(1.0), faer::Par::Seq);
+                matmul(im.as_mut(), faer::Accum::Replace, p_i.transpose(), w_r, E::of(1.0), faer::Par::Seq);
+                matmul(im.as_mut(), faer::Accum::Add, p_r.transpose(), w_i, E::of(-1.0), faer::Par::Seq);
+                let flat = |m: &faer::Mat<E>| (0..nn).map(|k| m[(k / n, k % n)]).collect::<Vec<E>>();
+                [flat(&re), flat(&im)]
+            })
+            .collect();
+        let mut out = [Vec::with_capacity(layers * nn), Vec::with_capacity(layers * nn)];
+        for [re, im] in ub {
+            out[0].extend(re);
+            out[1].extend(im);
+        }
+        (out, vbar)
+    }
+}
+
+/// A batch's host loop in the model's dtype.
+#[derive(Debug)]
+pub enum HostRun {
+    /// float32 models.
+    F32(HostReupload<f32>),
+    /// float64 models.
+    F64(HostReupload<f64>),
+}
+
+fn host_vec<E: Elem, const D: usize>(t: &Tensor<D>) -> Vec<E> {
+    let data = t.to_data();
+    match (data.as_slice::<f32>(), data.as_slice::<f64>()) {
+        (Ok(x), _) => x.iter().map(|&y| E::of(y as f64)).collect(),
+        (_, Ok(x)) => x.iter().map(|&y| E::of(y)).collect(),
+        _ => data.iter::<f64>().map(E::of).collect(),
+    }
+}
+
+fn upload<E: Elem, const D: usize>(v: Vec<E>, shape: [usize; D], like: &Tensor<2>) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
+}
+
+impl HostRun {
+    /// The forward pass of `features (B, F)` with unitaries `us (L, N, N)`: the final states
+    /// `(B, N)` on the features' device (not tracked) and what the backward needs.
+    pub fn forward(features: &Tensor<2>, us: &CTensor<3>, qubits: usize, s: f64) -> (CTensor<2>, Self) {
+        let [b, f] = features.dims();
+        let n = 1usize << qubits;
+        let v: Vec<f64> = host_vec::<f64, 2>(features);
+        macro_rules! go {
+            ($e:ty, $variant:ident) => {{
+                let u = [host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)];
+                let ([pr, pi], st) = HostReupload::<$e>::forward(&v, b, f, qubits, u, s);
+                let psi = CTensor::new(upload(pr, [b, n], features), upload(pi, [b, n], features));
+                (psi, HostRun::$variant(st))
+            }};
+        }
+        match features.dtype() {
+            DType::F32 => go!(f32, F32),
+            _ => go!(f64, F64),
+        }
+    }
+
+    /// From `ψ̄_L (B, N)` (re, im): `Ū (L, N, N)` and `v̄ (B, F)`, on `like`'s device, without
+    /// autodiff.
+    pub fn backward(&self, gbar: &CTensor<2>, like: &Tensor<2>) -> (CTensor<3>, Tensor<2>) {
+        macro_rules! go {
+            ($st:expr, $e:ty) => {{
+                let st = $st;
+                let (gr, gi) = (host_vec::<$e, 2>(&gbar.re), host_vec::<$e, 2>(&gbar.im));
+                let ([ur, ui], vb) = st.backward([&gr, &gi]);
+                let (l, n) = (st.layers, st.n);
+                (CTensor::new(upload(ur, [l, n, n], like), upload(ui, [l, n, n], like)), upload(vb, [st.b, st.features], like))
+            }};
+        }
+        let (u, v) = match self {
+            HostRun::F32(st) => go!(st, f32),
+            HostRun::F64(st) => go!(st, f64),
+        };
+        (u.map(|t| t.inner()), v.inner())
+    }
+}
+
+/// `exp(i s H)` by a host eigendecomposition, and the whole re-upload loop on the host where the
+/// model is trained or evaluated (this module): the default data embedding (`eigh`). As a
+/// [`crate::expm::DataEmbedding`] (formed `W`, factors) it is [`crate::eigen::EighEmbedding`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EighHostLoop;
+
+impl DataEmbedding for EighHostLoop {
+    fn exp_i(&self, h: Tensor<3>, s: f64) -> CTensor<3> {
+        crate::eigen::EighEmbedding.exp_i(h, s)
+    }
+    fn embed(&self, h: Tensor<3>, s: f64) -> crate::expm::Embedded {
+        crate::eigen::EighEmbedding.embed(h, s)
+    }
+    fn embed_deferred(&self, h: Tensor<3>, s: f64) -> Option<crate::eigen::EigenEmbedded> {
+        crate::eigen::EighEmbedding.embed_deferred(h, s)
+    }
+    fn host_loop(&self) -> bool {
+        true
+    }
+    fn name(&self) -> String {
+        "eigh".into()
+    }
+}
+
