@@ -98,17 +98,33 @@ pub struct HostReupload<E> {
     u: [Vec<E>; 2],
 }
 
-/// One sample's forward pass: eigendecomposition and loop, writing `V`, `Vᵀ`, `λ`, the kept
-/// vectors and the final state into the given slices.
+/// One sample's eigendecomposition: the data Hamiltonian `(M + Mᵀ)/2` of its zero-padded
+/// features, `λ`, and `V`, `Vᵀ` rounded once to the model's dtype.
+fn decompose<E: Elem>(n: usize, features: usize, v: &[f64], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
+    let nn = n * n;
+    let m = |i: usize, j: usize| {
+        let k = i * n + j;
+        if k < features { v[k] } else { 0.0 }
+    };
+    let h: Vec<f64> = (0..nn).map(|k| 0.5 * (m(k / n, k % n) + m(k % n, k / n))).collect();
+    let (l, cols) = crate::eigen::eigh_real_ql_cols(n, &h);
+    lam.copy_from_slice(&l);
+    // The solver's column-major V is Vᵀ row-major.
+    for (o, x) in vt.iter_mut().zip(&cols) {
+        *o = E::of(*x);
+    }
+    crate::eigen::transpose_square(vt, vv, n);
+}
+
+/// One sample's loop: the kept vectors and the final state into the given slices.
 struct SampleForward<'a, E> {
     n: usize,
     layers: usize,
     s: f64,
-    h: &'a [f64],
+    lam: &'a [f64],
+    v: &'a [E],
+    vt: &'a [E],
     ut: &'a [Vec<E>; 2],
-    lam: &'a mut [f64],
-    v: &'a mut [E],
-    vt: &'a mut [E],
     a: [&'a mut [E]; 2],
     w: [&'a mut [E]; 2],
     psi: [&'a mut [E]; 2],
@@ -118,15 +134,8 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
-        let SampleForward { n, layers, s, h, ut, lam, v, vt, a, w, psi } = self;
-        let (l, cols) = crate::eigen::eigh_real_ql_cols(n, h);
-        lam.copy_from_slice(&l);
-        // The solver's column-major V is Vᵀ row-major.
-        for (o, x) in vt.iter_mut().zip(&cols) {
-            *o = E::of(*x);
-        }
-        crate::eigen::transpose_square(vt, v, n);
-        let (pr, pi): (Vec<E>, Vec<E>) = l.iter().map(|x| ((s * x).cos(), (s * x).sin())).map(|(c, si)| (E::of(c), E::of(si))).unzip();
+        let SampleForward { n, layers, s, lam, v, vt, ut, a, w, psi } = self;
+        let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| ((s * x).cos(), (s * x).sin())).map(|(c, si)| (E::of(c), E::of(si))).unzip();
         let [ar, ai] = a;
         let [wr, wi] = w;
         let [psr, psi_] = psi;
@@ -187,21 +196,28 @@ struct SampleBackward<'a, E> {
     a: [&'a [E]; 2],
     u: &'a [Vec<E>; 2],
     gbar: [&'a [E]; 2],
-    /// `ψ̄_i` out, `L·N` each part.
+    /// `ψ̄_i` (written by the loop pass), `L·N` each part.
     pbar: [&'a mut [E]; 2],
+    /// `z̄_i` (written by the loop pass, read by the adjoint pass), `L·N` each part.
+    zbar: [&'a mut [E]; 2],
     vbar: &'a mut [E],
+    /// The loop's adjoint (`ψ̄_i`, `z̄_i`), or the Daleckii–Krein adjoint (`v̄` from `z̄_i`).
+    adjoint: bool,
 }
 
 impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
-        let SampleBackward { n, layers, s, features, lam, v, vt, a, u, gbar, pbar, vbar } = self;
+        let SampleBackward { n, layers, s, features, lam, v, vt, a, u, gbar, pbar, zbar, vbar, adjoint } = self;
         let zero = E::of(0.0);
+        let [zbr, zbi] = zbar;
+        if adjoint {
+            return dk_adjoint(n, layers, s, features, lam, v, a, zbr, zbi, vbar);
+        }
         let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((s * x).cos()), E::of((s * x).sin()))).unzip();
         let (mut yr, mut yi) = (gbar[0].to_vec(), gbar[1].to_vec());
         let (mut wr, mut wi) = (vec![zero; n], vec![zero; n]);
-        let (mut zbr, mut zbi) = (vec![zero; layers * n], vec![zero; layers * n]);
         let [pbr, pbi] = pbar;
         let (ur, ui) = (&u[0], &u[1]);
         for i in (0..layers).rev() {
@@ -235,60 +251,68 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
                 axpy(&mut yi, bi, row);
             }
         }
-        // X = Σ_i Im(p_i q_iᵀ), p = conj(h) ∘ z̄, q = conj(h ∘ a), h = e^{isλ/2}.
-        let (hr, hi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((0.5 * s * x).cos()), E::of((0.5 * s * x).sin()))).unzip();
-        // [P_im, P_re] and [Q_re, Q_im], N × 2L row-major, then X = [P_im, P_re]·[Q_re, Q_im]ᵀ.
-        let l2 = 2 * layers;
-        let (mut pm, mut qm) = (vec![zero; n * l2], vec![zero; n * l2]);
-        for i in 0..layers {
-            let (ar, ai) = (&a[0][i * n..(i + 1) * n], &a[1][i * n..(i + 1) * n]);
-            let (zr, zi) = (&zbr[i * n..(i + 1) * n], &zbi[i * n..(i + 1) * n]);
-            for k in 0..n {
-                pm[k * l2 + i] = hr[k] * zi[k] - hi[k] * zr[k];
-                pm[k * l2 + layers + i] = hr[k] * zr[k] + hi[k] * zi[k];
-                qm[k * l2 + i] = hr[k] * ar[k] - hi[k] * ai[k];
-                qm[k * l2 + layers + i] = -(hr[k] * ai[k] + hi[k] * ar[k]);
-            }
+    }
+}
+
+/// One sample's Daleckii–Krein adjoint: `v̄` from the loop's `z̄_i` and the kept `a_i`
+/// (module docs).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[f64], v: &[E], a: [&[E]; 2], zbr: &[E], zbi: &[E], vbar: &mut [E]) {
+    let zero = E::of(0.0);
+    // X = Σ_i Im(p_i q_iᵀ), p = conj(h) ∘ z̄, q = conj(h ∘ a), h = e^{isλ/2}.
+    let (hr, hi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((0.5 * s * x).cos()), E::of((0.5 * s * x).sin()))).unzip();
+    // [P_im, P_re] and [Q_re, Q_im], N × 2L row-major, then X = [P_im, P_re]·[Q_re, Q_im]ᵀ.
+    let l2 = 2 * layers;
+    let (mut pm, mut qm) = (vec![zero; n * l2], vec![zero; n * l2]);
+    for i in 0..layers {
+        let (ar, ai) = (&a[0][i * n..(i + 1) * n], &a[1][i * n..(i + 1) * n]);
+        let (zr, zi) = (&zbr[i * n..(i + 1) * n], &zbi[i * n..(i + 1) * n]);
+        for k in 0..n {
+            pm[k * l2 + i] = hr[k] * zi[k] - hi[k] * zr[k];
+            pm[k * l2 + layers + i] = hr[k] * zr[k] + hi[k] * zi[k];
+            qm[k * l2 + i] = hr[k] * ar[k] - hi[k] * ai[k];
+            qm[k * l2 + layers + i] = -(hr[k] * ai[k] + hi[k] * ar[k]);
         }
-        let mut xm = faer::Mat::<E>::zeros(n, n);
-        faer::linalg::matmul::matmul(
-            xm.as_mut(),
-            faer::Accum::Replace,
-            faer::MatRef::from_row_major_slice(&pm, n, l2),
-            faer::MatRef::from_row_major_slice(&qm, n, l2).transpose(),
-            E::of(1.0),
-            faer::Par::Seq,
-        );
-        let mut x: Vec<E> = (0..n * n).map(|k| xm[(k / n, k % n)]).collect();
-        // m̄ = s·S ∘ X, S_jk = sinc(α_j − α_k), α = sλ/2 (as in eigen::phases_and_divided_differences),
-        // both branches evaluated and one selected, so the row loop vectorises.
-        let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
-        let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
-        let mut srow = vec![0.0f64; n];
-        for j in 0..n {
-            let (aj, sj, cj) = (al[j], sa[j], ca[j]);
-            for (k, o) in srow.iter_mut().enumerate() {
-                let d = aj - al[k];
-                let d2 = d * d;
-                let series = 1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
-                let exact = (sj * ca[k] - cj * sa[k]) / if d.abs() >= 0.125 { d } else { 1.0 };
-                *o = s * if d.abs() >= 0.125 { exact } else { series };
-            }
-            for (xk, sk) in x[j * n..(j + 1) * n].iter_mut().zip(&srow) {
-                *xk = E::of(*sk) * *xk;
-            }
+    }
+    let mut xm = faer::Mat::<E>::zeros(n, n);
+    faer::linalg::matmul::matmul(
+        xm.as_mut(),
+        faer::Accum::Replace,
+        faer::MatRef::from_row_major_slice(&pm, n, l2),
+        faer::MatRef::from_row_major_slice(&qm, n, l2).transpose(),
+        E::of(1.0),
+        faer::Par::Seq,
+    );
+    let mut x: Vec<E> = (0..n * n).map(|k| xm[(k / n, k % n)]).collect();
+    // m̄ = s·S ∘ X, S_jk = sinc(α_j − α_k), α = sλ/2 (as in eigen::phases_and_divided_differences),
+    // both branches evaluated and one selected, so the row loop vectorises.
+    let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
+    let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
+    let mut srow = vec![0.0f64; n];
+    for j in 0..n {
+        let (aj, sj, cj) = (al[j], sa[j], ca[j]);
+        for (k, o) in srow.iter_mut().enumerate() {
+            let d = aj - al[k];
+            let d2 = d * d;
+            let series = 1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
+            let exact = (sj * ca[k] - cj * sa[k]) / if d.abs() >= 0.125 { d } else { 1.0 };
+            *o = s * if d.abs() >= 0.125 { exact } else { series };
         }
-        // H̄ = V m̄ Vᵀ
-        let vm = faer::MatRef::from_row_major_slice(v, n, n);
-        let mut t = faer::Mat::<E>::zeros(n, n);
-        faer::linalg::matmul::matmul(t.as_mut(), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
-        let mut hb = faer::Mat::<E>::zeros(n, n);
-        faer::linalg::matmul::matmul(hb.as_mut(), faer::Accum::Replace, t.as_ref(), vm.transpose(), E::of(1.0), faer::Par::Seq);
-        // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major.
-        for (k, o) in vbar.iter_mut().enumerate().take(features) {
-            let (i, j) = (k / n, k % n);
-            *o = E::of(0.5) * (hb[(i, j)] + hb[(j, i)]);
+        for (xk, sk) in x[j * n..(j + 1) * n].iter_mut().zip(&srow) {
+            *xk = E::of(*sk) * *xk;
         }
+    }
+    // H̄ = V m̄ Vᵀ
+    let vm = faer::MatRef::from_row_major_slice(v, n, n);
+    let mut t = faer::Mat::<E>::zeros(n, n);
+    faer::linalg::matmul::matmul(t.as_mut(), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
+    let mut hb = faer::Mat::<E>::zeros(n, n);
+    faer::linalg::matmul::matmul(hb.as_mut(), faer::Accum::Replace, t.as_ref(), vm.transpose(), E::of(1.0), faer::Par::Seq);
+    // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major.
+    for (k, o) in vbar.iter_mut().enumerate().take(features) {
+        let (i, j) = (k / n, k % n);
+        *o = E::of(0.5) * (hb[(i, j)] + hb[(j, i)]);
     }
 }
 
@@ -298,21 +322,28 @@ fn chunks<E>(buf: &mut [E], per: usize) -> Vec<&mut [E]> {
 }
 
 impl<E: Elem> HostReupload<E> {
-    /// The forward pass of a batch: `v (B·F)` features (row-major), the unitaries `u (L·N·N)`
-    /// (re, im, row-major), `s` the embedding scale. Returns the final states `(re, im)`, `B·N`.
-    pub fn forward(v: &[f64], b: usize, features: usize, qubits: usize, u: [Vec<E>; 2], s: f64) -> ([Vec<E>; 2], Self) {
+    /// The forward pass of a batch: `v (B·F)` features (row-major), `layers` re-uploads whose
+    /// unitaries (`L·N·N`, re, im, row-major) `unitaries` computes (on the calling side of a
+    /// `rayon::join`, while the pool eigendecomposes the samples: the unitaries do not depend on
+    /// the data, and their device operations leave cores idle), `s` the embedding scale. Returns
+    /// the final states `(re, im)`, `B·N`, the state for the backward, and what `unitaries`
+    /// returned besides the values.
+    pub fn forward<R: Send>(v: &[f64], b: usize, features: usize, qubits: usize, layers: usize, unitaries: impl FnOnce() -> ([Vec<E>; 2], R) + Send, s: f64) -> ([Vec<E>; 2], Self, R) {
         let n = 1usize << qubits;
         let nn = n * n;
-        let layers = u[0].len() / nn;
+        let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
+        let (_, (u, extra)) = rayon::join(
+            || {
+                let tasks: Vec<_> = chunks(&mut lam, n).into_iter().zip(chunks(&mut vv, nn)).zip(chunks(&mut vt, nn)).enumerate().collect();
+                tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| decompose(n, features, &v[g * features..(g + 1) * features], lam, vv, vt));
+            },
+            unitaries,
+        );
         // U_iᵀ for the forward products (rows of Uᵀ are columns of U).
         let transpose = |m: &Vec<E>| {
             let mut t = vec![E::of(0.0); m.len()];
             for i in 0..layers {
-                for r in 0..n {
-                    for c in 0..n {
-                        t[i * nn + c * n + r] = m[i * nn + r * n + c];
-                    }
-                }
+                crate::eigen::transpose_square(&m[i * nn..(i + 1) * nn], &mut t[i * nn..(i + 1) * nn], n);
             }
             t
         };
@@ -323,9 +354,9 @@ impl<E: Elem> HostReupload<E> {
             b,
             s,
             features,
-            lam: vec![0.0; b * n],
-            v: vec![E::of(0.0); b * nn],
-            vt: vec![E::of(0.0); b * nn],
+            lam,
+            v: vv,
+            vt,
             a: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
             w: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
             u,
@@ -335,40 +366,54 @@ impl<E: Elem> HostReupload<E> {
             let [ar, ai] = &mut st.a;
             let [wr, wi] = &mut st.w;
             let [pr, pi] = &mut psi;
-            let tasks: Vec<_> = chunks(&mut st.lam, n)
+            let tasks: Vec<_> = chunks(ar, layers * n)
                 .into_iter()
-                .zip(chunks(&mut st.v, nn))
-                .zip(chunks(&mut st.vt, nn))
-                .zip(chunks(ar, layers * n).into_iter().zip(chunks(ai, layers * n)))
+                .zip(chunks(ai, layers * n))
                 .zip(chunks(wr, layers * n).into_iter().zip(chunks(wi, layers * n)))
                 .zip(chunks(pr, n).into_iter().zip(chunks(pi, n)))
                 .enumerate()
                 .collect();
-            let ut = &ut;
-            tasks.into_par_iter().for_each(|(g, (((((lam, vv), vt), (ar, ai)), (wr, wi)), (pr, pi)))| {
-                // The data Hamiltonian (M + Mᵀ)/2 of the zero-padded features.
-                let m = |i: usize, j: usize| {
-                    let k = i * n + j;
-                    if k < features { v[g * features + k] } else { 0.0 }
-                };
-                let h: Vec<f64> = (0..nn).map(|k| 0.5 * (m(k / n, k % n) + m(k % n, k / n))).collect();
-                pulp::Arch::new().dispatch(SampleForward { n, layers, s, h: &h, ut, lam, v: vv, vt, a: [ar, ai], w: [wr, wi], psi: [pr, pi] });
+            let (ut, lam, vv, vt) = (&ut, &st.lam, &st.v, &st.vt);
+            tasks.into_par_iter().for_each(|(g, (((ar, ai), (wr, wi)), (pr, pi)))| {
+                pulp::Arch::new().dispatch(SampleForward {
+                    n,
+                    layers,
+                    s,
+                    lam: &lam[g * n..(g + 1) * n],
+                    v: &vv[g * nn..(g + 1) * nn],
+                    vt: &vt[g * nn..(g + 1) * nn],
+                    ut,
+                    a: [ar, ai],
+                    w: [wr, wi],
+                    psi: [pr, pi],
+                });
             });
         }
-        (psi, st)
+        (psi, st, extra)
     }
 
-    /// The backward pass from `ψ̄_L` (`B·N`, re and im): `(Ū (L·N·N re, im), v̄ (B·F))`.
-    pub fn backward(&self, gbar: [&[E]; 2]) -> ([Vec<E>; 2], Vec<E>) {
+    /// The backward pass from `ψ̄_L` (`B·N`, re and im): `Ū (L·N·N re, im)` first (the loop's
+    /// adjoint and four products over the batch a layer), handed to `with_ubar`, which runs on
+    /// the calling side of a `rayon::join` while the pool forms every sample's `∂L/∂H` (the
+    /// caller's backward through the unitaries needs only `Ū`); then `v̄ (B·F)`.
+    pub fn backward<R: Send>(&self, gbar: [&[E]; 2], with_ubar: impl FnOnce([Vec<E>; 2]) -> R + Send) -> (Vec<E>, R) {
         let (n, layers, b, features) = (self.n, self.layers, self.b, self.features);
         let nn = n * n;
-        let mut pbar = [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]];
+        let ln = layers * n;
+        let mut pbar = [vec![E::of(0.0); b * ln], vec![E::of(0.0); b * ln]];
+        let mut zbar = [vec![E::of(0.0); b * ln], vec![E::of(0.0); b * ln]];
         let mut vbar = vec![E::of(0.0); b * features];
-        {
-            let [pr, pi] = &mut pbar;
-            let tasks: Vec<_> = chunks(pr, layers * n).into_iter().zip(chunks(pi, layers * n)).zip(chunks(&mut vbar, features)).enumerate().collect();
-            tasks.into_par_iter().for_each(|(g, ((pr, pi), vb))| {
-                let ln = layers * n;
+        let pass = |adjoint: bool, pbar: &mut [Vec<E>; 2], zbar: &mut [Vec<E>; 2], vbar: &mut [E]| {
+            let [pr, pi] = pbar;
+            let [zr, zi] = zbar;
+            let tasks: Vec<_> = chunks(pr, ln)
+                .into_iter()
+                .zip(chunks(pi, ln))
+                .zip(chunks(zr, ln).into_iter().zip(chunks(zi, ln)))
+                .zip(chunks(vbar, features))
+                .enumerate()
+                .collect();
+            tasks.into_par_iter().for_each(|(g, (((pr, pi), (zr, zi)), vb))| {
                 pulp::Arch::new().dispatch(SampleBackward {
                     n,
                     layers,
@@ -381,10 +426,13 @@ impl<E: Elem> HostReupload<E> {
                     u: &self.u,
                     gbar: [&gbar[0][g * n..(g + 1) * n], &gbar[1][g * n..(g + 1) * n]],
                     pbar: [pr, pi],
+                    zbar: [zr, zi],
                     vbar: vb,
+                    adjoint,
                 });
             });
-        }
+        };
+        pass(false, &mut pbar, &mut zbar, &mut vbar);
         // Ū_i = Σ_b ψ̄_{b,i} w_{b,i}ᴴ: re = P_r W_rᵀ + P_i W_iᵀ, im = P_i W_rᵀ − P_r W_iᵀ, with
         // P, W the (B × N) matrices of layer i (row stride L·N in the per-sample layout).
         let ub: Vec<[Vec<E>; 2]> = (0..layers)
@@ -393,7 +441,7 @@ impl<E: Elem> HostReupload<E> {
                 fn view<E>(x: &[E], off: usize, b: usize, n: usize, stride: usize) -> faer::MatRef<'_, E> {
                     faer::MatRef::from_row_major_slice_with_stride(&x[off..], b, n, stride)
                 }
-                let (o, ln) = (i * n, layers * n);
+                let o = i * n;
                 let (p_r, p_i, w_r, w_i) = (view(&pbar[0], o, b, n, ln), view(&pbar[1], o, b, n, ln), view(&self.w[0], o, b, n, ln), view(&self.w[1], o, b, n, ln));
                 let mut re = faer::Mat::<E>::zeros(n, n);
                 let mut im = faer::Mat::<E>::zeros(n, n);
@@ -411,7 +459,8 @@ impl<E: Elem> HostReupload<E> {
             out[0].extend(re);
             out[1].extend(im);
         }
-        (out, vbar)
+        let (_, r) = rayon::join(|| pass(true, &mut pbar, &mut zbar, &mut vbar), || with_ubar(out));
+        (vbar, r)
     }
 }
 
@@ -438,18 +487,23 @@ fn upload<E: Elem, const D: usize>(v: Vec<E>, shape: [usize; D], like: &Tensor<2
 }
 
 impl HostRun {
-    /// The forward pass of `features (B, F)` with unitaries `us (L, N, N)`: the final states
-    /// `(B, N)` on the features' device (not tracked) and what the backward needs.
-    pub fn forward(features: &Tensor<2>, us: &CTensor<3>, qubits: usize, s: f64) -> (CTensor<2>, Self) {
+    /// The forward pass of `features (B, F)` with the unitaries `(L, N, N)` that `unitaries`
+    /// makes (concurrently with the samples' eigendecompositions, see
+    /// [`HostReupload::forward`]): the final states `(B, N)` on the features' device (not
+    /// tracked), what the backward needs, and the unitaries as made (tracked where they are).
+    pub fn forward(features: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
         let [b, f] = features.dims();
         let n = 1usize << qubits;
         let v: Vec<f64> = host_vec::<f64, 2>(features);
         macro_rules! go {
             ($e:ty, $variant:ident) => {{
-                let u = [host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)];
-                let ([pr, pi], st) = HostReupload::<$e>::forward(&v, b, f, qubits, u, s);
+                let make = || {
+                    let us = unitaries();
+                    ([host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)], us)
+                };
+                let ([pr, pi], st, us) = HostReupload::<$e>::forward(&v, b, f, qubits, layers, make, s);
                 let psi = CTensor::new(upload(pr, [b, n], features), upload(pi, [b, n], features));
-                (psi, HostRun::$variant(st))
+                (psi, HostRun::$variant(st), us)
             }};
         }
         match features.dtype() {
@@ -458,23 +512,25 @@ impl HostRun {
         }
     }
 
-    /// From `ψ̄_L (B, N)` (re, im): `Ū (L, N, N)` and `v̄ (B, F)`, on `like`'s device, without
+    /// From `ψ̄_L (B, N)` (re, im): `Ū (L, N, N)` handed to `with_ubar` (run concurrently with
+    /// the rest, see [`HostReupload::backward`]), and `v̄ (B, F)`, on `like`'s device, without
     /// autodiff.
-    pub fn backward(&self, gbar: &CTensor<2>, like: &Tensor<2>) -> (CTensor<3>, Tensor<2>) {
+    pub fn backward<R: Send>(&self, gbar: &CTensor<2>, like: &Tensor<2>, with_ubar: impl FnOnce(CTensor<3>) -> R + Send) -> (Tensor<2>, R) {
         macro_rules! go {
             ($st:expr, $e:ty) => {{
                 let st = $st;
                 let (gr, gi) = (host_vec::<$e, 2>(&gbar.re), host_vec::<$e, 2>(&gbar.im));
-                let ([ur, ui], vb) = st.backward([&gr, &gi]);
                 let (l, n) = (st.layers, st.n);
-                (CTensor::new(upload(ur, [l, n, n], like), upload(ui, [l, n, n], like)), upload(vb, [st.b, st.features], like))
+                let (vb, r) = st.backward([&gr, &gi], |[ur, ui]| {
+                    with_ubar(CTensor::new(upload(ur, [l, n, n], like).inner(), upload(ui, [l, n, n], like).inner()))
+                });
+                (upload(vb, [st.b, st.features], like).inner(), r)
             }};
         }
-        let (u, v) = match self {
+        match self {
             HostRun::F32(st) => go!(st, f32),
             HostRun::F64(st) => go!(st, f64),
-        };
-        (u.map(|t| t.inner()), v.inner())
+        }
     }
 }
 

@@ -439,11 +439,8 @@ impl DataReUploadingLinear {
     /// `(B, F)` → `(B, 2^n)` complex.
     pub fn state(&self, v: Tensor<2>) -> CTensor<2> {
         let [layers, _] = self.omega_re.dims();
-        if self.prims.embed.host_loop() && !v.is_tracked() {
-            let us = self.unitaries();
-            if !us.re.is_tracked() && !us.im.is_tracked() {
-                return crate::hostdru::HostRun::forward(&v, &us, self.qubits, self.convention.embedding_scale(layers)).0;
-            }
+        if self.prims.embed.host_loop() && !v.is_tracked() && !self.omega_re.val().is_tracked() {
+            return crate::hostdru::HostRun::forward(&v, || self.unitaries(), self.qubits, layers, self.convention.embedding_scale(layers)).0;
         }
         let w = self.prims.embed.embed(Self::data_hamiltonian(v.clone(), self.qubits), self.convention.embedding_scale(layers));
         self.reupload(v, &|psi, step| w.run(psi, layers, step))

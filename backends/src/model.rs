@@ -274,26 +274,22 @@ impl HybridNet {
     fn loss_and_grads_host(&self, d: &DataReUploadingLinear, feats: Tensor<2>, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
         let device = feats.device();
         let [layers, _] = d.omega_re.dims();
-        let us = d.unitaries();
-        let (psi, run) = crate::hostdru::HostRun::forward(&feats, &us, d.qubits, d.convention.embedding_scale(layers));
+        let (psi, run, us) = crate::hostdru::HostRun::forward(&feats, || d.unitaries(), d.qubits, layers, d.convention.embedding_scale(layers));
         let leaf = || psi.re.zeros_like().require_grad();
         let (er, ei) = (leaf(), leaf());
         let logits = d.readout(crate::complex::CTensor::new(psi.re.clone() + er.clone(), psi.im.clone() + ei.clone()));
         let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
         let grad = |t: &Tensor<2>| t.grad(&g1).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
         let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
-        let (ubar, vbar) = run.backward(&gbar, &feats);
-        let mut root = (feats * vbar).sum();
-        if us.re.is_tracked() {
-            root = root + (us.re * ubar.re).sum();
-        }
-        if us.im.is_tracked() {
-            root = root + (us.im * ubar.im).sum();
-        }
+        // The backward through the unitaries needs only Ū: it runs while the host forms ∂L/∂H.
+        let (vbar, gu) = run.backward(&gbar, &feats, |ubar| {
+            let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
+            parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())
+        });
+        let gf = feats.is_tracked().then(|| (feats * vbar).sum().backward());
         let mut grads = self.grads_state(&g1);
-        if root.is_tracked() {
-            let g2 = root.backward();
-            for (k, g) in self.grads_state(&g2) {
+        for g2 in gu.iter().chain(&gf) {
+            for (k, g) in self.grads_state(g2) {
                 let a = grads.get_mut(&k).expect("the same parameters");
                 a.re.iter_mut().zip(&g.re).for_each(|(x, y)| *x += y);
                 if let (Some(ai), Some(gi)) = (a.im.as_mut(), g.im.as_ref()) {

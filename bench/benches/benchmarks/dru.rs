@@ -48,11 +48,9 @@ fn dru(c: &mut Criterion) {
                 if name == "eigh" {
                     g.bench_with_input(BenchmarkId::new(format!("{}/eigh/host", dev.as_str()), b), &va, |bn, v| {
                         bn.iter(|| {
-                            let us = la.unitaries();
-                            let (psi, run) = qcreep_backends::hostdru::HostRun::forward(v, &us, 7, 0.1);
-                            let (ubar, vbar) = run.backward(&psi, v);
-                            sync(ubar.re);
-                            sync(vbar)
+                            let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(v, || la.unitaries(), 7, 10, 0.1);
+                            let (vbar, ubar) = run.backward(&psi, v, |u| sync(u.re));
+                            ubar + sync(vbar)
                         })
                     });
                 }
