@@ -394,6 +394,18 @@ pub fn par_map_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync
     })
 }
 
+/// `sinc x` for `x = a_j − a_k` from `sin`, `cos` of `a_j` and `a_k`: `sin(a_j − a_k)/x` by the
+/// difference formula, which loses nothing while `|x| ≥ 1/8` (absolute error ~u on a value
+/// ≥ 0.12), and the series `1 − x²/6 + x⁴/120 − x⁶/5040 + x⁸/362880` below (truncation < 1e-16
+/// there). Both are evaluated and one selected, so loops over it vectorise.
+#[inline(always)]
+pub fn sinc_of_difference(x: f64, sj: f64, cj: f64, sk: f64, ck: f64) -> f64 {
+    let x2 = x * x;
+    let series = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)));
+    let exact = (sj * ck - cj * sk) / if x.abs() >= 0.125 { x } else { 1.0 };
+    if x.abs() >= 0.125 { exact } else { series }
+}
+
 /// `e^{isλ}` and the divided differences `F_jk = f[λ_j, λ_k]` of `f(x) = e^{isx}` for one
 /// spectrum, as `(e_re, e_im, F_re, F_im)` (F row-major `n × n`).
 ///
@@ -410,13 +422,7 @@ pub fn phases_and_divided_differences(lam: &[f64], s: f64) -> (Vec<f64>, Vec<f64
     let (mut fr, mut fi) = (vec![0.0; n * n], vec![0.0; n * n]);
     for j in 0..n {
         for k in 0..n {
-            let x = a[j] - a[k];
-            let sinc = if x.abs() >= 0.125 {
-                (sa[j] * ca[k] - ca[j] * sa[k]) / x
-            } else {
-                let x2 = x * x;
-                1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))
-            };
+            let sinc = sinc_of_difference(a[j] - a[k], sa[j], ca[j], sa[k], ca[k]);
             // h_j h_k = e^{i(a_j + a_k)}
             let (hr, hi) = (ca[j] * ca[k] - sa[j] * sa[k], sa[j] * ca[k] + ca[j] * sa[k]);
             let g = s * sinc;
@@ -556,14 +562,7 @@ fn sinc_matrix_into<E>(lam: &[f64], s: f64, out: &mut [E], cast: impl Fn(f64) ->
     let (sa, ca): (Vec<f64>, Vec<f64>) = a.iter().map(|x| x.sin_cos()).unzip();
     for j in 0..n {
         for k in 0..n {
-            let x = a[j] - a[k];
-            let sinc = if x.abs() >= 0.125 {
-                (sa[j] * ca[k] - ca[j] * sa[k]) / x
-            } else {
-                let x2 = x * x;
-                1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))
-            };
-            out[j * n + k] = cast(sinc);
+            out[j * n + k] = cast(sinc_of_difference(a[j] - a[k], sa[j], ca[j], sa[k], ca[k]));
         }
     }
     (sa, ca)

@@ -286,18 +286,14 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
     );
     let mut x: Vec<E> = (0..n * n).map(|k| xm[(k / n, k % n)]).collect();
     // m̄ = s·S ∘ X, S_jk = sinc(α_j − α_k), α = sλ/2 (as in eigen::phases_and_divided_differences),
-    // both branches evaluated and one selected, so the row loop vectorises.
+    // branch-free (`eigen::sinc_of_difference`), so the row loop vectorises.
     let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
     let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
     let mut srow = vec![0.0f64; n];
     for j in 0..n {
         let (aj, sj, cj) = (al[j], sa[j], ca[j]);
         for (k, o) in srow.iter_mut().enumerate() {
-            let d = aj - al[k];
-            let d2 = d * d;
-            let series = 1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0)));
-            let exact = (sj * ca[k] - cj * sa[k]) / if d.abs() >= 0.125 { d } else { 1.0 };
-            *o = s * if d.abs() >= 0.125 { exact } else { series };
+            *o = s * crate::eigen::sinc_of_difference(aj - al[k], sj, cj, sa[k], ca[k]);
         }
         for (xk, sk) in x[j * n..(j + 1) * n].iter_mut().zip(&srow) {
             *xk = E::of(*sk) * *xk;

@@ -102,18 +102,9 @@ fn real_and_hermitian_eigensolvers_have_small_residuals() {
     let a: Vec<f64> = (0..n * n).map(|i| 0.5 * (m[i] + m[(i % n) * n + i / n])).collect();
     let (lam, v) = eigh_real(n, &a);
     assert!(lam.windows(2).all(|w| w[0] <= w[1]), "ascending");
-    let (mut res, mut orth, mut norm) = (0.0, 0.0, 0.0);
-    for i in 0..n {
-        for j in 0..n {
-            let av: f64 = (0..n).map(|k| a[i * n + k] * v[k * n + j]).sum();
-            res += (av - v[i * n + j] * lam[j]).powi(2);
-            norm += a[i * n + j].powi(2);
-            let vtv: f64 = (0..n).map(|k| v[k * n + i] * v[k * n + j]).sum();
-            orth += (vtv - if i == j { 1.0 } else { 0.0 }).powi(2);
-        }
-    }
-    assert!((res / norm).sqrt() < 1e-13, "‖AV − VΛ‖_F/‖A‖_F = {:e}", (res / norm).sqrt());
-    assert!((orth / n as f64).sqrt() < 1e-13, "‖VᵀV − I‖_F/√n = {:e}", (orth / n as f64).sqrt());
+    let (res, orth) = residuals(n, &a, &lam, &v);
+    assert!(res < 1e-13, "‖AV − VΛ‖_F/‖A‖_F = {res:e}");
+    assert!(orth < 1e-13, "‖VᵀV − I‖_F/√n = {orth:e}");
     // Hermitian: A = S + iK with S symmetric, K antisymmetric.
     let im: Vec<f64> = (0..n * n).map(|i| 0.5 * (m[i] - m[(i % n) * n + i / n])).collect();
     let (lam, vr, vi) = eigh_hermitian(n, &a, &im);
