@@ -380,20 +380,6 @@ pub fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec
     items.par_iter().map(f).collect()
 }
 
-/// [`par_map`] on scoped threads of its own (kept to compare against: bench/README.md).
-pub fn par_map_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(items.len()).max(1);
-    if threads == 1 {
-        return items.iter().map(f).collect();
-    }
-    let chunk = items.len().div_ceil(threads);
-    let f = &f;
-    std::thread::scope(|sc| {
-        let hs: Vec<_> = items.chunks(chunk).map(|c| sc.spawn(move || c.iter().map(f).collect::<Vec<R>>())).collect();
-        hs.into_iter().flat_map(|h| h.join().expect("an eigendecomposition task panicked")).collect()
-    })
-}
-
 /// `sinc x` for `x = a_j − a_k` from `sin`, `cos` of `a_j` and `a_k`: `sin(a_j − a_k)/x` by the
 /// difference formula, which loses nothing while `|x| ≥ 1/8` (absolute error ~u on a value
 /// ≥ 0.12), and the series `1 − x²/6 + x⁴/120 − x⁶/5040 + x⁸/362880` below (truncation < 1e-16

@@ -48,25 +48,17 @@ pub trait Elem:
 {
     /// Rounded from f64.
     fn of(x: f64) -> Self;
-    /// As f64.
-    fn f64(self) -> f64;
 }
 
 impl Elem for f32 {
     fn of(x: f64) -> Self {
         x as f32
     }
-    fn f64(self) -> f64 {
-        self as f64
-    }
 }
 
 impl Elem for f64 {
     fn of(x: f64) -> Self {
         x
-    }
-    fn f64(self) -> f64 {
-        self
     }
 }
 
@@ -75,6 +67,41 @@ impl Elem for f64 {
 fn axpy<E: Elem>(out: &mut [E], c: E, row: &[E]) {
     for (o, x) in out.iter_mut().zip(row) {
         *o += c * *x;
+    }
+}
+
+/// `out = Σ_k x_k · M[k, :]` (`= Mᵀx`) for a real row-major `n × n` `m` and a complex `x`
+/// (re, im): the rows scaled and added, so every product is a run of contiguous `axpy`s.
+#[inline(always)]
+fn rows_weighted<E: Elem>(m: &[E], x: [&[E]; 2], out: [&mut [E]; 2]) {
+    let n = out[0].len();
+    let [or, oi] = out;
+    or.fill(E::of(0.0));
+    oi.fill(E::of(0.0));
+    for k in 0..n {
+        let row = &m[k * n..(k + 1) * n];
+        axpy(or, x[0][k], row);
+        axpy(oi, x[1][k], row);
+    }
+}
+
+/// `out = Σ_k x_k · M[k, :]` for a complex row-major `n × n` `m` (re, im) and complex `x`, or with
+/// the rows conjugated (`conj`: `Σ_k x_k · conj M[k, :] = Mᴴx`).
+#[inline(always)]
+fn rows_weighted_complex<E: Elem>(m: [&[E]; 2], x: [&[E]; 2], out: [&mut [E]; 2], conj: bool) {
+    let n = out[0].len();
+    let [or, oi] = out;
+    or.fill(E::of(0.0));
+    oi.fill(E::of(0.0));
+    for k in 0..n {
+        let (rr, ri) = (&m[0][k * n..(k + 1) * n], &m[1][k * n..(k + 1) * n]);
+        let (xr, xi) = (x[0][k], x[1][k]);
+        // (xr + i xi)(rr ± i ri)
+        let (s_ri, s_im) = if conj { (xi, -xr) } else { (-xi, xr) };
+        axpy(or, xr, rr);
+        axpy(or, s_ri, ri);
+        axpy(oi, xi, rr);
+        axpy(oi, s_im, ri);
     }
 }
 
@@ -145,39 +172,19 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
         let (ur, ui) = (&ut[0], &ut[1]);
         for i in 0..layers {
             let (xr, xi) = (&mut ar[i * n..(i + 1) * n], &mut ai[i * n..(i + 1) * n]);
-            xr.fill(E::of(0.0));
-            xi.fill(E::of(0.0));
-            // a = Vᵀ y: the rows of V scaled by y_k.
-            for k in 0..n {
-                let row = &v[k * n..(k + 1) * n];
-                axpy(xr, yr[k], row);
-                axpy(xi, yi[k], row);
-            }
+            // a = Vᵀ y
+            rows_weighted(v, [&yr, &yi], [&mut *xr, &mut *xi]);
             // z = e^{isΛ} ∘ a
             for k in 0..n {
                 zr[k] = pr[k] * xr[k] - pi[k] * xi[k];
                 zi[k] = pr[k] * xi[k] + pi[k] * xr[k];
             }
-            // w = V z: the rows of Vᵀ scaled by z_j.
+            // w = V z (the rows of Vᵀ)
             let (gr, gi) = (&mut wr[i * n..(i + 1) * n], &mut wi[i * n..(i + 1) * n]);
-            gr.fill(E::of(0.0));
-            gi.fill(E::of(0.0));
-            for j in 0..n {
-                let row = &vt[j * n..(j + 1) * n];
-                axpy(gr, zr[j], row);
-                axpy(gi, zi[j], row);
-            }
-            // y = U_i w: the rows of U_iᵀ scaled by w_j (complex).
-            yr.fill(E::of(0.0));
-            yi.fill(E::of(0.0));
+            rows_weighted(vt, [&zr, &zi], [&mut *gr, &mut *gi]);
+            // y = U_i w (the rows of U_iᵀ)
             let o = i * n * n;
-            for j in 0..n {
-                let (rr, ri) = (&ur[o + j * n..o + (j + 1) * n], &ui[o + j * n..o + (j + 1) * n]);
-                axpy(&mut yr, gr[j], rr);
-                axpy(&mut yr, -gi[j], ri);
-                axpy(&mut yi, gr[j], ri);
-                axpy(&mut yi, gi[j], rr);
-            }
+            rows_weighted_complex([&ur[o..o + n * n], &ui[o..o + n * n]], [&*gr, &*gi], [&mut yr, &mut yi], false);
         }
         psr.copy_from_slice(&yr);
         psi_.copy_from_slice(&yi);
@@ -218,38 +225,24 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
         let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((s * x).cos()), E::of((s * x).sin()))).unzip();
         let (mut yr, mut yi) = (gbar[0].to_vec(), gbar[1].to_vec());
         let (mut wr, mut wi) = (vec![zero; n], vec![zero; n]);
+        let (mut br, mut bi) = (vec![zero; n], vec![zero; n]);
         let [pbr, pbi] = pbar;
         let (ur, ui) = (&u[0], &u[1]);
         for i in (0..layers).rev() {
             pbr[i * n..(i + 1) * n].copy_from_slice(&yr);
             pbi[i * n..(i + 1) * n].copy_from_slice(&yi);
-            // w̄ = U_iᴴ ψ̄: the rows of U_i, conjugated, scaled by ψ̄_k.
-            wr.fill(zero);
-            wi.fill(zero);
+            // w̄ = U_iᴴ ψ̄ (the rows of U_i, conjugated)
             let o = i * n * n;
-            for k in 0..n {
-                let (rr, ri) = (&ur[o + k * n..o + (k + 1) * n], &ui[o + k * n..o + (k + 1) * n]);
-                axpy(&mut wr, yr[k], rr);
-                axpy(&mut wr, yi[k], ri);
-                axpy(&mut wi, yi[k], rr);
-                axpy(&mut wi, -yr[k], ri);
-            }
+            rows_weighted_complex([&ur[o..o + n * n], &ui[o..o + n * n]], [&yr, &yi], [&mut wr, &mut wi], true);
             // z̄ = Vᵀ w̄
             let (zr, zi) = (&mut zbr[i * n..(i + 1) * n], &mut zbi[i * n..(i + 1) * n]);
-            for k in 0..n {
-                let row = &v[k * n..(k + 1) * n];
-                axpy(zr, wr[k], row);
-                axpy(zi, wi[k], row);
-            }
-            // ψ̄ = V (conj(e^{isΛ}) ∘ z̄)
-            yr.fill(zero);
-            yi.fill(zero);
+            rows_weighted(v, [&wr, &wi], [&mut *zr, &mut *zi]);
+            // ψ̄ = V (conj(e^{isΛ}) ∘ z̄) (the rows of Vᵀ)
             for j in 0..n {
-                let (br, bi) = (pr[j] * zr[j] + pi[j] * zi[j], pr[j] * zi[j] - pi[j] * zr[j]);
-                let row = &vt[j * n..(j + 1) * n];
-                axpy(&mut yr, br, row);
-                axpy(&mut yi, bi, row);
+                br[j] = pr[j] * zr[j] + pi[j] * zi[j];
+                bi[j] = pr[j] * zi[j] - pi[j] * zr[j];
             }
+            rows_weighted(vt, [&br, &bi], [&mut yr, &mut yi]);
         }
     }
 }

@@ -231,39 +231,37 @@ impl HybridNet {
     /// The mean cross-entropy of the logits against `labels`, the logits (host, row-major) and
     /// every parameter's gradient: what a training step needs.
     ///
-    /// At level 2 with an embedding that defers its adjoint (the default `eigh`;
-    /// [`crate::eigen::Deferred`]) this runs two backward passes instead of one: the head on
-    /// the detached features first, then `∂L/∂v` from the recorded cotangents, then the
-    /// feature layers' backward seeded with it. The gradients are the same as one backward
-    /// through [`Self::forward`] (which differentiates the embedding through its zero-valued
-    /// Daleckii–Krein term), at about half the cost of the embedding's part (bench/README.md).
-    /// Otherwise it is that one backward.
+    /// At level 2 with the default `eigh` embedding (the re-upload loop on the host,
+    /// [`crate::hostdru`]) or with `eigh-tensor` (its Daleckii–Krein adjoint deferred,
+    /// [`crate::eigen::Deferred`]) this runs two backward passes instead of one: the head on the
+    /// detached features first, then `∂L/∂v` from the recorded cotangents, then the feature
+    /// layers' (and, on the host path, the unitaries') backward seeded with it. The gradients
+    /// are the same as one backward through [`Self::forward`] (which differentiates the
+    /// embedding through its zero-valued Daleckii–Krein term), at a fraction of the cost
+    /// (bench/README.md). Otherwise it is that one backward.
     pub fn loss_and_grads(&self, x: Tensor<4>, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
         let device = x.device();
-        if let Head::Dru(d) = &self.head {
-            let feats: Tensor<2> = self.features(x.clone()).flatten(1, 3);
-            if feats.is_tracked() && d.prims.embed.host_loop() {
-                return self.loss_and_grads_host(d, feats, labels, p);
-            }
-            if feats.is_tracked() {
-                let [_, f] = feats.dims();
-                if let Some((logits, deferred)) = d.forward_deferred(feats.clone().detach()) {
-                    let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
-                    let vbar = DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&g1), f);
-                    let g2 = (feats * vbar).sum().backward();
-                    let mut grads = self.grads_state(&g1);
-                    for (k, g) in self.grads_state(&g2) {
-                        let a = grads.get_mut(&k).expect("the same parameters");
-                        a.re.iter_mut().zip(&g.re).for_each(|(x, y)| *x += y);
-                        if let (Some(ai), Some(gi)) = (a.im.as_mut(), g.im.as_ref()) {
-                            ai.iter_mut().zip(gi).for_each(|(x, y)| *x += y);
-                        }
-                    }
-                    return (loss, h, grads);
+        let logits = match &self.head {
+            Head::Dru(d) => {
+                let feats: Tensor<2> = self.features(x).flatten(1, 3);
+                if feats.is_tracked() && d.prims.embed.host_loop() {
+                    return self.loss_and_grads_host(d, feats, labels, p);
                 }
+                if feats.is_tracked() {
+                    let [_, f] = feats.dims();
+                    if let Some((logits, deferred)) = d.forward_deferred(feats.clone().detach()) {
+                        let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+                        let vbar = DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&g1), f);
+                        let g2 = (feats * vbar).sum().backward();
+                        return (loss, h, self.grads_state_sum(&[&g1, &g2]));
+                    }
+                }
+                // `Self::forward` on the features already made.
+                d.forward(feats)
             }
-        }
-        let (loss, h, g) = crate::train::backward_cross_entropy(self.forward(x), labels, &device, p);
+            Head::Linear(_) => self.forward(x),
+        };
+        let (loss, h, g) = crate::train::backward_cross_entropy(logits, labels, &device, p);
         (loss, h, self.grads_state(&g))
     }
 
@@ -286,18 +284,9 @@ impl HybridNet {
             let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
             parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())
         });
-        let gf = feats.is_tracked().then(|| (feats * vbar).sum().backward());
-        let mut grads = self.grads_state(&g1);
-        for g2 in gu.iter().chain(&gf) {
-            for (k, g) in self.grads_state(g2) {
-                let a = grads.get_mut(&k).expect("the same parameters");
-                a.re.iter_mut().zip(&g.re).for_each(|(x, y)| *x += y);
-                if let (Some(ai), Some(gi)) = (a.im.as_mut(), g.im.as_ref()) {
-                    ai.iter_mut().zip(gi).for_each(|(x, y)| *x += y);
-                }
-            }
-        }
-        (loss, h, grads)
+        let gf = (feats * vbar).sum().backward();
+        let passes: Vec<&burn::tensor::Gradients> = [Some(&g1), gu.as_ref(), Some(&gf)].into_iter().flatten().collect();
+        (loss, h, self.grads_state_sum(&passes))
     }
 
     /// The two feature layers as the one convolution they compose to.
@@ -387,13 +376,25 @@ impl HybridNet {
     /// Gradients by state-dict name from a backward pass; complex parameters get `∂L/∂Im` as
     /// their imaginary part (zero where the model ignores the parameter, as for a bias's).
     pub fn grads_state(&self, grads: &burn::tensor::Gradients) -> StateDict {
+        self.grads_state_sum(&[grads])
+    }
+
+    /// [`Self::grads_state`] of several backward passes over disjoint parts of the model (the
+    /// two-pass training path of [`Self::loss_and_grads`]), each parameter's gradients summed.
+    pub fn grads_state_sum(&self, passes: &[&burn::tensor::Gradients]) -> StateDict {
+        let sum = |p: &PRef<'_>, n: usize| {
+            passes.iter().filter_map(|g| p.grad(g)).fold(vec![0.0; n], |mut acc, g| {
+                acc.iter_mut().zip(&g).for_each(|(a, x)| *a += x);
+                acc
+            })
+        };
         self.named()
             .into_iter()
             .map(|(k, re, im)| {
                 let shape = re.shape();
                 let n = shape.iter().product();
-                let gre = re.grad(grads).unwrap_or_else(|| vec![0.0; n]);
-                let gim = im.map(|t| t.grad(grads).unwrap_or_else(|| vec![0.0; n]));
+                let gre = sum(&re, n);
+                let gim = im.map(|t| sum(&t, n));
                 (k, HostArray { shape, re: gre, im: gim })
             })
             .collect()

@@ -610,11 +610,11 @@ struct ModelCase {
     level: u8,
     complex: bool,
     paper: bool,
-    /// The Taylor primitives (device-resident path) instead of the default eigh ones.
-    taylor: bool,
-    /// The `eigh-tensor` embedding (the re-upload loop in device tensors, the Daleckii–Krein
-    /// adjoint deferred) instead of the default `eigh` (the loop and its adjoint on the host).
-    tensor_loop: bool,
+    /// The primitives, by `--embedding` name: `eigh` (the defaults: the re-upload loop and its
+    /// adjoint on the host), `eigh-tensor` (the loop in device tensors, the Daleckii–Krein
+    /// adjoint deferred) or `taylor` (the Taylor primitives everywhere, the device-resident
+    /// path).
+    embedding: &'static str,
     /// The layers one after the other (Burn's conv2d per image) instead of the default
     /// collapsed affine map of levels 0 and 1 and the composed 5×5 feature stack of level 2
     /// (`ConvPath::Collapsed`).
@@ -632,12 +632,9 @@ struct ModelCase {
 
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
-    let mut prims = if mc.taylor {
-        Primitives::taylor()
-    } else if mc.tensor_loop {
-        Primitives::named("eigh-tensor", qcreep_backends::layers::DEFAULT_EXPM, qcreep_backends::layers::DEFAULT_CONV)?
-    } else {
-        Primitives::default()
+    let mut prims = match mc.embedding {
+        "taylor" => Primitives::taylor(),
+        e => Primitives::named(e, qcreep_backends::layers::DEFAULT_EXPM, qcreep_backends::layers::DEFAULT_CONV)?,
     };
     if mc.layered {
         prims.conv = qcreep_backends::layers::ConvPath::Burn;
@@ -763,59 +760,42 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
 pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
-    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $taylor:expr, $layered:expr, $single:expr, $grads:expr;)*) => {
+    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, taylor: $taylor, tensor_loop: false, layered: $layered, single_pass: $single, drift: None }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, layered: $layered, single_pass: $single, drift: $drift }, $grads)
         })*
     };
 }
 
+// name, level, complex, paper convention, embedding, layered, single pass, drift, gradients
 model_checks! {
-    fwd_l0, 0, false, false, false, false, false, false;
-    fwd_l0s, 0, false, false, false, true, false, false;
-    fwd_l1, 1, false, false, false, false, false, false;
-    fwd_l1s, 1, false, false, false, true, false, false;
-    fwd_l1c, 1, true, false, false, false, false, false;
-    fwd_l2, 2, false, false, false, false, false, false;
-    fwd_l2s, 2, false, false, false, true, false, false;
-    fwd_l2c, 2, true, false, false, false, false, false;
-    fwd_l2p, 2, false, true, false, false, false, false;
-    fwd_l2t, 2, false, false, true, false, false, false;
-    grad_l0, 0, false, false, false, false, false, true;
-    grad_l0s, 0, false, false, false, true, false, true;
-    grad_l1, 1, false, false, false, false, false, true;
-    grad_l1s, 1, false, false, false, true, false, true;
-    grad_l1c, 1, true, false, false, false, false, true;
-    grad_l2, 2, false, false, false, false, false, true;
-    grad_l2s, 2, false, false, false, true, false, true;
-    grad_l2_single, 2, false, false, false, false, true, true;
-    grad_l2c, 2, true, false, false, false, false, true;
-    grad_l2p, 2, false, true, false, false, false, true;
-    grad_l2t, 2, false, false, true, false, false, true;
-}
-
-fn fwd_l2_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: false, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, false)
-}
-
-fn grad_l2_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: false, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, true)
-}
-
-fn grad_l2c_tensor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: true, layered: false, single_pass: false, drift: None }, true)
-}
-
-fn nonnormal_fwd(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, false)
-}
-
-fn nonnormal_grad(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: false, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
-}
-
-fn nonnormal_grad_taylor(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, taylor: true, tensor_loop: false, layered: false, single_pass: false, drift: Some(0.3) }, true)
+    fwd_l0, 0, false, false, "eigh", false, false, None, false;
+    fwd_l0s, 0, false, false, "eigh", true, false, None, false;
+    fwd_l1, 1, false, false, "eigh", false, false, None, false;
+    fwd_l1s, 1, false, false, "eigh", true, false, None, false;
+    fwd_l1c, 1, true, false, "eigh", false, false, None, false;
+    fwd_l2, 2, false, false, "eigh", false, false, None, false;
+    fwd_l2s, 2, false, false, "eigh", true, false, None, false;
+    fwd_l2c, 2, true, false, "eigh", false, false, None, false;
+    fwd_l2p, 2, false, true, "eigh", false, false, None, false;
+    fwd_l2t, 2, false, false, "taylor", false, false, None, false;
+    fwd_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, false;
+    grad_l0, 0, false, false, "eigh", false, false, None, true;
+    grad_l0s, 0, false, false, "eigh", true, false, None, true;
+    grad_l1, 1, false, false, "eigh", false, false, None, true;
+    grad_l1s, 1, false, false, "eigh", true, false, None, true;
+    grad_l1c, 1, true, false, "eigh", false, false, None, true;
+    grad_l2, 2, false, false, "eigh", false, false, None, true;
+    grad_l2s, 2, false, false, "eigh", true, false, None, true;
+    grad_l2_single, 2, false, false, "eigh", false, true, None, true;
+    grad_l2c, 2, true, false, "eigh", false, false, None, true;
+    grad_l2p, 2, false, true, "eigh", false, false, None, true;
+    grad_l2t, 2, false, false, "taylor", false, false, None, true;
+    grad_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, true;
+    grad_l2c_tensor, 2, true, false, "eigh-tensor", false, false, None, true;
+    nonnormal_fwd, 2, true, false, "eigh", false, false, Some(0.3), false;
+    nonnormal_grad, 2, true, false, "eigh", false, false, Some(0.3), true;
+    nonnormal_grad_taylor, 2, true, false, "taylor", false, false, Some(0.3), true;
 }
 
 /// Every check, in report order.
