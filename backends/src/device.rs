@@ -1,6 +1,8 @@
 //! The device catalogue: every Burn device qcreep can be built with, by name, and a probe that
-//! says whether it is present on this machine.
+//! says whether it is present on this machine; the working precision ([`Precision`]); and the
+//! one copy of a tensor's values to the host ([`host`]).
 use crate::BackendError;
+pub use qcreep_params::Precision;
 use burn::tensor::{DType, Device, Tensor};
 
 /// A named device kind.
@@ -94,43 +96,22 @@ impl DeviceName {
     }
 }
 
-/// Working precision of a model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Precision {
-    /// float32.
-    F32,
-    /// float64.
-    F64,
+/// The Burn dtype of a [`Precision`] (the precision itself is host-side, `qcreep-params`).
+pub trait PrecisionExt {
+    /// The Burn dtype.
+    fn dtype(self) -> DType;
 }
 
-impl Precision {
-    /// The Burn dtype.
-    pub fn dtype(self) -> DType {
+impl PrecisionExt for Precision {
+    fn dtype(self) -> DType {
         match self {
             Precision::F32 => DType::F32,
             Precision::F64 => DType::F64,
         }
     }
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::F64 => "f64",
-        }
-    }
-    /// Round a value to this precision's grid (identity for f64).
-    pub fn round(self, x: f64) -> f64 {
-        match self {
-            Precision::F32 => x as f32 as f64,
-            Precision::F64 => x,
-        }
-    }
-    /// Parse a CLI name.
-    pub fn parse(s: &str) -> Result<Self, BackendError> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "f64" => Ok(Precision::F64),
-            _ => Err(BackendError::UnknownDtype { name: s.to_string() }),
-        }
-    }
+}
+
+/// The values of a tensor on the host, as f64, C order.
+pub fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
+    t.to_data().iter::<f64>().collect()
 }

@@ -21,14 +21,14 @@
 //! - `Ū_i = Σ_b ψ̄_{b,i} w_{b,i}ᴴ` (four real products over the batch a layer);
 //! - `∂L/∂H = V (s·S ∘ Im(Σ_i p_i q_iᵀ)) Vᵀ` with `p_i = conj(h) ∘ z̄_i`, `q_i = conj(h ∘ a_i)`,
 //!   `h = e^{isλ/2}`, `S_jk = sinc(s(λ_j − λ_k)/2)` (the Daleckii–Krein adjoint of
-//!   [`crate::eigen::Deferred`]), then `∂L/∂v` by the adjoint of the zero-padded symmetrisation.
+//!   [`crate::factored::Deferred`]), then `∂L/∂v` by the adjoint of the zero-padded symmetrisation.
 //!
 //! `HybridNet::loss_and_grads` seeds a second backward with `Σ ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩`, which carries
 //! the gradients to `ω` and to the feature layers. Same values and gradients as the tensor loop
 //! up to rounding: `backends/tests/deferred.rs` against one autodiff backward, and the
 //! conformance rows `forward/grad.level2*` against the float64 reference.
 use crate::complex::CTensor;
-use crate::expm::DataEmbedding;
+use crate::primitives::DataEmbedding;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
@@ -525,7 +525,7 @@ impl HostRun {
 
 /// `exp(i s H)` by a host eigendecomposition, and the whole re-upload loop on the host where the
 /// model is trained or evaluated (this module): the default data embedding (`eigh`). As a
-/// [`crate::expm::DataEmbedding`] (formed `W`, factors) it is [`crate::eigen::EighEmbedding`].
+/// [`crate::primitives::DataEmbedding`] (formed `W`, factors) it is [`crate::eigen::EighEmbedding`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EighHostLoop;
 
@@ -533,10 +533,10 @@ impl DataEmbedding for EighHostLoop {
     fn exp_i(&self, h: Tensor<3>, s: f64) -> CTensor<3> {
         crate::eigen::EighEmbedding.exp_i(h, s)
     }
-    fn embed(&self, h: Tensor<3>, s: f64) -> crate::expm::Embedded {
+    fn embed(&self, h: Tensor<3>, s: f64) -> crate::primitives::Embedded {
         crate::eigen::EighEmbedding.embed(h, s)
     }
-    fn embed_deferred(&self, h: Tensor<3>, s: f64) -> Option<crate::eigen::EigenEmbedded> {
+    fn embed_deferred(&self, h: Tensor<3>, s: f64) -> Option<crate::factored::EigenEmbedded> {
         crate::eigen::EighEmbedding.embed_deferred(h, s)
     }
     fn host_loop(&self) -> bool {

@@ -4,7 +4,8 @@
 //! The quantum primitives come from [`Primitives`], so that a faster exponential, Pauli
 //! transform or data embedding slots in without touching the layers.
 use crate::complex::CTensor;
-use crate::expm::{DataEmbedding, ExpPrecision, MatrixExp, TaylorExp, TaylorRealEmbedding};
+use crate::expm::{TaylorExp, TaylorRealEmbedding};
+use crate::primitives::{DataEmbedding, ExpPrecision, MatrixExp};
 use crate::pauli::{ButterflyWht, PauliTransform};
 use burn::module::{Module, Param};
 use burn::tensor::module::{conv2d, unfold4d};
@@ -487,14 +488,14 @@ impl DataReUploadingLinear {
     }
 
     /// The forward pass with the adjoint with respect to the input deferred
-    /// ([`crate::eigen::Deferred`]): `v` enters as a constant (detach it first), and after the
+    /// ([`crate::factored::Deferred`]): `v` enters as a constant (detach it first), and after the
     /// loss's backward `Deferred::adjoint` and [`Self::hamiltonian_cotangent`] give `∂L/∂v`.
     /// `None` where the embedding has no deferred adjoint, runs its loop on the host (see
     /// `HybridNet::loss_and_grads`), or `v` is not on an autodiff device.
     ///
     /// # Shapes
     /// `(B, F)` → `(B, K)`.
-    pub fn forward_deferred(&self, v: Tensor<2>) -> Option<(Tensor<2>, crate::eigen::Deferred)> {
+    pub fn forward_deferred(&self, v: Tensor<2>) -> Option<(Tensor<2>, crate::factored::Deferred)> {
         if self.prims.embed.host_loop() {
             return None;
         }

@@ -1,7 +1,8 @@
 //! HybridNet (SPEC §1), levels 0, 1 and 2, as one Burn module written once for every device.
 use crate::layers::{Conv3x3, ConvPath, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
-use crate::state::{HostArray, StateDict, validate};
-use crate::{BackendError, Precision};
+use crate::BackendError;
+use crate::device::{Precision, PrecisionExt, host};
+use qcreep_params::state::{HostArray, StateDict, validate};
 use burn::module::{Module, Param};
 use burn::tensor::module::conv_transpose2d;
 use burn::tensor::ops::ConvTransposeOptions;
@@ -88,11 +89,6 @@ fn tensor<const D: usize>(a: &[f64], shape: &[usize], device: &Device, p: Precis
 
 fn param<const D: usize>(a: &[f64], shape: &[usize], device: &Device, p: Precision) -> Param<Tensor<D>> {
     Param::from_tensor(tensor(a, shape, device, p))
-}
-
-/// The values of a tensor on the host, as f64, C order.
-pub fn host<const D: usize>(t: &Tensor<D>) -> Vec<f64> {
-    t.to_data().iter::<f64>().collect()
 }
 
 impl HybridNet {
@@ -233,7 +229,7 @@ impl HybridNet {
     ///
     /// At level 2 with the default `eigh` embedding (the re-upload loop on the host,
     /// [`crate::hostdru`]) or with `eigh-tensor` (its Daleckii–Krein adjoint deferred,
-    /// [`crate::eigen::Deferred`]) this runs two backward passes instead of one: the head on the
+    /// [`crate::factored::Deferred`]) this runs two backward passes instead of one: the head on the
     /// detached features first, then `∂L/∂v` from the recorded cotangents, then the feature
     /// layers' (and, on the host path, the unitaries') backward seeded with it. The gradients
     /// are the same as one backward through [`Self::forward`] (which differentiates the
@@ -250,7 +246,7 @@ impl HybridNet {
                 if feats.is_tracked() {
                     let [_, f] = feats.dims();
                     if let Some((logits, deferred)) = d.forward_deferred(feats.clone().detach()) {
-                        let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+                        let (loss, h, g1) = crate::loss::backward_cross_entropy(logits, labels, &device, p);
                         let vbar = DataReUploadingLinear::hamiltonian_cotangent(deferred.adjoint(&g1), f);
                         let g2 = (feats * vbar).sum().backward();
                         return (loss, h, self.grads_state_sum(&[&g1, &g2]));
@@ -261,7 +257,7 @@ impl HybridNet {
             }
             Head::Linear(_) => self.forward(x),
         };
-        let (loss, h, g) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+        let (loss, h, g) = crate::loss::backward_cross_entropy(logits, labels, &device, p);
         (loss, h, self.grads_state(&g))
     }
 
@@ -276,7 +272,7 @@ impl HybridNet {
         let leaf = || psi.re.zeros_like().require_grad();
         let (er, ei) = (leaf(), leaf());
         let logits = d.readout(crate::complex::CTensor::new(psi.re.clone() + er.clone(), psi.im.clone() + ei.clone()));
-        let (loss, h, g1) = crate::train::backward_cross_entropy(logits, labels, &device, p);
+        let (loss, h, g1) = crate::loss::backward_cross_entropy(logits, labels, &device, p);
         let grad = |t: &Tensor<2>| t.grad(&g1).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
         let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
         // The backward through the unitaries needs only Ū: it runs while the host forms ∂L/∂H.

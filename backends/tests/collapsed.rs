@@ -2,12 +2,15 @@
 //! composed 5×5 convolution) against the layers run one after the other, on the same parameters
 //! and images: logits and every parameter's gradient, float64, relative 2-norm error. Both are also compared to the float64 reference by the conformance rows
 //! `forward.level{0,1,2}[.layered]` and `grad.level{0,1,2}[.layered]`.
+use qcreep_backends::PrecisionExt;
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::device::DeviceName;
 use qcreep_backends::layers::{ConvPath, Primitives};
-use qcreep_backends::model::{HybridNet, ModelOptions, host};
-use qcreep_backends::rng::SplitMix64;
-use qcreep_backends::train::{Init, ParamDtype, backward_cross_entropy, init_params};
+use qcreep_backends::device::host;
+use qcreep_backends::model::{HybridNet, ModelOptions};
+use qcreep_params::rng::SplitMix64;
+use qcreep_backends::loss::backward_cross_entropy;
+use qcreep_params::init::{Init, ParamDtype, init_params};
 use qcreep_backends::Precision;
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {

@@ -5,13 +5,15 @@
 //! the same parameters and images: loss, logits and every parameter's gradient, float64, relative
 //! 2-norm error. All are also compared to the float64 reference by the conformance rows
 //! `grad.level2*`.
+use qcreep_backends::PrecisionExt;
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::Precision;
 use qcreep_backends::device::DeviceName;
 use qcreep_backends::layers::{ConvPath, Primitives};
 use qcreep_backends::model::{HybridNet, ModelOptions};
-use qcreep_backends::rng::SplitMix64;
-use qcreep_backends::train::{Init, ParamDtype, backward_cross_entropy, init_params};
+use qcreep_params::rng::SplitMix64;
+use qcreep_backends::loss::backward_cross_entropy;
+use qcreep_params::init::{Init, ParamDtype, init_params};
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {
     let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();

@@ -1,7 +1,7 @@
 //! The eigendecomposition primitives' own invariants: residuals of the host solvers
 //! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`) and the divided differences against their definition.
 use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
-use qcreep_backends::rng::SplitMix64;
+use qcreep_params::rng::SplitMix64;
 
 /// `(‖AV − VΛ‖_F/‖A‖_F, ‖VᵀV − I‖_F/√n)` (the residual absolute where `A = 0`).
 fn residuals(n: usize, a: &[f64], lam: &[f64], v: &[f64]) -> (f64, f64) {

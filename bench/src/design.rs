@@ -18,7 +18,7 @@
 //!
 //! A cell is `(dataset, level, variant, seed)`; its identity string is stable and names every
 //! field, and a cell's training configuration is a pure function of it (deterministic cells).
-use qcreep_backends::train::{AccTiming, Init, ParamDtype, Protocol, TrainConfig};
+use qcreep_train::{AccTiming, Init, ParamDtype, Protocol, TrainConfig};
 use serde::{Deserialize, Serialize};
 
 /// The factors, in report order.

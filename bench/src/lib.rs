@@ -48,9 +48,18 @@ pub enum BenchError {
         /// What is wrong.
         what: String,
     },
-    /// From the model or training code.
+    /// From the model.
     #[error(transparent)]
     Backend(#[from] qcreep_backends::BackendError),
+    /// From training (configuration, a run, its checkpoint).
+    #[error(transparent)]
+    Train(#[from] qcreep_train::TrainError),
+    /// From reading a dataset or a file.
+    #[error(transparent)]
+    Data(#[from] qcreep_data::DataError),
+    /// Parameters or a precision that do not fit.
+    #[error(transparent)]
+    Params(#[from] qcreep_params::ParamsError),
     /// Writing a report or a study file.
     #[error(transparent)]
     Report(#[from] qcreep_reports::ReportError),

@@ -19,10 +19,11 @@
 //!   "normalised_step": f64,                         // min_s / calibration_s
 //!   "peak_rss_bytes": u64 }                         // VmHWM of the process after the steps
 //! ```
+use qcreep_backends::PrecisionExt;
 use crate::BenchError;
 use burn::tensor::{Device, Tensor, TensorData};
-use qcreep_backends::data::Dataset;
-use qcreep_backends::train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_data::datasets::Dataset;
+use qcreep_train::{Protocol, TrainConfig, Trainer, batch_tensor};
 use qcreep_backends::{DeviceName, Precision};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -174,7 +175,7 @@ pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
 
 /// Synthetic training data like `torch_fast.py`'s: uniform images in [−1, 1], labels 0..10.
 pub fn synthetic(n: usize, seed: u64) -> Dataset {
-    let mut r = qcreep_backends::rng::SplitMix64(seed);
+    let mut r = qcreep_params::rng::SplitMix64(seed);
     let images = (0..n * 1024).map(|_| (2.0 * r.uniform() - 1.0) as f32).collect();
     let labels = (0..n).map(|_| r.below(10) as u8).collect();
     Dataset { n, c: 1, images, labels, sources: vec![] }
@@ -182,7 +183,7 @@ pub fn synthetic(n: usize, seed: u64) -> Dataset {
 
 /// Median seconds of an `n × n` f32 GEMM on `device` (read back inside the timed region).
 pub fn time_gemm(device: &Device, n: usize, reps: usize) -> f64 {
-    let mut r = qcreep_backends::rng::SplitMix64(7);
+    let mut r = qcreep_params::rng::SplitMix64(7);
     let v: Vec<f64> = (0..n * n).map(|_| r.uniform()).collect();
     let a = Tensor::<2>::from_data(TensorData::new(v.clone(), [n, n]), (device, Precision::F32.dtype()));
     let b = Tensor::<2>::from_data(TensorData::new(v, [n, n]), (device, Precision::F32.dtype()));

@@ -36,8 +36,8 @@
 //! An unknown key, a wrong type or a bad value is an error that names it.
 use crate::BenchError;
 use crate::design::{Cell, Design, config, plan, variants};
-use qcreep_backends::data::Dataset;
-use qcreep_backends::train::{SplitRecord, Trainer};
+use qcreep_data::datasets::Dataset;
+use qcreep_train::{SplitRecord, Trainer};
 use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, StudyReport};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -143,8 +143,8 @@ impl StudySpec {
             return bad("datasets: expected at least one".into());
         }
         for ds in &d.datasets {
-            if !qcreep_backends::data::DATASETS.contains(&ds.as_str()) {
-                return bad(format!("datasets: expected each of {}, found {ds:?}", qcreep_backends::data::DATASETS.join(", ")));
+            if !qcreep_data::datasets::DATASETS.contains(&ds.as_str()) {
+                return bad(format!("datasets: expected each of {}, found {ds:?}", qcreep_data::datasets::DATASETS.join(", ")));
             }
         }
         if d.levels.is_empty() || d.levels.iter().any(|&l| l > 2) {
@@ -199,7 +199,7 @@ impl StudySpec {
     }
 
     /// The training configuration of a cell on this spec's device and dtype.
-    pub fn config(&self, c: &Cell) -> qcreep_backends::train::TrainConfig {
+    pub fn config(&self, c: &Cell) -> qcreep_train::TrainConfig {
         let mut cfg = config(&self.design, c);
         cfg.device = self.device.clone();
         cfg.dtype = self.dtype.clone();
@@ -374,7 +374,7 @@ impl Data {
         for split in ["train", "test"] {
             let k = (name.to_string(), split.to_string());
             if !self.sets.contains_key(&k) {
-                let ds = qcreep_backends::data::load(name, split, self.root.as_deref())?;
+                let ds = qcreep_data::datasets::load(name, split, self.root.as_deref())?;
                 self.sets.insert(k, ds);
             }
         }
@@ -404,7 +404,7 @@ struct Partial {
     seconds: f64,
 }
 
-fn drift_record(d: qcreep_backends::drift::Drift) -> DriftRecord {
+fn drift_record(d: qcreep_train::drift::Drift) -> DriftRecord {
     DriftRecord { psi_norm: d.psi_norm, unitarity: d.unitarity, hermiticity: d.hermiticity }
 }
 
@@ -537,12 +537,7 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
     let mut plots = Vec::new();
-    let mut keys: Vec<(String, u8)> = Vec::new();
-    for g in &report.groups {
-        if !keys.contains(&(g.dataset.clone(), g.level)) {
-            keys.push((g.dataset.clone(), g.level));
-        }
-    }
+    let keys = qcreep_reports::study::dataset_levels(&report.groups, |g| (&g.dataset, g.level));
     for (ds, level) in &keys {
         let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();

@@ -1,7 +1,7 @@
 //! The discrepancy study's design: anchors as SPEC §6 describes them, variants that differ from
 //! their anchor in exactly the named factor, and a plan whose cells are unique, ordered and
 //! deterministic, each with a valid training configuration.
-use qcreep_backends::train::{AccTiming, Init, ParamDtype, Protocol};
+use qcreep_train::{AccTiming, Init, ParamDtype, Protocol};
 use qcreep_bench::design::{Design, FACTORS, Setting, config, plan, variants};
 
 /// The factors on which two settings differ.

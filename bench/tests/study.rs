@@ -67,7 +67,7 @@ fn bad_files_name_the_key() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// Cases: `QCREEP_FUZZ_CASES` (default 10,000), as for every other reader (backends/tests/fuzz.rs).
+/// Cases: `QCREEP_FUZZ_CASES` (default 10,000), as for every other reader (data/tests/fuzz.rs).
 fn cases() -> u32 {
     std::env::var("QCREEP_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(10_000)
 }

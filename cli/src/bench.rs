@@ -28,7 +28,7 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 1)]
         warmup: usize,
         #[command(flatten)]
-        prims: crate::PrimitiveArgs,
+        prims: crate::args::PrimitiveArgs,
         /// Write the `qcreep.bench/1` report here.
         #[arg(long)]
         json: Option<PathBuf>,

@@ -3,12 +3,12 @@
 //! conformance failure exits 1.
 #![forbid(unsafe_code)]
 
+use qcreep_backends::PrecisionExt;
 use anyhow::{Context, Result, anyhow, bail};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use ndarray::Array4;
-use qcreep_backends::layers::Convention;
-use qcreep_backends::npz::{NpyArray, NpyData, read_npz, write_npz};
-use qcreep_backends::state::StateDict;
+use qcreep_data::npz::{NpyArray, NpyData, read_npz, write_npz};
+use qcreep_params::state::StateDict;
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_conformance::diff::{self, Inputs, Side};
 use qcreep_conformance::gate::{self, GateConfig};
@@ -16,49 +16,18 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod args;
 mod bench;
 mod study;
 mod train;
+
+use args::ConventionArg;
 
 #[derive(Parser)]
 #[command(name = "qcreep", version, about = "Reproducible, fast, numerically trustworthy hybrid quantum-classical networks (Let the Quantum Creep In) on every Burn backend")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub(crate) enum ConventionArg {
-    Code,
-    Paper,
-}
-
-impl From<ConventionArg> for Convention {
-    fn from(c: ConventionArg) -> Self {
-        match c {
-            ConventionArg::Code => Convention::Code,
-            ConventionArg::Paper => Convention::Paper,
-        }
-    }
-}
-
-/// The quantum primitives and convolution path, shared by `train` and `bench step`.
-#[derive(clap::Args, Clone)]
-pub(crate) struct PrimitiveArgs {
-    /// Data embedding of the level-2 head: eigh (host eigendecomposition, analytic backward) or
-    /// taylor (device-resident series).
-    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EMBEDDING)]
-    pub embedding: String,
-    /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
-    /// parameters) or taylor.
-    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EXPM)]
-    pub expm: String,
-    /// 3×3 convolutions: collapsed (levels 0/1: the linear network as one affine map, the head
-    /// pushed back through the adjoint convolutions; level 2: the two feature layers composed into
-    /// one 5×5 convolution of the image), burn (the device's conv2d per image, layer by layer) or
-    /// gemm (im2col + batched GEMM, layer by layer).
-    #[arg(long, default_value = qcreep_backends::layers::DEFAULT_CONV)]
-    pub conv: String,
 }
 
 /// The model, its parameters and its inputs, shared by `eval` and `diff`.
@@ -85,7 +54,7 @@ impl ModelRun {
     /// Read and validate the parameters and inputs.
     fn load(&self) -> Result<(StateDict, Inputs)> {
         let sd = state_from_npz(&self.params)?;
-        qcreep_backends::state::validate(self.level, &sd).map_err(|e| anyhow!("{}: {e}", self.params.display()))?;
+        qcreep_params::state::validate(self.level, &sd).map_err(|e| anyhow!("{}: {e}", self.params.display()))?;
         Ok((sd, inputs_from_npz(&self.input)?))
     }
 
@@ -320,7 +289,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Cmd::Import { eqx, out } => {
             qcreep_reports::check_writable(&out)?;
-            let (level, sd) = qcreep_backends::interop::read_eqx(&eqx)?;
+            let (level, sd) = qcreep_data::interop::read_eqx(&eqx)?;
             let arrays: BTreeMap<String, NpyArray> = sd.into_iter().map(|(k, a)| (k, a.into())).collect();
             write_npz(&out, &arrays)?;
             eprintln!("{}: level {level}, {} parameters", out.display(), arrays.len());
@@ -334,17 +303,17 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 bail!("--batch: expected at least 1");
             }
             let sd = state_from_npz(&params)?;
-            let level = qcreep_backends::state::infer_level(&sd);
-            let c = qcreep_backends::state::validate(level, &sd).map_err(|e| anyhow!("{}: {e}", params.display()))?;
-            let ds = qcreep_backends::data::load(&dataset, &split, data.as_deref())?;
+            let level = qcreep_params::state::infer_level(&sd);
+            let c = qcreep_params::state::validate(level, &sd).map_err(|e| anyhow!("{}: {e}", params.display()))?;
+            let ds = qcreep_data::datasets::load(&dataset, &split, data.as_deref())?;
             if ds.c != c {
                 bail!("{}: the parameters take {c} channels, {dataset} has {}", params.display(), ds.c);
             }
             if limit == Some(0) {
                 bail!("--limit: expected at least 1, found 0");
             }
-            let idx = qcreep_backends::data::balanced_subset(&ds.labels, limit, subset_seed);
-            let record = qcreep_backends::train::SplitRecord::new(&split, &ds, &idx, subset_seed);
+            let idx = qcreep_data::datasets::balanced_subset(&ds.labels, limit, subset_seed);
+            let record = qcreep_train::SplitRecord::new(&split, &ds, &idx, subset_seed);
             eprintln!("{record}");
             let n = idx.len();
             let name = DeviceName::parse(&device)?;
@@ -354,7 +323,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let model = qcreep_backends::model::HybridNet::from_state(level, &sd, &dev, precision, &opts)?;
             let start = std::time::Instant::now();
             let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-            let ev = qcreep_backends::train::evaluate(&model, &ds, &idx, batch, &dev, precision, &mut |done, n, ok| {
+            let ev = qcreep_train::evaluate(&model, &ds, &idx, batch, &dev, precision, &mut |done, n, ok| {
                 if tty || done == n {
                     let rate = done as f64 / start.elapsed().as_secs_f64();
                     eprint!("\r{done}/{n} images, accuracy {:.2}%, {rate:.0} images/s   ", 100.0 * ok as f64 / done as f64);
@@ -363,7 +332,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             eprintln!();
             let ev = match ev {
                 Ok(ev) => ev,
-                Err(e @ qcreep_backends::BackendError::NonFiniteLoss { .. }) => {
+                Err(e @ qcreep_train::TrainError::NonFiniteLoss { .. }) => {
                     eprintln!("qcreep: error: {e}");
                     return Ok(ExitCode::from(1));
                 }
@@ -400,7 +369,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Cmd::Data { cmd: DataCmd::Fetch { name, data, mirror } } => {
             let bar = indicatif::ProgressBar::new(0);
             bar.set_style(indicatif::ProgressStyle::with_template("{prefix:30} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}").expect("template").progress_chars("=> "));
-            let paths = qcreep_backends::fetch::fetch_dataset(&name, &data, mirror.as_deref(), &mut |file, done, total| {
+            let paths = qcreep_data::fetch::fetch_dataset(&name, &data, mirror.as_deref(), &mut |file, done, total| {
                 bar.set_prefix(file.to_string());
                 bar.set_length(total);
                 bar.set_position(done);

@@ -231,7 +231,7 @@ fn hms(s: f64) -> String {
 /// A training fault exits 1; bad input or data exits 2.
 fn fault(e: qcreep_bench::BenchError) -> Result<ExitCode> {
     match e {
-        qcreep_bench::BenchError::Backend(b @ qcreep_backends::BackendError::Fault { .. }) => {
+        qcreep_bench::BenchError::Train(b @ qcreep_train::TrainError::Fault { .. }) => {
             eprintln!("qcreep: error: {b}");
             Ok(ExitCode::from(1))
         }

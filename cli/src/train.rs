@@ -1,10 +1,11 @@
 //! `qcreep train` and `qcreep export`: argument handling, run folder, progress bar, files.
-//! The training itself is `qcreep_backends::train`.
+//! The training itself is `qcreep_train`.
 use anyhow::{Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use qcreep_backends::npz::{NpyArray, Width, write_npz_as};
-use qcreep_backends::train::{MetricsFile, ParamDtype, Protocol, RunFiles, SplitRecord, TRAIN_SCHEMA, TrainConfig, Trainer, read_checkpoint};
-use qcreep_backends::{BackendError, DeviceName};
+use qcreep_data::npz::{NpyArray, Width, write_npz_as};
+use qcreep_train::{MetricsFile, ParamDtype, Protocol, RunFiles, SplitRecord, TRAIN_SCHEMA, TrainConfig, Trainer, read_checkpoint};
+use qcreep_backends::DeviceName;
+use qcreep_train::TrainError;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -43,7 +44,7 @@ pub struct TrainArgs {
     #[arg(long, value_enum)]
     train_acc: Option<TimingArg>,
     #[arg(long, value_enum, default_value = "code")]
-    convention: crate::ConventionArg,
+    convention: crate::args::ConventionArg,
     /// A seeded, class-balanced sample of N training images (default: all).
     #[arg(long)]
     limit_train: Option<usize>,
@@ -56,7 +57,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "flex")]
     device: String,
     #[command(flatten)]
-    prims: crate::PrimitiveArgs,
+    prims: crate::args::PrimitiveArgs,
     #[arg(long, default_value = "f32")]
     dtype: String,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
@@ -106,14 +107,14 @@ impl TrainArgs {
         };
         if let Some(i) = self.init {
             c.init = match i {
-                ProtocolArg::Torch => qcreep_backends::train::Init::Torch,
-                ProtocolArg::Jax => qcreep_backends::train::Init::Jax,
+                ProtocolArg::Torch => qcreep_train::Init::Torch,
+                ProtocolArg::Jax => qcreep_train::Init::Jax,
             };
         }
         if let Some(t) = self.train_acc {
             c.train_acc = match t {
-                TimingArg::Before => qcreep_backends::train::AccTiming::Before,
-                TimingArg::After => qcreep_backends::train::AccTiming::After,
+                TimingArg::Before => qcreep_train::AccTiming::Before,
+                TimingArg::After => qcreep_train::AccTiming::After,
             };
         }
         c.convention = qcreep_backends::layers::Convention::from(self.convention).name().into();
@@ -164,8 +165,8 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
         None
     };
     let loading = std::time::Instant::now();
-    let train_ds = qcreep_backends::data::load(&cfg.dataset, "train", args.data.as_deref())?;
-    let test_ds = qcreep_backends::data::load(&cfg.dataset, "test", args.data.as_deref())?;
+    let train_ds = qcreep_data::datasets::load(&cfg.dataset, "train", args.data.as_deref())?;
+    let test_ds = qcreep_data::datasets::load(&cfg.dataset, "test", args.data.as_deref())?;
     let load_s = loading.elapsed().as_secs_f64();
     let device = name.probe()?;
     let mut t = Trainer::new(cfg.clone(), train_ds.c, device)?;
@@ -220,7 +221,7 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
             bar.abandon();
             let kept = if files.checkpoint.exists() { format!("last good checkpoint kept: {} (epoch {})", files.checkpoint.display(), t.epoch) } else { "no checkpoint had been written yet".into() };
             eprintln!("qcreep: error: {e}; {kept}");
-            return Ok(ExitCode::from(if matches!(e, BackendError::Fault { .. }) { 1 } else { 2 }));
+            return Ok(ExitCode::from(if matches!(e, TrainError::Fault { .. }) { 1 } else { 2 }));
         }
         seconds.push(start.elapsed().as_secs_f64());
         rates.push(rate);
@@ -268,7 +269,7 @@ pub fn export(checkpoint: &Path, out: &Path, dtype: &str) -> Result<ExitCode> {
         d => bail!("--dtype: expected f32 or f64, found {d:?}"),
     };
     let (params, _, epoch, _) = read_checkpoint(&path, None)?;
-    let level = qcreep_backends::state::infer_level(&params);
+    let level = qcreep_params::state::infer_level(&params);
     let arrays: BTreeMap<String, NpyArray> = params.into_iter().map(|(k, a)| (k, a.into())).collect();
     write_npz_as(out, &arrays, width)?;
     eprintln!("{}: level {level}, epoch {epoch}, {} parameters ({dtype})", out.display(), arrays.len());

@@ -57,8 +57,8 @@ fn published_fashion_mnist_checkpoints_reproduce_their_logged_test_accuracy() {
         assert!(o.status.success(), "import {stem}: {}", String::from_utf8_lossy(&o.stderr));
         let x = tmp.join("cifar-x.npz");
         let mut a = std::collections::BTreeMap::new();
-        a.insert("images".to_string(), qcreep_backends::npz::NpyArray { shape: vec![2, 3, 32, 32], data: qcreep_backends::npz::NpyData::Real((0..6144).map(|i| ((i % 17) as f64 / 8.0) - 1.0).collect()) });
-        qcreep_backends::npz::write_npz(&x, &a).unwrap();
+        a.insert("images".to_string(), qcreep_data::npz::NpyArray { shape: vec![2, 3, 32, 32], data: qcreep_data::npz::NpyData::Real((0..6144).map(|i| ((i % 17) as f64 / 8.0) - 1.0).collect()) });
+        qcreep_data::npz::write_npz(&x, &a).unwrap();
         let level = if stem.contains("lvl_2") { "2" } else { "1" };
         let y = tmp.join("cifar-y.npz");
         let o = Command::new(env!("CARGO_BIN_EXE_qcreep"))
@@ -66,7 +66,7 @@ fn published_fashion_mnist_checkpoints_reproduce_their_logged_test_accuracy() {
             .arg("--params").arg(&p).arg("--input").arg(&x).arg("--out").arg(&y)
             .output().unwrap();
         assert!(o.status.success(), "eval {stem}: {}", String::from_utf8_lossy(&o.stderr));
-        let out = qcreep_backends::npz::read_npz(&y).unwrap();
+        let out = qcreep_data::npz::read_npz(&y).unwrap();
         assert_eq!(out["logits"].shape, vec![2, 10]);
     }
     std::fs::remove_dir_all(&tmp).unwrap();

@@ -1,6 +1,6 @@
 //! The binary as users and CI scripts call it: eval on a device against eval on the reference,
 //! diff, and every kind of bad input ending in exit status 2 with one line and no output file.
-use qcreep_backends::npz::{NpyArray, NpyData, read_npz, write_npz};
+use qcreep_data::npz::{NpyArray, NpyData, read_npz, write_npz};
 use qcreep_conformance::bridge::{self, Rng};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,7 +1,7 @@
 //! What a new user trips over with data (issue 10): the folder named by `--data` is used or
 //! refused, never silently replaced; the files read are printed and recorded; `--limit` is a
 //! seeded class-balanced sample, not the first N records; empty classes print "—" and null.
-use qcreep_backends::npz::{NpyArray, write_npz};
+use qcreep_data::npz::{NpyArray, write_npz};
 use qcreep_conformance::bridge::{self, Rng};
 use std::collections::BTreeMap;
 use std::io::Write;

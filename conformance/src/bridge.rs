@@ -1,6 +1,7 @@
 //! Moving parameters and arrays between the reference (ndarray, float64) and the Burn side.
+use qcreep_backends::PrecisionExt;
 use qcreep_backends::complex::CTensor;
-use qcreep_backends::state::{HostArray, StateDict};
+use qcreep_params::state::{HostArray, StateDict};
 use qcreep_backends::Precision;
 use qcreep_reference::model::{Param, Params};
 use qcreep_reference::C64;
@@ -87,7 +88,7 @@ pub fn err_r(a: &[f64], b: &[f64]) -> (f64, f64) {
 }
 
 /// The deterministic generator of the cases (SplitMix64, shared with training's streams).
-pub use qcreep_backends::rng::SplitMix64 as Rng;
+pub use qcreep_params::rng::SplitMix64 as Rng;
 
 /// Round to the precision's grid.
 pub fn round(x: f64, p: Precision) -> f64 {

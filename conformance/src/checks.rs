@@ -10,7 +10,8 @@ use burn::module::Param;
 use burn::tensor::{Device, Tensor};
 use ndarray::{Array2, Array4};
 use qcreep_backends::complex::CTensor;
-use qcreep_backends::expm::{self, DataEmbedding, ExpPrecision, MatrixExp, TaylorExp, TaylorRealEmbedding};
+use qcreep_backends::expm::{self, TaylorExp, TaylorRealEmbedding};
+use qcreep_backends::primitives::{DataEmbedding, ExpPrecision, MatrixExp};
 use qcreep_backends::eigen::{EighEmbedding, EighExp};
 use qcreep_backends::layers::{ConvPath, DataReUploadingLinear, FlippedQuanv3x3, Primitives, QuanvPath, conv3x3};
 use qcreep_backends::model::{HybridNet, ModelOptions};
@@ -126,7 +127,7 @@ fn max_tol(a: Tolerance, b: Tolerance) -> Tolerance {
 
 fn ctheta(r: &mut Rng, n: usize, complex: bool, p: Precision) -> Vec<C64> {
     let count = (1usize << (2 * n)) - 1;
-    (0..count).map(|_| C64::new(r.normal_in(p), if complex { r.normal_in(p) } else { 0.0 })).collect()
+    (0..count).map(|_| C64::new(p.round(r.normal()), if complex { p.round(r.normal()) } else { 0.0 })).collect()
 }
 
 fn theta_tensor(theta: &[C64], device: &Device, p: Precision) -> CTensor<2> {
@@ -201,7 +202,7 @@ fn herm_observable(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, "herm.obs");
     let mut acc = Acc::new("O(x) per patch: max |O − Oᵀ| and max |O − O_ref|");
     for case in 0..ctx.cases {
-        let x = Array4::from_shape_fn((1, 2, 6, 7), |_| r.normal_in(ctx.precision));
+        let x = Array4::from_shape_fn((1, 2, 6, 7), |_| ctx.precision.round(r.normal()));
         let xt = tensor(x.iter().copied().collect(), [1, 2, 6, 7], &ctx.device, ctx.precision);
         let o = FlippedQuanv3x3::observables(xt); // (1, 2, L, 4, 4)
         let sym = host(&(o.clone() - o.clone().swap_dims(3, 4)).abs().max());
@@ -225,7 +226,7 @@ fn herm_data_hamiltonian(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, "herm.hm");
     let mut acc = Acc::new("H_M of a 12544-vector: max |H − Hᵀ| and max |H − H_ref|");
     for case in 0..ctx.cases {
-        let v: Vec<f64> = (0..12544).map(|_| r.normal_in(ctx.precision)).collect();
+        let v: Vec<f64> = (0..12544).map(|_| ctx.precision.round(r.normal())).collect();
         let h = DataReUploadingLinear::data_hamiltonian(tensor(v.clone(), [1, 12544], &ctx.device, ctx.precision), 7);
         let sym = host(&(h.clone() - h.clone().swap_dims(1, 2)).abs().max());
         let want = reference::layers::data_hamiltonian(ndarray::ArrayView1::from(&v), 7);
@@ -455,9 +456,9 @@ fn expm_goal_native(ctx: &Ctx) -> Result<Measured, ConformanceError> {
 
 fn quanv_layer(ctx: &Ctx, r: &mut Rng, co: usize, ci: usize, complex: bool, path: QuanvPath) -> (FlippedQuanv3x3, reference::layers::Quantum<ndarray::Array3<f64>>, ndarray::Array1<f64>) {
     let p = ctx.precision;
-    let th = ndarray::Array3::from_shape_fn((co, ci, 15), |_| r.normal_in(p));
+    let th = ndarray::Array3::from_shape_fn((co, ci, 15), |_| p.round(r.normal()));
     let im = complex.then(|| ndarray::Array3::from_shape_fn((co, ci, 15), |_| bridge::round(0.1 * r.normal(), p)));
-    let bias = ndarray::Array1::from_shape_fn(co, |_| r.normal_in(p));
+    let bias = ndarray::Array1::from_shape_fn(co, |_| p.round(r.normal()));
     let d = &ctx.device;
     let layer = FlippedQuanv3x3 {
         theta_re: Param::from_tensor(tensor(th.iter().copied().collect(), [co, ci, 15], d, p)),
@@ -552,8 +553,8 @@ fn conv_gemm_vs_burn(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut acc = Acc::new("3×3 convolution, im2col + batched GEMM path vs the device's conv2d (C_in = 3, C_out = 4, 12×12); max and 2/2");
     for case in 0..ctx.cases {
         let (_, x) = quanv_input(ctx, &mut r, 2, 3, 12);
-        let w = tensor((0..4 * 27).map(|_| r.normal_in(ctx.precision)).collect(), [4, 3, 3, 3], &ctx.device, ctx.precision);
-        let b = tensor((0..4).map(|_| r.normal_in(ctx.precision)).collect(), [4], &ctx.device, ctx.precision);
+        let w = tensor((0..4 * 27).map(|_| ctx.precision.round(r.normal())).collect(), [4, 3, 3, 3], &ctx.device, ctx.precision);
+        let b = tensor((0..4).map(|_| ctx.precision.round(r.normal())).collect(), [4], &ctx.device, ctx.precision);
         let gemm = host(&conv3x3(ConvPath::Gemm, x.clone(), w.clone(), b.clone()));
         let burn = host(&conv3x3(ConvPath::Burn, x, w, b));
         let (a, rl) = err_r(&gemm, &burn);
@@ -584,7 +585,7 @@ fn readout_sum(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let d = &ctx.device;
     let mut acc = Acc::new("Σ_k |ψ_k|² over all 128 states after L = 10 unitary layers (real ω): max |Σ − 1|");
     for case in 0..ctx.cases.min(2) {
-        let om: Vec<f64> = (0..10 * 16383).map(|_| r.normal_in(p)).collect();
+        let om: Vec<f64> = (0..10 * 16383).map(|_| p.round(r.normal())).collect();
         let layer = DataReUploadingLinear {
             omega_re: Param::from_tensor(tensor(om, [10, 16383], d, p)),
             omega_im: None,
@@ -594,7 +595,7 @@ fn readout_sum(ctx: &Ctx) -> Result<Measured, ConformanceError> {
             convention: if case % 2 == 0 { qcreep_backends::layers::Convention::Code } else { qcreep_backends::layers::Convention::Paper },
             prims: Primitives::default(),
         };
-        let v: Vec<f64> = (0..2 * 12544).map(|_| r.normal_in(p)).collect();
+        let v: Vec<f64> = (0..2 * 12544).map(|_| p.round(r.normal())).collect();
         let psi = layer.state(tensor(v, [2, 12544], d, p));
         let s = host(&psi.norm_sqr().sum_dim(1));
         let m = s.iter().map(|x| (x - 1.0).abs()).fold(0.0, f64::max);
@@ -757,7 +758,7 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
     }
 }
 
-pub use qcreep_backends::train::{backward_cross_entropy, cross_entropy_host};
+pub use qcreep_backends::loss::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
     ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr;)*) => {

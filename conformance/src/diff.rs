@@ -7,8 +7,8 @@ use crate::ConformanceError;
 use ndarray::Array4;
 use qcreep_backends::layers::Convention;
 use qcreep_backends::model::{HybridNet, ModelOptions};
-use qcreep_backends::npz::{NpyData, read_npz};
-use qcreep_backends::state::StateDict;
+use qcreep_data::npz::{NpyData, read_npz};
+use qcreep_params::state::StateDict;
 use qcreep_backends::{BackendError, DeviceName, Precision};
 use qcreep_reports::ToleranceJson;
 use serde::Serialize;
@@ -82,7 +82,7 @@ pub struct Outputs {
 
 /// Evaluate the model with parameters `sd` on one side.
 pub fn evaluate(side: &Side, level: u8, sd: &StateDict, inputs: &Inputs, convention: Convention, grads: bool) -> Result<Outputs, ConformanceError> {
-    let c = qcreep_backends::state::validate(level, sd)?;
+    let c = qcreep_params::state::validate(level, sd)?;
     let (b, ci, h, w) = inputs.images.dim();
     if ci != c || h != 32 || w != 32 {
         return Err(ConformanceError::Input(format!("images: expected shape ({b}, {c}, 32, 32) to match the parameters, found ({b}, {ci}, {h}, {w})")));
@@ -134,7 +134,7 @@ pub fn evaluate(side: &Side, level: u8, sd: &StateDict, inputs: &Inputs, convent
         }
         Side::Saved(path) => {
             let arrays = read_npz(path)?;
-            let real = |k: &str, a: &qcreep_backends::npz::NpyArray| -> Result<Vec<f64>, ConformanceError> {
+            let real = |k: &str, a: &qcreep_data::npz::NpyArray| -> Result<Vec<f64>, ConformanceError> {
                 match &a.data {
                     NpyData::Real(v) => Ok(v.clone()),
                     NpyData::Int(v) => Ok(v.iter().map(|&x| x as f64).collect()),
@@ -162,7 +162,7 @@ pub fn evaluate(side: &Side, level: u8, sd: &StateDict, inputs: &Inputs, convent
                         NpyData::Complex(re, im) => (re.clone(), Some(im.clone())),
                         NpyData::Int(_) => return Err(ConformanceError::Input(format!("{}: {k} must be floating point", path.display()))),
                     };
-                    g.insert(key.to_string(), qcreep_backends::state::HostArray { shape: a.shape.clone(), re, im });
+                    g.insert(key.to_string(), qcreep_params::state::HostArray { shape: a.shape.clone(), re, im });
                 }
             }
             Ok(Outputs { acts, logits, loss, grads: (!g.is_empty()).then_some(g) })

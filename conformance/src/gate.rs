@@ -1,5 +1,6 @@
 //! The conformance gate: every check × device × dtype, every failure collected before the
 //! verdict, into a `qcreep.conformance/1` report.
+use qcreep_backends::PrecisionExt;
 use crate::checks::{Check, Ctx, catalogue};
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_reports::{CONFORMANCE_SCHEMA, CheckResult, ConformanceReport, MissingDevice, ToleranceJson};

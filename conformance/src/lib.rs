@@ -21,6 +21,12 @@ pub enum ConformanceError {
     /// From the Burn side.
     #[error(transparent)]
     Backend(#[from] qcreep_backends::BackendError),
+    /// From reading an input file (`.npz`).
+    #[error(transparent)]
+    Data(#[from] qcreep_data::DataError),
+    /// Parameters or a precision that do not fit.
+    #[error(transparent)]
+    Params(#[from] qcreep_params::ParamsError),
     /// From the reference.
     #[error("reference: {0}")]
     Reference(#[from] qcreep_reference::ReferenceError),

@@ -195,7 +195,10 @@ pub fn revision() -> String {
     if let Some(r) = BUILD_REVISION.get() {
         return r.clone();
     }
+    // Read-only: without GIT_OPTIONAL_LOCKS=0 `describe --dirty` may write the refreshed index,
+    // which the binary's build script watches (cli/build.rs).
     std::process::Command::new("git")
+        .env("GIT_OPTIONAL_LOCKS", "0")
         .args(["describe", "--always", "--dirty", "--abbrev=12"])
         .output()
         .ok()

@@ -14,7 +14,7 @@
 //!   "seconds": f64 }                    // wall time (the only field that is not deterministic)
 //! ```
 //! Accuracies are fractions. Drift measures are `null` where the level has no such layer (see
-//! `qcreep_backends::drift`).
+//! `qcreep_train::drift`).
 //!
 //! ## `qcreep.study/1` (`DIR/study.json`, written by a run and by `qcreep study collect`)
 //! ```text
@@ -370,15 +370,23 @@ fn interval(e: &Effect, pct: bool) -> String {
     }
 }
 
+/// The distinct `(dataset, level)` pairs of `items`, in the order they are first seen (the order
+/// every table, conclusion and plot of the study follows).
+pub fn dataset_levels<'a, T: 'a>(items: impl IntoIterator<Item = &'a T>, key: impl Fn(&T) -> (&str, u8)) -> Vec<(String, u8)> {
+    let mut keys: Vec<(String, u8)> = Vec::new();
+    for item in items {
+        let (ds, level) = key(item);
+        if !keys.iter().any(|(d, l)| d == ds && *l == level) {
+            keys.push((ds.to_string(), level));
+        }
+    }
+    keys
+}
+
 /// The conclusion: for each dataset and level, which factor moves the final test loss (and
 /// accuracy) most among those whose interval excludes zero, and what initialisation does.
 pub fn conclusion(effects: &[Effect]) -> Vec<String> {
-    let mut keys: Vec<(String, u8)> = Vec::new();
-    for e in effects {
-        if !keys.contains(&(e.dataset.clone(), e.level)) {
-            keys.push((e.dataset.clone(), e.level));
-        }
-    }
+    let keys = dataset_levels(effects, |e| (&e.dataset, e.level));
     let mut out = Vec::new();
     for (ds, level) in keys {
         for (metric, what, pct) in [("test_loss", "final test loss", false), ("test_acc", "final test accuracy", true)] {
@@ -574,12 +582,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     }
     s.push_str(&format!("\nIntervals: {}. \"identical runs\" means the factor does not act at that level (e.g. parameter dtype at level 0, which has no quantum parameter).\n\n", r.interval));
     s.push_str("## Effects (variant − anchor)\n\n");
-    let mut keys: Vec<(String, u8)> = Vec::new();
-    for e in &r.effects {
-        if !keys.contains(&(e.dataset.clone(), e.level)) {
-            keys.push((e.dataset.clone(), e.level));
-        }
-    }
+    let keys = dataset_levels(&r.effects, |e| (&e.dataset, e.level));
     for (ds, level) in &keys {
         s.push_str(&format!("### {ds}, level {level}\n\n| anchor | factor | first-epoch test loss | final test loss | first-epoch test acc | final test acc |\n|---|---|---|---|---|---|\n"));
         let mut rows: Vec<(String, String)> = r.effects.iter().filter(|e| &e.dataset == ds && e.level == *level).map(|e| (e.anchor.clone(), e.factor.clone())).collect();

@@ -6,7 +6,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use burn::tensor::Tensor;
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::eigen::EighEmbedding;
-use qcreep_backends::expm::{DataEmbedding, ExpPrecision, TaylorRealEmbedding};
+use qcreep_backends::expm::TaylorRealEmbedding;
+use qcreep_backends::primitives::{DataEmbedding, ExpPrecision};
 
 fn embedding(c: &mut Criterion) {
     let mut g = c.benchmark_group("data_embedding");

@@ -5,7 +5,8 @@ use super::{devices, full, sync, uniform};
 use criterion::{BenchmarkId, Criterion, criterion_group};
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::eigen::EighExp;
-use qcreep_backends::expm::{ExpPrecision, MatrixExp, TaylorExp};
+use qcreep_backends::expm::TaylorExp;
+use qcreep_backends::primitives::{ExpPrecision, MatrixExp};
 use qcreep_backends::pauli::{ButterflyWht, PauliTransform};
 
 fn expm(c: &mut Criterion) {

@@ -5,6 +5,7 @@ pub mod expm;
 pub mod quanv;
 pub mod step;
 
+use qcreep_backends::PrecisionExt;
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_backends::{DeviceName, Precision};
 
@@ -29,7 +30,7 @@ pub fn devices(group: &str) -> Vec<(DeviceName, Device)> {
 
 /// Uniform values in [−1, 1) on the device, f32.
 pub fn uniform<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
-    let mut r = qcreep_backends::rng::SplitMix64(seed);
+    let mut r = qcreep_params::rng::SplitMix64(seed);
     let n = shape.iter().product();
     let v: Vec<f64> = (0..n).map(|_| 2.0 * r.uniform() - 1.0).collect();
     Tensor::from_data(TensorData::new(v, shape), (device, Precision::F32.dtype()))

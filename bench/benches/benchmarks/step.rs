@@ -2,7 +2,7 @@
 use super::{devices, full};
 use criterion::{BenchmarkId, Criterion, criterion_group};
 use qcreep_backends::Precision;
-use qcreep_backends::train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_train::{Protocol, TrainConfig, Trainer, batch_tensor};
 use qcreep_bench::step::synthetic;
 
 fn step(c: &mut Criterion) {

@@ -1,6 +1,6 @@
 //! `.npy` parsing on well-formed and malformed records: every malformed one is an error that
 //! names what was expected, none panics or allocates from an unchecked header.
-use qcreep_backends::npz::{NpyArray, NpyData, encode_npy, parse_npy};
+use qcreep_data::npz::{NpyArray, NpyData, encode_npy, parse_npy};
 
 fn header(descr: &str, fortran: bool, shape: &str, body: &[u8]) -> Vec<u8> {
     let h = format!("{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape}, }}\n", if fortran { "True" } else { "False" });
@@ -77,6 +77,6 @@ fn a_descr_starting_with_a_multibyte_character_is_an_error_not_a_panic() {
     b.extend_from_slice(&(h.len() as u16).to_le_bytes());
     b.extend_from_slice(h.as_bytes());
     b.extend_from_slice(&7i64.to_le_bytes());
-    let e = qcreep_backends::npz::parse_npy(&b, "x.npy").unwrap_err().to_string();
+    let e = qcreep_data::npz::parse_npy(&b, "x.npy").unwrap_err().to_string();
     assert!(e.contains("x.npy") && e.contains("not supported"), "{e}");
 }

@@ -16,9 +16,10 @@
 //! A layer that does not exist at a level gives `None` (level 0 has no quantum layer; only level 2
 //! has a state). Every number is a max over matrices or images, never a mean, so a single layer
 //! that drifts shows.
-use crate::complex::CTensor;
-use crate::layers::{DataReUploadingLinear, FlippedQuanv3x3};
-use crate::model::{Feature, Head, HybridNet, host};
+use qcreep_backends::complex::CTensor;
+use qcreep_backends::device::host;
+use qcreep_backends::layers::{DataReUploadingLinear, FlippedQuanv3x3};
+use qcreep_backends::model::{Feature, Head, HybridNet};
 use burn::tensor::Tensor;
 use serde::{Deserialize, Serialize};
 
@@ -41,7 +42,7 @@ fn max_opt(a: Option<f64>, b: f64) -> Option<f64> {
 ///
 /// # Shapes
 /// `θ (M, 4^n − 1)` complex, `n` qubits.
-fn su_drift(theta: CTensor<2>, n: usize, layers_prims: &crate::layers::Primitives) -> (f64, f64) {
+fn su_drift(theta: CTensor<2>, n: usize, layers_prims: &qcreep_backends::layers::Primitives) -> (f64, f64) {
     let d = 1usize << n;
     let [m, _] = theta.re.dims();
     let g = layers_prims.pauli.generator(theta, n);

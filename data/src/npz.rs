@@ -4,7 +4,7 @@
 //!
 //! Supported element types: `f4`, `f8`, `c8`, `c16`, `i4`, `i8`, `u1`, `b1`, little-endian
 //! (or byte-order-free); C or Fortran order.
-use crate::BackendError;
+use crate::DataError;
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::Path;
@@ -32,9 +32,9 @@ pub enum NpyData {
     Int(Vec<i64>),
 }
 
-impl From<crate::state::HostArray> for NpyArray {
+impl From<qcreep_params::state::HostArray> for NpyArray {
     /// A state-dict array as a `.npy` array: complex when it has an imaginary part.
-    fn from(a: crate::state::HostArray) -> Self {
+    fn from(a: qcreep_params::state::HostArray) -> Self {
         let data = match a.im {
             Some(im) => NpyData::Complex(a.re, im),
             None => NpyData::Real(a.re),
@@ -45,13 +45,13 @@ impl From<crate::state::HostArray> for NpyArray {
 
 impl NpyArray {
     /// As a state-dict array (complex when complex); `None` for integers.
-    pub fn into_host(self) -> Option<crate::state::HostArray> {
+    pub fn into_host(self) -> Option<qcreep_params::state::HostArray> {
         let (re, im) = match self.data {
             NpyData::Real(v) => (v, None),
             NpyData::Complex(re, im) => (re, Some(im)),
             NpyData::Int(_) => return None,
         };
-        Some(crate::state::HostArray { shape: self.shape, re, im })
+        Some(qcreep_params::state::HostArray { shape: self.shape, re, im })
     }
     /// Number of elements.
     pub fn len(&self) -> usize {
@@ -72,37 +72,37 @@ impl NpyArray {
 }
 
 /// Parse one `.npy` record from the front of `bytes`; returns the array and the bytes used.
-pub fn parse_npy(bytes: &[u8], path: &str) -> Result<(NpyArray, usize), BackendError> {
+pub fn parse_npy(bytes: &[u8], path: &str) -> Result<(NpyArray, usize), DataError> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(BackendError::format(path, "not a .npy record: magic \\x93NUMPY missing"));
+        return Err(DataError::format(path, "not a .npy record: magic \\x93NUMPY missing"));
     }
     let major = bytes[6];
     let (hlen, start): (usize, usize) = match major {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 => {
             if bytes.len() < 12 {
-                return Err(BackendError::format(path, "truncated .npy header"));
+                return Err(DataError::format(path, "truncated .npy header"));
             }
             (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
         }
-        v => return Err(BackendError::format(path, format!("unsupported .npy version {v}.x (expected 1, 2 or 3)"))),
+        v => return Err(DataError::format(path, format!("unsupported .npy version {v}.x (expected 1, 2 or 3)"))),
     };
     let end = start.checked_add(hlen).filter(|&e| e <= bytes.len()).ok_or_else(|| {
-        BackendError::format(path, format!("header length {hlen} runs past the end of the data ({} bytes)", bytes.len()))
+        DataError::format(path, format!("header length {hlen} runs past the end of the data ({} bytes)", bytes.len()))
     })?;
-    let header = std::str::from_utf8(&bytes[start..end]).map_err(|_| BackendError::format(path, "header is not text"))?;
-    let descr = dict_str(header, "descr").ok_or_else(|| BackendError::format(path, "header has no 'descr'"))?;
+    let header = std::str::from_utf8(&bytes[start..end]).map_err(|_| DataError::format(path, "header is not text"))?;
+    let descr = dict_str(header, "descr").ok_or_else(|| DataError::format(path, "header has no 'descr'"))?;
     let fortran = match dict_raw(header, "fortran_order").map(str::trim) {
         Some(s) if s.starts_with("True") => true,
         Some(s) if s.starts_with("False") => false,
-        _ => return Err(BackendError::format(path, "header has no 'fortran_order' True/False")),
+        _ => return Err(DataError::format(path, "header has no 'fortran_order' True/False")),
     };
-    let shape = parse_shape(header).ok_or_else(|| BackendError::format(path, "header has no valid 'shape' tuple"))?;
+    let shape = parse_shape(header).ok_or_else(|| DataError::format(path, "header has no valid 'shape' tuple"))?;
     let n = shape
         .iter()
         .try_fold(1usize, |a, &d| a.checked_mul(d))
         .filter(|&n| n <= MAX_ELEMENTS)
-        .ok_or_else(|| BackendError::format(path, format!("shape {shape:?} has more than {MAX_ELEMENTS} elements")))?;
+        .ok_or_else(|| DataError::format(path, format!("shape {shape:?} has more than {MAX_ELEMENTS} elements")))?;
     // The descr starts with an ASCII byte-order character; anything else (a multi-byte first
     // character made `split_at(1)` panic, found by fuzzing) is an unsupported dtype.
     let (order, kind) = match descr.as_bytes().first() {
@@ -110,19 +110,19 @@ pub fn parse_npy(bytes: &[u8], path: &str) -> Result<(NpyArray, usize), BackendE
         _ => ("?", ""),
     };
     if order == ">" && kind != "u1" && kind != "b1" {
-        return Err(BackendError::format(path, format!("big-endian dtype {descr:?} is not supported (expected '<' or '|')")));
+        return Err(DataError::format(path, format!("big-endian dtype {descr:?} is not supported (expected '<' or '|')")));
     }
     let size = match kind {
         "f4" | "i4" => 4,
         "f8" | "i8" | "c8" => 8,
         "c16" => 16,
         "u1" | "b1" => 1,
-        _ => return Err(BackendError::format(path, format!("dtype {descr:?} is not supported (expected f4, f8, c8, c16, i4, i8, u1, b1)"))),
+        _ => return Err(DataError::format(path, format!("dtype {descr:?} is not supported (expected f4, f8, c8, c16, i4, i8, u1, b1)"))),
     };
     let need = n * size;
     let body = &bytes[end..];
     if body.len() < need {
-        return Err(BackendError::format(path, format!("data truncated: shape {shape:?} of {descr} needs {need} bytes, found {}", body.len())));
+        return Err(DataError::format(path, format!("data truncated: shape {shape:?} of {descr} needs {need} bytes, found {}", body.len())));
     }
     let body = &body[..need];
     let chunk = |i: usize, w: usize| &body[i * w..(i + 1) * w];
@@ -204,31 +204,31 @@ fn parse_shape(h: &str) -> Option<Vec<usize>> {
 }
 
 /// Read every array of a `.npz` file, keyed by name without the `.npy` suffix.
-pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, BackendError> {
-    let bytes = std::fs::read(path).map_err(|e| BackendError::io(path.display(), e))?;
+pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, DataError> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path.display(), e))?;
     parse_npz(&bytes, &path.display().to_string())
 }
 
 /// Parse the bytes of a `.npz` archive (`p` names it in errors).
-pub fn parse_npz(bytes: &[u8], p: &str) -> Result<BTreeMap<String, NpyArray>, BackendError> {
+pub fn parse_npz(bytes: &[u8], p: &str) -> Result<BTreeMap<String, NpyArray>, DataError> {
     let file_len = bytes.len() as u64;
-    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| BackendError::format(p, format!("not a valid .npz (zip) archive: {e}")))?;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| DataError::format(p, format!("not a valid .npz (zip) archive: {e}")))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut entry = zip.by_index(i).map_err(|e| BackendError::format(p, format!("zip entry {i}: {e}")))?;
-        let name = entry.name().map_err(|e| BackendError::format(&p, format!("zip entry {i} has a bad name: {e}")))?.to_string();
+        let mut entry = zip.by_index(i).map_err(|e| DataError::format(p, format!("zip entry {i}: {e}")))?;
+        let name = entry.name().map_err(|e| DataError::format(&p, format!("zip entry {i} has a bad name: {e}")))?.to_string();
         let key = name.strip_suffix(".npy").unwrap_or(&name).to_string();
         let declared = entry.size();
         // Deflate can expand; cap the read so a lying header cannot make us allocate gigabytes.
         let cap = (MAX_ELEMENTS as u64 * 16 + 4096).min(declared.max(file_len.saturating_mul(1100)) + 4096);
         let mut buf = Vec::new();
-        (&mut entry).take(cap).read_to_end(&mut buf).map_err(|e| BackendError::format(&p, format!("entry {name}: {e}")))?;
+        (&mut entry).take(cap).read_to_end(&mut buf).map_err(|e| DataError::format(&p, format!("entry {name}: {e}")))?;
         let (arr, used) = parse_npy(&buf, &format!("{p}:{name}"))?;
         if used != buf.len() {
-            return Err(BackendError::format(&p, format!("entry {name}: {} bytes of trailing data after the array", buf.len() - used)));
+            return Err(DataError::format(&p, format!("entry {name}: {} bytes of trailing data after the array", buf.len() - used)));
         }
         if out.insert(key.clone(), arr).is_some() {
-            return Err(BackendError::format(p, format!("entry {name}: key {key} appears twice")));
+            return Err(DataError::format(p, format!("entry {name}: key {key} appears twice")));
         }
     }
     Ok(out)
@@ -291,23 +291,23 @@ pub fn encode_npy_as(a: &NpyArray, width: Width) -> Vec<u8> {
 
 /// Write arrays to a `.npz` (stored, uncompressed) atomically: built in memory, then written to
 /// a temporary file in the same folder and renamed over `path` ([`qcreep_reports::write_atomic`]).
-pub fn write_npz(path: &Path, arrays: &BTreeMap<String, NpyArray>) -> Result<(), BackendError> {
+pub fn write_npz(path: &Path, arrays: &BTreeMap<String, NpyArray>) -> Result<(), DataError> {
     write_npz_as(path, arrays, Width::F64)
 }
 
 /// [`write_npz`] with floats of the given width.
-pub fn write_npz_as(path: &Path, arrays: &BTreeMap<String, NpyArray>, width: Width) -> Result<(), BackendError> {
+pub fn write_npz_as(path: &Path, arrays: &BTreeMap<String, NpyArray>, width: Width) -> Result<(), DataError> {
     let p = path.display().to_string();
     Ok(qcreep_reports::write_atomic(path, &encode_npz(arrays, width, &p)?)?)
 }
 
 /// The bytes of a `.npz` archive (stored, uncompressed) holding `arrays` (`p` names it in errors).
-pub fn encode_npz(arrays: &BTreeMap<String, NpyArray>, width: Width, p: &str) -> Result<Vec<u8>, BackendError> {
+pub fn encode_npz(arrays: &BTreeMap<String, NpyArray>, width: Width, p: &str) -> Result<Vec<u8>, DataError> {
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
     for (k, a) in arrays {
-        zip.start_file(format!("{k}.npy"), opts).map_err(|e| BackendError::format(p, e.to_string()))?;
-        zip.write_all(&encode_npy_as(a, width)).map_err(|e| BackendError::io(p, e))?;
+        zip.start_file(format!("{k}.npy"), opts).map_err(|e| DataError::format(p, e.to_string()))?;
+        zip.write_all(&encode_npy_as(a, width)).map_err(|e| DataError::io(p, e))?;
     }
-    Ok(zip.finish().map_err(|e| BackendError::format(p, e.to_string()))?.into_inner())
+    Ok(zip.finish().map_err(|e| DataError::format(p, e.to_string()))?.into_inner())
 }

@@ -1,10 +1,11 @@
 //! Training machinery: the Adam rule against its closed form, the initial distributions, exact
 //! resume from a checkpoint, and the NaN/Inf fault stop. Small synthetic data on flex.
-use qcreep_backends::data::Dataset;
-use qcreep_backends::rng::SplitMix64;
-use qcreep_backends::state::{HostArray, StateDict};
-use qcreep_backends::train::{Adam, Init, ParamDtype, Protocol, TrainConfig, Trainer, init_params, read_checkpoint};
-use qcreep_backends::{BackendError, DeviceName, Precision};
+use qcreep_data::datasets::Dataset;
+use qcreep_params::rng::SplitMix64;
+use qcreep_params::state::{HostArray, StateDict};
+use qcreep_train::{Adam, Init, ParamDtype, Protocol, TrainConfig, Trainer, init_params, read_checkpoint};
+use qcreep_backends::{DeviceName, Precision};
+use qcreep_train::TrainError;
 
 /// A learnable synthetic set: class k images are noise plus a bright k-th row band.
 fn synthetic(n: usize, c: usize, seed: u64) -> Dataset {
@@ -78,7 +79,7 @@ fn initial_parameters_follow_spec_6() {
     for level in 0..=2u8 {
         for init in [Init::Torch, Init::Jax] {
             let sd = init_params(level, 1, ParamDtype::Complex, init, 11, Precision::F32);
-            qcreep_backends::state::validate(level, &sd).unwrap();
+            qcreep_params::state::validate(level, &sd).unwrap();
             for (k, a) in &sd {
                 let quantum = a.im.is_some();
                 if quantum {
@@ -152,7 +153,7 @@ fn resume_from_a_checkpoint_is_bit_identical_and_a_blow_up_stops_with_the_epoch_
     let good = std::fs::read(&ck).unwrap();
     t.cfg.lr = 1e30;
     match t.run_epoch(&train, &test, &mut |_| {}) {
-        Err(e @ BackendError::Fault { epoch: 2, .. }) => {
+        Err(e @ TrainError::Fault { epoch: 2, .. }) => {
             let msg = e.to_string();
             assert!(msg.contains("step") && (msg.contains("layers.") || msg.contains("parameter") || msg.contains("softmax")), "names step and layer: {msg}");
         }

@@ -1,7 +1,7 @@
 //! Host-side parameters keyed by the authors' PyTorch `state_dict` names (CLI.md), with the
 //! validation every importer goes through: missing and unknown keys, shapes, complex values
 //! where only real ones are allowed, NaN and Inf.
-use crate::BackendError;
+use crate::ParamsError;
 use std::collections::BTreeMap;
 
 /// One named host array in C order: real part and, for a complex parameter, imaginary part.
@@ -73,11 +73,11 @@ pub fn expected_keys(level: u8, c: usize) -> Vec<KeySpec> {
 }
 
 /// The number of input channels a state dict implies (from `layers.0.weight`).
-pub fn channels(sd: &StateDict) -> Result<usize, BackendError> {
-    let w = sd.get("layers.0.weight").ok_or_else(|| BackendError::MissingKey { key: "layers.0.weight".into() })?;
+pub fn channels(sd: &StateDict) -> Result<usize, ParamsError> {
+    let w = sd.get("layers.0.weight").ok_or_else(|| ParamsError::MissingKey { key: "layers.0.weight".into() })?;
     match w.shape.get(1) {
         Some(&c) if c == 1 || c == 3 => Ok(c),
-        _ => Err(BackendError::Shape {
+        _ => Err(ParamsError::Shape {
             key: "layers.0.weight".into(),
             expected: "(32, C, 3, 3) or (32, C, 15) with C = 1 or 3".into(),
             found: w.shape.clone(),
@@ -87,15 +87,15 @@ pub fn channels(sd: &StateDict) -> Result<usize, BackendError> {
 
 /// Check a state dict against a level: every key present, none unknown, shapes exact,
 /// complex values only on quantum parameters, every value finite.
-pub fn validate(level: u8, sd: &StateDict) -> Result<usize, BackendError> {
+pub fn validate(level: u8, sd: &StateDict) -> Result<usize, ParamsError> {
     if level > 2 {
-        return Err(BackendError::Level { level });
+        return Err(ParamsError::Level { level });
     }
     let c = channels(sd)?;
     let specs = expected_keys(level, c);
     for key in sd.keys() {
         if !specs.iter().any(|s| s.name == key) {
-            return Err(BackendError::UnknownKey {
+            return Err(ParamsError::UnknownKey {
                 key: key.clone(),
                 level,
                 expected: specs.iter().map(|s| s.name).collect::<Vec<_>>().join(", "),
@@ -103,16 +103,16 @@ pub fn validate(level: u8, sd: &StateDict) -> Result<usize, BackendError> {
         }
     }
     for s in &specs {
-        let a = sd.get(s.name).ok_or_else(|| BackendError::MissingKey { key: s.name.into() })?;
+        let a = sd.get(s.name).ok_or_else(|| ParamsError::MissingKey { key: s.name.into() })?;
         if a.shape != s.shape {
-            return Err(BackendError::Shape { key: s.name.into(), expected: format!("{:?}", s.shape), found: a.shape.clone() });
+            return Err(ParamsError::Shape { key: s.name.into(), expected: format!("{:?}", s.shape), found: a.shape.clone() });
         }
         if a.im.is_some() && !s.quantum {
-            return Err(BackendError::ComplexNotAllowed { key: s.name.into() });
+            return Err(ParamsError::ComplexNotAllowed { key: s.name.into() });
         }
         let bad = a.re.iter().chain(a.im.iter().flatten()).position(|v| !v.is_finite());
         if let Some(i) = bad {
-            return Err(BackendError::NonFinite { key: s.name.into(), index: i % a.len().max(1) });
+            return Err(ParamsError::NonFinite { key: s.name.into(), index: i % a.len().max(1) });
         }
     }
     Ok(c)

@@ -7,8 +7,6 @@
 //!   child keys by hashing `(key, i)`; a stream is drawn from a key by seeding [`SplitMix64`] with it.
 //!   The *structure* follows the authors' JAX notebooks (SPEC §6); the bits are qcreep's own
 //!   (not threefry), so a JAX run's exact values are not reproduced.
-use crate::Precision;
-
 /// SplitMix64.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SplitMix64(pub u64);
@@ -27,10 +25,6 @@ impl SplitMix64 {
     pub fn normal(&mut self) -> f64 {
         let (a, b) = (self.uniform().max(1e-300), self.uniform());
         (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    }
-    /// Standard normal rounded to the precision's grid.
-    pub fn normal_in(&mut self, p: Precision) -> f64 {
-        p.round(self.normal())
     }
     /// Uniform integer in `0..n` (`n ≥ 1`), by rejection (no modulo bias).
     pub fn below(&mut self, n: u64) -> u64 {

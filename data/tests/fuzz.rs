@@ -7,9 +7,9 @@
 //! written by proptest to `backends/proptest-regressions/fuzz.txt`, which is committed and
 //! replayed first.
 use proptest::prelude::*;
-use qcreep_backends::data::{gunzip_maybe, parse_cifar, parse_csv, parse_idx_u8};
-use qcreep_backends::interop::parse_eqx;
-use qcreep_backends::npz::{NpyArray, NpyData, Width, encode_npy, encode_npz, parse_npy, parse_npz};
+use qcreep_data::datasets::{gunzip_maybe, parse_cifar, parse_csv, parse_idx_u8};
+use qcreep_data::interop::parse_eqx;
+use qcreep_data::npz::{NpyArray, NpyData, Width, encode_npy, encode_npz, parse_npy, parse_npz};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
@@ -24,7 +24,7 @@ fn cfg() -> ProptestConfig {
 
 const NAME: &str = "fuzz.input";
 
-fn names_file<T>(r: Result<T, qcreep_backends::BackendError>) -> Result<(), TestCaseError> {
+fn names_file<T>(r: Result<T, qcreep_data::DataError>) -> Result<(), TestCaseError> {
     if let Err(e) = r {
         prop_assert!(e.to_string().contains(NAME), "error does not name the file: {e}");
     }

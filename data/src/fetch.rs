@@ -7,7 +7,7 @@
 //! A file already present with the right digest is kept. CIFAR-10 comes as one archive,
 //! verified first, then its six `.bin` batches are extracted (each written atomically) and the
 //! archive is removed.
-use crate::BackendError;
+use crate::DataError;
 use sha2::{Digest, Sha256};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -31,7 +31,7 @@ fn r(file: &str, base: &str, sha256: &str, bytes: u64) -> Resource {
 
 /// The official files of a dataset, with their pinned digests (the same digests torchvision,
 /// TensorFlow Datasets and the datasets' own pages give).
-pub fn catalogue(name: &str) -> Result<Vec<Resource>, BackendError> {
+pub fn catalogue(name: &str) -> Result<Vec<Resource>, DataError> {
     const MNIST: &str = "https://ossci-datasets.s3.amazonaws.com/mnist/";
     const FASHION: &str = "http://fashion-mnist.s3-website.eu-central-1.amazonaws.com/";
     match name {
@@ -53,23 +53,23 @@ pub fn catalogue(name: &str) -> Result<Vec<Resource>, BackendError> {
             "c4a38c50a1bc5f3a1c5537f2155ab9d68f9f25eb1ed8d9ddda3db29a59bca1dd",
             170_052_171,
         )]),
-        _ => Err(BackendError::format(name, format!("dataset: expected one of {}", crate::data::DATASETS.join(", ")))),
+        _ => Err(DataError::format(name, format!("dataset: expected one of {}", crate::datasets::DATASETS.join(", ")))),
     }
 }
 
 /// `qcreep data fetch NAME`: the dataset's official files into `root/NAME`, verified; for
 /// CIFAR-10 the extracted batches. Returns the final paths.
-pub fn fetch_dataset(name: &str, root: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, BackendError> {
+pub fn fetch_dataset(name: &str, root: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, DataError> {
     let dir = root.join(name);
     let paths = fetch(&catalogue(name)?, &dir, mirror, progress)?;
     if name == "cifar10" { extract_cifar(&paths[0], &dir) } else { Ok(paths) }
 }
 
 /// SHA-256 of a file, lowercase hex.
-pub fn sha256_file(path: &Path) -> Result<String, BackendError> {
-    let mut f = std::fs::File::open(path).map_err(|e| BackendError::io(path.display(), e))?;
+pub fn sha256_file(path: &Path) -> Result<String, DataError> {
+    let mut f = std::fs::File::open(path).map_err(|e| DataError::io(path.display(), e))?;
     let mut h = Sha256::new();
-    std::io::copy(&mut f, &mut h).map_err(|e| BackendError::io(path.display(), e))?;
+    std::io::copy(&mut f, &mut h).map_err(|e| DataError::io(path.display(), e))?;
     Ok(hex(&h.finalize()))
 }
 
@@ -79,8 +79,8 @@ fn hex(b: &[u8]) -> String {
 
 /// Download `res` into `dir`, replacing each URL's folder by `mirror` when given. Returns the
 /// final paths. `progress(file, done_bytes, total_bytes)` is called as bytes arrive.
-pub fn fetch(res: &[Resource], dir: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, BackendError> {
-    std::fs::create_dir_all(dir).map_err(|e| BackendError::io(dir.display(), e))?;
+pub fn fetch(res: &[Resource], dir: &Path, mirror: Option<&str>, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<Vec<PathBuf>, DataError> {
+    std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir.display(), e))?;
     qcreep_reports::check_writable(&dir.join("download"))?;
     let agent = ureq::AgentBuilder::new().timeout_connect(std::time::Duration::from_secs(30)).timeout_read(std::time::Duration::from_secs(60)).build();
     let mut out = Vec::new();
@@ -96,7 +96,7 @@ pub fn fetch(res: &[Resource], dir: &Path, mirror: Option<&str>, progress: &mut 
             None => r.url.clone(),
         };
         let tmp = dir.join(format!(".{}.part-{}", r.file, std::process::id()));
-        let res = download(&agent, &url, &tmp, r, progress).and_then(|()| std::fs::rename(&tmp, &dest).map_err(|e| BackendError::io(dest.display(), e)));
+        let res = download(&agent, &url, &tmp, r, progress).and_then(|()| std::fs::rename(&tmp, &dest).map_err(|e| DataError::io(dest.display(), e)));
         if let Err(e) = res {
             let _ = std::fs::remove_file(&tmp);
             return Err(e);
@@ -106,44 +106,44 @@ pub fn fetch(res: &[Resource], dir: &Path, mirror: Option<&str>, progress: &mut 
     Ok(out)
 }
 
-fn download(agent: &ureq::Agent, url: &str, tmp: &Path, r: &Resource, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<(), BackendError> {
+fn download(agent: &ureq::Agent, url: &str, tmp: &Path, r: &Resource, progress: &mut dyn FnMut(&str, u64, u64)) -> Result<(), DataError> {
     let resp = agent.get(url).call().map_err(|e| match e {
-        ureq::Error::Status(code, _) => BackendError::format(url, format!("HTTP status {code}")),
-        other => BackendError::format(url, format!("download failed: {other}")),
+        ureq::Error::Status(code, _) => DataError::format(url, format!("HTTP status {code}")),
+        other => DataError::format(url, format!("download failed: {other}")),
     })?;
     let mut body = resp.into_reader().take(r.bytes + 1);
-    let mut f = std::fs::File::create(tmp).map_err(|e| BackendError::io(tmp.display(), e))?;
+    let mut f = std::fs::File::create(tmp).map_err(|e| DataError::io(tmp.display(), e))?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     let mut done = 0u64;
     loop {
-        let n = body.read(&mut buf).map_err(|e| BackendError::format(url, format!("download interrupted after {done} bytes: {e}")))?;
+        let n = body.read(&mut buf).map_err(|e| DataError::format(url, format!("download interrupted after {done} bytes: {e}")))?;
         if n == 0 {
             break;
         }
         h.update(&buf[..n]);
-        f.write_all(&buf[..n]).map_err(|e| BackendError::io(tmp.display(), e))?;
+        f.write_all(&buf[..n]).map_err(|e| DataError::io(tmp.display(), e))?;
         done += n as u64;
         progress(&r.file, done, r.bytes);
     }
-    f.sync_all().map_err(|e| BackendError::io(tmp.display(), e))?;
+    f.sync_all().map_err(|e| DataError::io(tmp.display(), e))?;
     if done != r.bytes {
         let found = if done > r.bytes { format!("more than {}", r.bytes) } else { done.to_string() };
-        return Err(BackendError::format(url, format!("size: expected {} bytes, received {found}; nothing was kept", r.bytes)));
+        return Err(DataError::format(url, format!("size: expected {} bytes, received {found}; nothing was kept", r.bytes)));
     }
     let got = hex(&h.finalize());
     if got != r.sha256 {
-        return Err(BackendError::Checksum { url: url.into(), expected: r.sha256.clone(), found: got });
+        return Err(DataError::Checksum { url: url.into(), expected: r.sha256.clone(), found: got });
     }
     Ok(())
 }
 
 /// Extract the CIFAR-10 batches (`cifar-10-batches-bin/*.bin`) from the verified archive into
 /// `dir`, each atomically, then remove the archive.
-pub fn extract_cifar(archive: &Path, dir: &Path) -> Result<Vec<PathBuf>, BackendError> {
-    let f = std::fs::File::open(archive).map_err(|e| BackendError::io(archive.display(), e))?;
+pub fn extract_cifar(archive: &Path, dir: &Path) -> Result<Vec<PathBuf>, DataError> {
+    let f = std::fs::File::open(archive).map_err(|e| DataError::io(archive.display(), e))?;
     let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(f));
-    let bad = |e: std::io::Error| BackendError::format(archive.display(), format!("not a readable tar.gz: {e}"));
+    let bad = |e: std::io::Error| DataError::format(archive.display(), format!("not a readable tar.gz: {e}"));
     let mut out = Vec::new();
     for entry in tar.entries().map_err(bad)? {
         let mut entry = entry.map_err(bad)?;
@@ -160,7 +160,7 @@ pub fn extract_cifar(archive: &Path, dir: &Path) -> Result<Vec<PathBuf>, Backend
     }
     let want = ["data_batch_1.bin", "data_batch_2.bin", "data_batch_3.bin", "data_batch_4.bin", "data_batch_5.bin", "test_batch.bin"];
     if let Some(missing) = want.iter().find(|w| !out.iter().any(|p| p.file_name().is_some_and(|n| n == **w))) {
-        return Err(BackendError::format(archive.display(), format!("archive has no {missing}")));
+        return Err(DataError::format(archive.display(), format!("archive has no {missing}")));
     }
     let _ = std::fs::remove_file(archive);
     Ok(out)

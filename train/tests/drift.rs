@@ -1,14 +1,15 @@
-//! The study's drift measures (`qcreep_backends::drift`) on models whose answers are known:
+//! The study's drift measures (`qcreep_train::drift`) on models whose answers are known:
 //! real parameters are Hermitian, unitary and norm-preserving to rounding; complex parameters
 //! give `‖G − G†‖_F = 2·√N·‖Im θ‖₂` exactly (Pauli orthogonality) and visibly non-unitary
 //! exponentials and states; level 0 has none of the three.
+use qcreep_backends::PrecisionExt;
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::Precision;
 use qcreep_backends::device::DeviceName;
-use qcreep_backends::drift::{drift, hermiticity_closed_form};
+use qcreep_train::drift::{drift, hermiticity_closed_form};
 use qcreep_backends::model::{HybridNet, ModelOptions};
-use qcreep_backends::rng::SplitMix64;
-use qcreep_backends::train::{Init, ParamDtype, init_params};
+use qcreep_params::rng::SplitMix64;
+use qcreep_train::{Init, ParamDtype, init_params};
 
 #[test]
 fn drift_is_zero_for_real_parameters_and_matches_the_closed_form_for_complex_ones() {

@@ -1,0 +1,50 @@
+//! Adam on the host in float64, as `torch.optim.Adam` and `optax.adam` update (SPEC §6); real and
+//! imaginary parts of a complex parameter are two independent reals.
+use crate::config::TrainConfig;
+use qcreep_backends::Precision;
+use qcreep_params::state::{HostArray, StateDict};
+
+/// Adam on host float64 state (torch.optim.Adam / optax.adam update rule).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    /// Steps taken.
+    pub t: u64,
+    /// First moments, by parameter name (same layout as the parameters).
+    pub m: StateDict,
+    /// Second moments.
+    pub v: StateDict,
+}
+
+impl Adam {
+    /// Zero moments for these parameters.
+    pub fn new(params: &StateDict) -> Self {
+        let zero = |a: &HostArray| HostArray { shape: a.shape.clone(), re: vec![0.0; a.len()], im: a.im.as_ref().map(|_| vec![0.0; a.len()]) };
+        let m: StateDict = params.iter().map(|(k, a)| (k.clone(), zero(a))).collect();
+        Self { t: 0, v: m.clone(), m }
+    }
+
+    /// One update: `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
+    /// `p ← p − lr·(m/(1−β₁ᵗ)) / (√(v/(1−β₂ᵗ)) + ε)`, then `p` rounded to the model dtype.
+    pub fn step(&mut self, params: &mut StateDict, grads: &StateDict, cfg: &TrainConfig, prec: Precision) {
+        self.t += 1;
+        let (b1, b2) = (cfg.beta1, cfg.beta2);
+        let bc1 = 1.0 - b1.powi(self.t as i32);
+        let bc2 = 1.0 - b2.powi(self.t as i32);
+        for (k, p) in params.iter_mut() {
+            let g = &grads[k];
+            let (m, v) = (self.m.get_mut(k).expect("moments for every parameter"), self.v.get_mut(k).expect("moments"));
+            let upd = |p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64]| {
+                for j in 0..p.len() {
+                    m[j] = b1 * m[j] + (1.0 - b1) * g[j];
+                    v[j] = b2 * v[j] + (1.0 - b2) * g[j] * g[j];
+                    p[j] = prec.round(p[j] - cfg.lr * (m[j] / bc1) / ((v[j] / bc2).sqrt() + cfg.eps));
+                }
+            };
+            upd(&mut p.re, &g.re, &mut m.re, &mut v.re);
+            if let (Some(pi), Some(gi), Some(mi), Some(vi)) = (p.im.as_mut(), g.im.as_ref(), m.im.as_mut(), v.im.as_mut()) {
+                upd(pi, gi, mi, vi);
+            }
+        }
+    }
+}
+
