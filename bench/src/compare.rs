@@ -64,6 +64,7 @@ pub fn compare(base: &BenchReport, new: &BenchReport, threshold_pct: f64) -> Res
         ("level", base.level.to_string(), new.level.to_string()),
         ("batch", base.batch.to_string(), new.batch.to_string()),
         ("device", base.device.clone(), new.device.clone()),
+        ("param_dtype", base.param_dtype.clone(), new.param_dtype.clone()),
     ] {
         if a != b {
             return Err(BenchError::Config { what: format!("{what}: BASE has {a}, NEW has {b}; only the same configuration can be compared") });

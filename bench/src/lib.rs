@@ -2,7 +2,11 @@
 //!
 //! - [`step`]: `qcreep bench step`, timed training steps with FLOP counts, peak and memory
 //!   (`qcreep.bench/1`);
-//! - [`compare`]: `qcreep bench compare`, the regression gate for noisy machines;
+//! - [`compare`]: `qcreep bench compare`, the wall-time regression gate for noisy machines;
+//! - [`counted`]: the counted suite, instructions under callgrind (`qcreep bench count`);
+//! - [`history`]: the counted gate against the committed history and its records
+//!   (`qcreep bench gate`, `record`; the history's schema and rendering are
+//!   `qcreep_reports::perf`);
 //! - [`design`]: the discrepancy study's anchors, one-factor variants and cells (issue 9);
 //! - [`study`]: `qcreep study`: running cells resumably, collecting, Slurm job arrays;
 //! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
@@ -19,7 +23,9 @@
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 
 pub mod compare;
+pub mod counted;
 pub mod design;
+pub mod history;
 pub mod step;
 pub mod study;
 

@@ -7,6 +7,7 @@
 //! { "schema": "qcreep.bench/1", "revision": String, "machine": String,
 //!   "level": u8, "batch": usize, "device": String, "dtype": String,
 //!   "embedding": String, "expm": String, "conv": String,   // the primitives timed
+//!   "param_dtype": "real" | "complex",              // quantum parameters (default real)
 //!   "steps": usize, "warmup": usize,
 //!   "step_seconds": [f64],                          // every timed step, in order
 //!   "median_s", "p10_s", "p90_s", "min_s": f64,     // of step_seconds
@@ -23,7 +24,7 @@ use qcreep_backends::PrecisionExt;
 use crate::BenchError;
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_data::datasets::Dataset;
-use qcreep_train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_train::{ParamDtype, Protocol, TrainConfig, Trainer, batch_tensor};
 use qcreep_backends::{DeviceName, Precision};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -52,6 +53,8 @@ pub struct StepConfig {
     pub expm: String,
     /// Convolution path (`gemm`, `burn`).
     pub conv: String,
+    /// Real or complex quantum parameters (complex: the authors' PyTorch mode).
+    pub param_dtype: ParamDtype,
 }
 
 /// A `qcreep.bench/1` report.
@@ -77,6 +80,9 @@ pub struct BenchReport {
     pub expm: String,
     /// Convolution path.
     pub conv: String,
+    /// `real` or `complex` quantum parameters (absent in reports older than the field: `real`).
+    #[serde(default = "real")]
+    pub param_dtype: String,
     /// Timed steps.
     pub steps: usize,
     /// Warm-up steps.
@@ -107,6 +113,18 @@ pub struct BenchReport {
     pub normalised_step: f64,
     /// Peak resident memory of the process.
     pub peak_rss_bytes: u64,
+}
+
+fn real() -> String {
+    "real".into()
+}
+
+/// The report's name of a parameter dtype.
+pub fn param_dtype_name(d: ParamDtype) -> &'static str {
+    match d {
+        ParamDtype::Real => "real",
+        ParamDtype::Complex => "complex",
+    }
 }
 
 /// Quantile `q ∈ [0, 1]` of a sample (linear interpolation).
@@ -252,6 +270,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     tc.embedding = cfg.embedding.clone();
     tc.expm = cfg.expm.clone();
     tc.conv = cfg.conv.clone();
+    tc.param_dtype = cfg.param_dtype;
     let mut trainer = Trainer::new(tc, 1, device.clone())?;
     let data = synthetic(cfg.batch, 0);
     let idx: Vec<usize> = (0..cfg.batch).collect();
@@ -287,6 +306,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         embedding: cfg.embedding.clone(),
         expm: cfg.expm.clone(),
         conv: cfg.conv.clone(),
+        param_dtype: param_dtype_name(cfg.param_dtype).into(),
         steps: cfg.steps,
         warmup: cfg.warmup,
         median_s: median,

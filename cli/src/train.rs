@@ -83,6 +83,15 @@ pub enum ParamDtypeArg {
     Complex,
 }
 
+impl From<ParamDtypeArg> for ParamDtype {
+    fn from(d: ParamDtypeArg) -> Self {
+        match d {
+            ParamDtypeArg::Real => ParamDtype::Real,
+            ParamDtypeArg::Complex => ParamDtype::Complex,
+        }
+    }
+}
+
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum TimingArg {
     Before,
@@ -101,10 +110,7 @@ impl TrainArgs {
         c.lr = self.lr.unwrap_or(c.lr);
         c.eps = self.eps.unwrap_or(c.eps);
         c.seed = self.seed;
-        c.param_dtype = match self.param_dtype {
-            ParamDtypeArg::Real => ParamDtype::Real,
-            ParamDtypeArg::Complex => ParamDtype::Complex,
-        };
+        c.param_dtype = self.param_dtype.into();
         if let Some(i) = self.init {
             c.init = match i {
                 ProtocolArg::Torch => qcreep_train::Init::Torch,

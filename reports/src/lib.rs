@@ -26,6 +26,7 @@
 #![forbid(unsafe_code)]
 
 pub mod paper;
+pub mod perf;
 pub mod plot;
 pub mod study;
 
@@ -50,6 +51,14 @@ pub enum ReportError {
         path: String,
         /// The error.
         source: serde_json::Error,
+    },
+    /// A malformed file (a history line that is not a record, a wrong schema).
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        what: String,
     },
 }
 
@@ -195,18 +204,16 @@ pub fn revision() -> String {
     if let Some(r) = BUILD_REVISION.get() {
         return r.clone();
     }
-    // Read-only: without GIT_OPTIONAL_LOCKS=0 `describe --dirty` may write the refreshed index,
-    // which the binary's build script watches (cli/build.rs).
-    std::process::Command::new("git")
-        .env("GIT_OPTIONAL_LOCKS", "0")
-        .args(["describe", "--always", "--dirty", "--abbrev=12"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .and_then(|o| String::from_utf8(o.stdout).ok())
-        .map(|s| s.trim().to_string())
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown".into())
+    // Read-only (no `describe --dirty`, which writes the refreshed index: cli/build.rs watches it).
+    let git = |args: &[&str]| -> Option<String> {
+        let o = std::process::Command::new("git").env("GIT_OPTIONAL_LOCKS", "0").args(args).output().ok().filter(|o| o.status.success())?;
+        String::from_utf8(o.stdout).ok().map(|s| s.trim().to_string())
+    };
+    match git(&["describe", "--always", "--abbrev=12"]).filter(|s| !s.is_empty()) {
+        Some(rev) if git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()) => format!("{rev}-dirty"),
+        Some(rev) => rev,
+        None => "unknown".into(),
+    }
 }
 
 /// Write bytes atomically: a temporary file beside `path`, synced, then renamed over it.

@@ -1,7 +1,7 @@
 //! The study's statistics, effects, conclusion, report and plots, on synthetic cells whose
 //! answers are known: a factor that shifts every seed by a constant, one that adds only noise,
 //! one that does not act at all.
-use qcreep_reports::study::{CellRecord, DriftRecord, EpochRecord, build, conclusion, markdown, mean_std, t975, t_interval};
+use qcreep_reports::study::{CellRecord, DriftRecord, EpochRecord, build, conclusion, dataset_levels, markdown, mean_std, t975, t_interval};
 
 fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], unitarity: Option<f64>) -> CellRecord {
     let (anchor, factor) = match variant.split_once('+') {
@@ -189,4 +189,12 @@ fn every_plot_renders_with_its_curves() {
     let r0 = build("s", serde_json::json!({}), &["x".into()], l0);
     assert!(qcreep_reports::plot::svg("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[]).unwrap().is_none());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn dataset_level_pairs_come_once_each_in_first_seen_order() {
+    let items = [("mnist", 2u8), ("fashion-mnist", 0), ("mnist", 2), ("mnist", 0), ("fashion-mnist", 0)];
+    let keys = dataset_levels(&items, |&(d, l)| (d, l));
+    assert_eq!(keys, vec![("mnist".to_string(), 2), ("fashion-mnist".to_string(), 0), ("mnist".to_string(), 0)]);
+    assert!(dataset_levels(&[] as &[(&str, u8)], |&(d, l)| (d, l)).is_empty());
 }
