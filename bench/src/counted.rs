@@ -45,6 +45,10 @@ use std::time::Instant;
 /// The schema name.
 pub const COUNTS_SCHEMA: &str = "qcreep.counts/1";
 
+/// The environment of every counted or timed child process: one worker thread for every rayon
+/// pool (the global one included).
+pub const ONE_THREAD: (&str, &str) = ("RAYON_NUM_THREADS", "1");
+
 /// The function whose instructions callgrind collects (`--toggle-collect`).
 pub const TOGGLE: &str = "qcreep_bench::counted::measured";
 
@@ -295,9 +299,18 @@ pub fn tiny_dataset(dir: &Path) -> Result<(), BenchError> {
     Ok(())
 }
 
-/// The `qcreep train` arguments of a `train.level*` workload (flags every revision with
-/// `--data` has).
-pub fn train_args(level: u8, data: &Path, out: &Path) -> Vec<String> {
+/// The `qcreep train` arguments of a `train.level*` workload, ready to run: the tiny dataset
+/// written under `scratch` and the run folder `scratch/run-{tag}` cleared (flags every revision
+/// with `--data` has). Counting and timing both start the process from these.
+pub fn train_run(level: u8, scratch: &Path, tag: &str) -> Result<Vec<String>, BenchError> {
+    let data = scratch.join("tiny-fashion-mnist");
+    tiny_dataset(&data)?;
+    let run = scratch.join(format!("run-{tag}"));
+    let _ = std::fs::remove_dir_all(&run);
+    Ok(train_args(level, &data, &run))
+}
+
+fn train_args(level: u8, data: &Path, out: &Path) -> Vec<String> {
     let mut a: Vec<String> = ["train", "--dataset", "fashion-mnist", "--protocol", "torch", "--level"].iter().map(|s| s.to_string()).collect();
     a.push(level.to_string());
     a.extend(["--epochs", "1", "--batch", "2", "--device", "flex", "--dtype", "f32"].iter().map(|s| s.to_string()));
@@ -357,8 +370,7 @@ pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool) -> Resu
     let out = scratch.join(format!("callgrind.{}.out", w.name));
     let mut cmd = Command::new("valgrind");
     cmd.args(["--tool=callgrind", "--dump-instr=no", "--dump-line=no"]).arg(format!("--callgrind-out-file={}", out.display()));
-    // One worker thread for every rayon pool of the child (the global one included).
-    cmd.env("RAYON_NUM_THREADS", "1");
+    cmd.env(ONE_THREAD.0, ONE_THREAD.1);
     match w.kind {
         Kind::InProcess(_) => {
             cmd.args(["--collect-atstart=no", &format!("--toggle-collect={TOGGLE}")]);
@@ -368,11 +380,7 @@ pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool) -> Resu
             }
         }
         Kind::Train(level) => {
-            let data = scratch.join("tiny-fashion-mnist");
-            tiny_dataset(&data)?;
-            let run = scratch.join(format!("run-{}", w.name));
-            let _ = std::fs::remove_dir_all(&run);
-            cmd.arg(exe).args(train_args(level, &data, &run));
+            cmd.arg(exe).args(train_run(level, scratch, w.name)?);
         }
     }
     let t = Instant::now();
@@ -418,12 +426,7 @@ pub fn count_all(workloads: &[&Workload], exe: &Path, scratch: &Path, extra_pass
 
 /// Read a `qcreep.counts/1` report.
 pub fn read_counts(path: &Path) -> Result<CountsReport, BenchError> {
-    let text = std::fs::read_to_string(path).map_err(|e| BenchError::Io { path: path.display().to_string(), source: e })?;
-    let r: CountsReport = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: path.display().to_string(), what: format!("not a {COUNTS_SCHEMA} report: {e}") })?;
-    if r.schema != COUNTS_SCHEMA {
-        return Err(BenchError::Format { path: path.display().to_string(), what: format!("schema: expected {COUNTS_SCHEMA}, found {}", r.schema) });
-    }
-    Ok(r)
+    crate::read_versioned(path, COUNTS_SCHEMA, |r: &CountsReport| &r.schema)
 }
 
 /// A scratch folder for one counting run.

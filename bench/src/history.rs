@@ -89,14 +89,12 @@ pub fn wall_times(counts: &CountsReport, exe: &Path, scratch: &Path, reps: usize
         let t = match w.kind {
             Kind::InProcess(_) => crate::counted::time_one(w.name, reps)?,
             Kind::Train(level) => {
-                let data = scratch.join("tiny-fashion-mnist");
-                crate::counted::tiny_dataset(&data)?;
                 let mut best = f64::INFINITY;
-                for i in 0..reps.max(1) {
-                    let run = scratch.join(format!("wall-{}-{i}", w.name));
-                    let _ = std::fs::remove_dir_all(&run);
+                for _ in 0..reps.max(1) {
+                    let args = crate::counted::train_run(level, scratch, w.name)?;
+                    let (k, v) = crate::counted::ONE_THREAD;
                     let s = Instant::now();
-                    let o = std::process::Command::new(exe).args(crate::counted::train_args(level, &data, &run)).env("RAYON_NUM_THREADS", "1").output().map_err(|e| BenchError::Config { what: format!("{}: {e}", exe.display()) })?;
+                    let o = std::process::Command::new(exe).args(args).env(k, v).output().map_err(|e| BenchError::Config { what: format!("{}: {e}", exe.display()) })?;
                     if !o.status.success() {
                         return Err(BenchError::Config { what: format!("{} exited with {}: {}", w.name, o.status, String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")) });
                     }

@@ -82,3 +82,14 @@ pub fn embedding_flop(n: usize, p: TaylorPlan) -> f64 {
 pub fn plan_f64(norm: f64) -> TaylorPlan {
     plan(norm, unit_roundoff(burn::tensor::DType::F64))
 }
+
+/// Read a versioned JSON file whose `schema` must be `schema` (study files, `qcreep.counts/1`).
+pub(crate) fn read_versioned<T: serde::de::DeserializeOwned>(p: &std::path::Path, schema: &str, schema_of: impl Fn(&T) -> &String) -> Result<T, BenchError> {
+    let path = p.display().to_string();
+    let text = std::fs::read_to_string(p).map_err(|e| BenchError::Io { path: path.clone(), source: e })?;
+    let v: T = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: path.clone(), what: format!("not a {schema} file: {e}") })?;
+    if schema_of(&v) != schema {
+        return Err(BenchError::Format { path, what: format!("schema: expected {schema}, found {}", schema_of(&v)) });
+    }
+    Ok(v)
+}

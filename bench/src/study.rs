@@ -291,7 +291,7 @@ impl StudyDir {
         if !p.exists() {
             return Ok(None);
         }
-        Ok(Some(read_versioned(&p, DESIGN_SCHEMA, |d: &DesignFile| &d.schema)?))
+        Ok(Some(crate::read_versioned(&p, DESIGN_SCHEMA, |d: &DesignFile| &d.schema)?))
     }
 
     /// Create the folder for `spec` (or check that it holds the same study) and write
@@ -321,22 +321,11 @@ impl StudyDir {
         let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json") && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))).collect();
         paths.sort();
         for p in paths {
-            let c = read_versioned(&p, CELL_SCHEMA, |c: &CellRecord| &c.schema)?;
+            let c = crate::read_versioned(&p, CELL_SCHEMA, |c: &CellRecord| &c.schema)?;
             out.insert(c.index, c);
         }
         Ok(out)
     }
-}
-
-/// Read a JSON file whose `schema` must be `schema`.
-fn read_versioned<T: serde::de::DeserializeOwned>(p: &Path, schema: &str, schema_of: impl Fn(&T) -> &String) -> Result<T, BenchError> {
-    let path = p.display().to_string();
-    let text = std::fs::read_to_string(p).map_err(|e| BenchError::Io { path: path.clone(), source: e })?;
-    let v: T = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: path.clone(), what: format!("not a {schema} file: {e}") })?;
-    if schema_of(&v) != schema {
-        return Err(BenchError::Format { path, what: format!("schema: expected {schema}, found {}", schema_of(&v)) });
-    }
-    Ok(v)
 }
 
 fn spec_difference(a: &StudySpec, b: &StudySpec) -> String {

@@ -216,6 +216,19 @@ pub fn revision() -> String {
     }
 }
 
+/// The distinct keys of `items`, in the order they are first seen (tables, plots and reports
+/// list datasets, levels and benchmarks that way).
+pub fn first_seen<'a, T: 'a, K: PartialEq>(items: impl IntoIterator<Item = &'a T>, key: impl Fn(&T) -> K) -> Vec<K> {
+    let mut keys: Vec<K> = Vec::new();
+    for item in items {
+        let k = key(item);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys
+}
+
 /// Write bytes atomically: a temporary file beside `path`, synced, then renamed over it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     use std::io::Write;

@@ -51,11 +51,19 @@ pub struct PerfRecord {
 /// Read a history file: every line a `qcreep.perf/1` record (blank lines skipped). A missing
 /// file is an empty history.
 pub fn read_history(path: &Path) -> Result<Vec<PerfRecord>, ReportError> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(ReportError::Io { path: path.display().to_string(), source: e }),
-    };
+    parse_history(&history_text(path)?, path)
+}
+
+/// The history file's text; a missing file is an empty one.
+fn history_text(path: &Path) -> Result<String, ReportError> {
+    match std::fs::read_to_string(path) {
+        Ok(t) => Ok(t),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(String::new()),
+        Err(e) => Err(ReportError::Io { path: path.display().to_string(), source: e }),
+    }
+}
+
+fn parse_history(text: &str, path: &Path) -> Result<Vec<PerfRecord>, ReportError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let r: PerfRecord = serde_json::from_str(line).map_err(|e| ReportError::Format { path: path.display().to_string(), what: format!("line {}: not a {PERF_SCHEMA} record: {e}", i + 1) })?;
@@ -69,12 +77,9 @@ pub fn read_history(path: &Path) -> Result<Vec<PerfRecord>, ReportError> {
 
 /// Append records to a history file (atomically: the old lines, then the new ones).
 pub fn append_history(path: &Path, records: &[PerfRecord]) -> Result<(), ReportError> {
-    let mut text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(ReportError::Io { path: path.display().to_string(), source: e }),
-    };
-    read_history(path)?;
+    let mut text = history_text(path)?;
+    // Never append to a file that is not a history (it would stay unreadable).
+    parse_history(&text, path)?;
     if !text.is_empty() && !text.ends_with('\n') {
         text.push('\n');
     }
@@ -92,13 +97,7 @@ pub fn last<'a>(history: &'a [PerfRecord], benchmark: &str) -> Option<&'a PerfRe
 
 /// The benchmarks of a history, in the order they first appear.
 pub fn benchmarks(history: &[PerfRecord]) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for r in history {
-        if !out.contains(&r.benchmark) {
-            out.push(r.benchmark.clone());
-        }
-    }
-    out
+    crate::first_seen(history, |r| r.benchmark.clone())
 }
 
 /// `new / old − 1` in percent.

@@ -373,14 +373,10 @@ fn interval(e: &Effect, pct: bool) -> String {
 /// The distinct `(dataset, level)` pairs of `items`, in the order they are first seen (the order
 /// every table, conclusion and plot of the study follows).
 pub fn dataset_levels<'a, T: 'a>(items: impl IntoIterator<Item = &'a T>, key: impl Fn(&T) -> (&str, u8)) -> Vec<(String, u8)> {
-    let mut keys: Vec<(String, u8)> = Vec::new();
-    for item in items {
+    crate::first_seen(items, |item| {
         let (ds, level) = key(item);
-        if !keys.iter().any(|(d, l)| d == ds && *l == level) {
-            keys.push((ds.to_string(), level));
-        }
-    }
-    keys
+        (ds.to_string(), level)
+    })
 }
 
 /// The conclusion: for each dataset and level, which factor moves the final test loss (and
