@@ -18,6 +18,11 @@
 //!
 //! A cell is `(dataset, level, variant, seed)`; its identity string is stable and names every
 //! field, and a cell's training configuration is a pure function of it (deterministic cells).
+//!
+//! A design is a grid (datasets × levels × variants × seeds) followed by any number of further
+//! [`Block`]s, each a grid of its own with the design's epochs and samples: the `first-epoch`
+//! preset runs both anchors with 5 seeds on every dataset and the one-factor variants with 3 seeds
+//! on Fashion-MNIST only. A cell that two blocks name is planned once, where it first appears.
 use qcreep_train::{AccTiming, Init, ParamDtype, Protocol, TrainConfig};
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +119,24 @@ pub struct Design {
     /// The variants to run, by name (`None`: all of [`variants`], anchors included).
     #[serde(default)]
     pub variants: Option<Vec<String>>,
+    /// Further grids after this one (module docs); empty for a plain grid.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blocks: Vec<Block>,
+}
+
+/// A further grid of cells of a [`Design`]: its own datasets, levels, variants and seeds, the
+/// design's epochs and samples.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Block {
+    /// Datasets.
+    pub datasets: Vec<String>,
+    /// Levels.
+    pub levels: Vec<u8>,
+    /// Variants by name ([`variants`]).
+    pub variants: Vec<String>,
+    /// Seeds.
+    pub seeds: Vec<u64>,
 }
 
 /// One training run of a study.
@@ -133,16 +156,30 @@ pub struct Cell {
     pub seed: u64,
 }
 
-/// Every cell, in a fixed order: dataset, level, variant, seed.
+/// The grid's block followed by [`Design::blocks`].
+pub fn blocks(d: &Design) -> Vec<Block> {
+    let names = d.variants.clone().unwrap_or_else(|| variants().into_iter().map(|v| v.name).collect());
+    let mut out = vec![Block { datasets: d.datasets.clone(), levels: d.levels.clone(), variants: names, seeds: d.seeds.clone() }];
+    out.extend(d.blocks.iter().cloned());
+    out
+}
+
+/// Every cell, in a fixed order: block by block (the grid first), and within a block dataset,
+/// level, variant (in [`variants`] order), seed. A cell already planned is not planned again.
 pub fn plan(d: &Design) -> Vec<Cell> {
-    let vs: Vec<Variant> = variants().into_iter().filter(|v| d.variants.as_ref().is_none_or(|names| names.contains(&v.name))).collect();
-    let mut out = Vec::new();
-    for ds in &d.datasets {
-        for &level in &d.levels {
-            for v in &vs {
-                for &seed in &d.seeds {
-                    let id = format!("{ds}/level{level}/{}/seed{seed}", v.name);
-                    out.push(Cell { index: out.len(), id, dataset: ds.clone(), level, variant: v.clone(), seed });
+    let mut out: Vec<Cell> = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for b in blocks(d) {
+        let vs: Vec<Variant> = variants().into_iter().filter(|v| b.variants.contains(&v.name)).collect();
+        for ds in &b.datasets {
+            for &level in &b.levels {
+                for v in &vs {
+                    for &seed in &b.seeds {
+                        let id = format!("{ds}/level{level}/{}/seed{seed}", v.name);
+                        if seen.insert(id.clone()) {
+                            out.push(Cell { index: out.len(), id, dataset: ds.clone(), level, variant: v.clone(), seed });
+                        }
+                    }
                 }
             }
         }

@@ -9,6 +9,7 @@
 //!   `qcreep_reports::perf`);
 //! - [`design`]: the discrepancy study's anchors, one-factor variants and cells (issue 9);
 //! - [`study`]: `qcreep study`: running cells resumably, collecting, Slurm job arrays;
+//! - [`claim`]: claims on study cells, so that no cell is run by two processes at once;
 //! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
 //!   training step, per device, with the device synchronised inside the timed closure (a host
 //!   read-back of one element).
@@ -22,6 +23,7 @@
 
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 
+pub mod claim;
 pub mod compare;
 pub mod counted;
 pub mod design;

@@ -35,7 +35,7 @@
 //! ```
 //! An unknown key, a wrong type or a bad value is an error that names it.
 use crate::BenchError;
-use crate::design::{Cell, Design, config, plan, variants};
+use crate::design::{Block, Cell, Design, config, plan, variants};
 use qcreep_data::datasets::Dataset;
 use qcreep_train::{SplitRecord, Trainer};
 use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, StudyReport};
@@ -62,8 +62,13 @@ pub struct StudySpec {
     pub dtype: String,
 }
 
-/// The presets: `quick` and `paper`.
-pub const PRESETS: [&str; 2] = ["quick", "paper"];
+/// The presets: `quick`, `first-epoch`, `horizon` and `paper`.
+pub const PRESETS: [&str; 4] = ["quick", "first-epoch", "horizon", "paper"];
+
+/// Every one-factor variant (no anchor), in [`variants`] order.
+fn one_factor_variants() -> Vec<String> {
+    variants().into_iter().filter(|v| v.factor.is_some()).map(|v| v.name).collect()
+}
 
 impl StudySpec {
     /// A preset by name.
@@ -71,7 +76,14 @@ impl StudySpec {
     /// - `quick`: real Fashion-MNIST, levels 0 and 2, every anchor and variant, 3 seeds,
     ///   3 epochs on a 2,000-image class-balanced training sample, scored on 1,000 test images:
     ///   72 cells, sized to finish on a 2-core machine within 30 minutes (README.md has the
-    ///   measured time: 23 minutes).
+    ///   measured time: 23 minutes). A smoke test: at this budget the jax protocol makes 6
+    ///   optimizer steps in all.
+    /// - `first-epoch`: the paper's first-epoch tables on full data: one epoch of every cell on
+    ///   the whole training set, scored on the whole test set, levels 0–2; both anchors with 5
+    ///   seeds (the paper's count) on MNIST, Fashion-MNIST and CIFAR-10, then every one-factor
+    ///   variant with seeds 1–3 on Fashion-MNIST: 180 cells, 60 of them level 2.
+    /// - `horizon`: level 2 on full Fashion-MNIST for 3 epochs, seeds 1–3: both anchors and their
+    ///   `param_dtype` variants first, then the `protocol` and `init` variants: 24 cells.
     /// - `paper`: the full design: MNIST, Fashion-MNIST, CIFAR-10 × levels 0–2 × every variant ×
     ///   5 seeds, all images, each protocol's own epochs (50 / 100): 540 cells, for a cluster.
     pub fn preset(name: &str) -> Option<Self> {
@@ -85,6 +97,34 @@ impl StudySpec {
                 limit_test: Some(1000),
                 subset_seed: 1701,
                 variants: None,
+                blocks: Vec::new(),
+            },
+            "first-epoch" => Design {
+                datasets: vec!["mnist".into(), "fashion-mnist".into(), "cifar10".into()],
+                levels: vec![0, 1, 2],
+                seeds: vec![1, 2, 3, 4, 5],
+                epochs: Some(1),
+                limit_train: None,
+                limit_test: None,
+                subset_seed: 1701,
+                variants: Some(vec!["torch".into(), "jax".into()]),
+                blocks: vec![Block { datasets: vec!["fashion-mnist".into()], levels: vec![0, 1, 2], variants: one_factor_variants(), seeds: vec![1, 2, 3] }],
+            },
+            "horizon" => Design {
+                datasets: vec!["fashion-mnist".into()],
+                levels: vec![2],
+                seeds: vec![1, 2, 3],
+                epochs: Some(3),
+                limit_train: None,
+                limit_test: None,
+                subset_seed: 1701,
+                variants: Some(["torch", "jax", "torch+param_dtype", "jax+param_dtype"].map(String::from).to_vec()),
+                blocks: vec![Block {
+                    datasets: vec!["fashion-mnist".into()],
+                    levels: vec![2],
+                    variants: ["torch+protocol", "jax+protocol", "torch+init", "jax+init"].map(String::from).to_vec(),
+                    seeds: vec![1, 2, 3],
+                }],
             },
             "paper" => Design {
                 datasets: vec!["mnist".into(), "fashion-mnist".into(), "cifar10".into()],
@@ -95,6 +135,7 @@ impl StudySpec {
                 limit_test: None,
                 subset_seed: 1701,
                 variants: None,
+                blocks: Vec::new(),
             },
             _ => return None,
         };
@@ -121,6 +162,7 @@ impl StudySpec {
                 limit_test: f.limit_test,
                 subset_seed: f.subset_seed.unwrap_or(1701),
                 variants: f.variants,
+                blocks: f.blocks,
             },
             device: f.device.unwrap_or_else(|| "flex".into()),
             dtype: f.dtype.unwrap_or_else(|| "f32".into()),
@@ -139,30 +181,9 @@ impl StudySpec {
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
             return bad(format!("name: expected letters, digits, '-', '_' or '.', found {:?}", self.name));
         }
-        if d.datasets.is_empty() {
-            return bad("datasets: expected at least one".into());
-        }
-        for ds in &d.datasets {
-            if !qcreep_data::datasets::DATASETS.contains(&ds.as_str()) {
-                return bad(format!("datasets: expected each of {}, found {ds:?}", qcreep_data::datasets::DATASETS.join(", ")));
-            }
-        }
-        if d.levels.is_empty() || d.levels.iter().any(|&l| l > 2) {
-            return bad(format!("levels: expected one or more of 0, 1, 2, found {:?}", d.levels));
-        }
-        if d.seeds.is_empty() {
-            return bad("seeds: expected at least one".into());
-        }
-        let mut s = d.seeds.clone();
-        s.sort();
-        s.dedup();
-        if s.len() != d.seeds.len() || has_duplicates(&d.datasets) || {
-            let mut l = d.levels.clone();
-            l.sort();
-            l.dedup();
-            l.len() != d.levels.len()
-        } {
-            return bad("datasets, levels and seeds: each value at most once".into());
+        for (i, b) in crate::design::blocks(d).iter().enumerate() {
+            let at = if i == 0 { String::new() } else { format!("blocks[{}].", i - 1) };
+            validate_block(b, &at)?;
         }
         if d.epochs == Some(0) {
             return bad("epochs: expected at least 1, found 0".into());
@@ -170,17 +191,8 @@ impl StudySpec {
         if d.limit_train == Some(0) || d.limit_test == Some(0) {
             return bad("limit_train / limit_test: expected at least 1, found 0".into());
         }
-        if let Some(vs) = &d.variants {
-            let known: Vec<String> = variants().into_iter().map(|v| v.name).collect();
-            if vs.is_empty() {
-                return bad("variants: expected at least one".into());
-            }
-            if let Some(v) = vs.iter().find(|v| !known.contains(v)) {
-                return bad(format!("variants: expected names from {}, found {v:?}", known.join(", ")));
-            }
-            if has_duplicates(vs) {
-                return bad("variants: each name at most once".into());
-            }
+        if d.variants.as_ref().is_some_and(|v| v.is_empty()) {
+            return bad("variants: expected at least one".into());
         }
         qcreep_backends::DeviceName::parse(&self.device).map_err(|e| BenchError::Config { what: format!("device: {e}") })?;
         qcreep_backends::Precision::parse(&self.dtype).map_err(|e| BenchError::Config { what: format!("dtype: {e}") })?;
@@ -205,6 +217,45 @@ impl StudySpec {
         cfg.dtype = self.dtype.clone();
         cfg
     }
+}
+
+/// Check one block's values; `at` prefixes the key in errors (`blocks[0].`).
+fn validate_block(b: &crate::design::Block, at: &str) -> Result<(), BenchError> {
+    let bad = |what: String| Err(BenchError::Config { what: format!("{at}{what}") });
+    if b.datasets.is_empty() {
+        return bad("datasets: expected at least one".into());
+    }
+    for ds in &b.datasets {
+        if !qcreep_data::datasets::DATASETS.contains(&ds.as_str()) {
+            return bad(format!("datasets: expected each of {}, found {ds:?}", qcreep_data::datasets::DATASETS.join(", ")));
+        }
+    }
+    if b.levels.is_empty() || b.levels.iter().any(|&l| l > 2) {
+        return bad(format!("levels: expected one or more of 0, 1, 2, found {:?}", b.levels));
+    }
+    if b.seeds.is_empty() {
+        return bad("seeds: expected at least one".into());
+    }
+    let mut s = b.seeds.clone();
+    s.sort();
+    s.dedup();
+    let mut l = b.levels.clone();
+    l.sort();
+    l.dedup();
+    if s.len() != b.seeds.len() || has_duplicates(&b.datasets) || l.len() != b.levels.len() {
+        return bad("datasets, levels and seeds: each value at most once".into());
+    }
+    let known: Vec<String> = variants().into_iter().map(|v| v.name).collect();
+    if b.variants.is_empty() {
+        return bad("variants: expected at least one".into());
+    }
+    if let Some(v) = b.variants.iter().find(|v| !known.contains(v)) {
+        return bad(format!("variants: expected names from {}, found {v:?}", known.join(", ")));
+    }
+    if has_duplicates(&b.variants) {
+        return bad("variants: each name at most once".into());
+    }
+    Ok(())
 }
 
 fn has_duplicates(v: &[String]) -> bool {
@@ -245,6 +296,8 @@ struct StudyFile {
     limit_test: Option<usize>,
     subset_seed: Option<u64>,
     variants: Option<Vec<String>>,
+    #[serde(default)]
+    blocks: Vec<crate::design::Block>,
     device: Option<String>,
     dtype: Option<String>,
 }

@@ -56,7 +56,7 @@ fn anchors_and_one_factor_variants() {
 
 #[test]
 fn plan_cells_are_unique_ordered_deterministic_and_configured() {
-    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: Some(2), limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701, variants: None };
+    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: Some(2), limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701, variants: None, blocks: Vec::new() };
     let cells = plan(&d);
     assert_eq!(cells.len(), 2 * 12 * 3);
     assert_eq!(cells, plan(&d), "the plan is deterministic");
@@ -92,7 +92,7 @@ fn plan_cells_are_unique_ordered_deterministic_and_configured() {
 
 #[test]
 fn protocol_epochs_and_variant_filter() {
-    let mut d = Design { datasets: vec!["mnist".into()], levels: vec![1], seeds: vec![4], epochs: None, limit_train: None, limit_test: None, subset_seed: 3, variants: None };
+    let mut d = Design { datasets: vec!["mnist".into()], levels: vec![1], seeds: vec![4], epochs: None, limit_train: None, limit_test: None, subset_seed: 3, variants: None, blocks: Vec::new() };
     let cells = plan(&d);
     let mut failures = Vec::new();
     for c in &cells {

@@ -2,6 +2,7 @@
 //! exit codes; running, collecting and the Slurm scripts are `qcreep_bench::study`.
 use anyhow::{Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use qcreep_bench::claim::{self, Claimed};
 use qcreep_bench::study::{self, Data, StudyDir, StudySpec};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -45,6 +46,11 @@ pub struct StudyArgs {
     /// $QCREEP_FIXTURES, else ../shared/fixtures when it exists.
     #[arg(long)]
     fixtures: Option<PathBuf>,
+    /// A claim on a cell from another host is stale when its heartbeat is older than this many
+    /// seconds (a claim from this host is stale only when its process is gone). A cell claimed
+    /// by a live process is skipped (or, with --cell, refused with exit status 3).
+    #[arg(long, default_value_t = qcreep_bench::claim::STALE_AFTER_S)]
+    stale_after: u64,
 }
 
 #[derive(clap::Subcommand)]
@@ -151,8 +157,23 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             eprintln!("{}: already finished ({})", cell.id, dir.cell(n).display());
             return Ok(ExitCode::SUCCESS);
         }
-        eprintln!("cell {n}: {}", cell.id);
+        let mut held = match claim::claim(&dir.root, n, &cell.id, std::time::Duration::from_secs(args.stale_after))? {
+            Claimed::Mine(c) => c,
+            Claimed::Held { holder, beat_age_s } => {
+                eprintln!("qcreep: cell {n} ({}) not started: it is claimed by {}, heartbeat {beat_age_s} s ago (claim file {}). A claim is stale once its process has exited (same host) or its heartbeat is older than --stale-after {} s.", cell.id, holder.describe(), claim::path(&dir.root, n).display(), args.stale_after);
+                return Ok(ExitCode::from(3));
+            }
+        };
+        if dir.cell(n).exists() {
+            eprintln!("{}: already finished ({})", cell.id, dir.cell(n).display());
+            return Ok(ExitCode::SUCCESS);
+        }
+        if let Some(h) = &held.took_over {
+            eprintln!("cell {n}: took over a stale claim of {}", h.describe());
+        }
+        eprintln!("cell {n}: {} (claimed by {})", cell.id, claim::Holder::me(&cell.id).describe());
         return match study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
+            held.beat();
             if p.step == p.steps {
                 eprintln!("{}: epoch {}/{} done", cell.id, p.epoch, p.epochs);
             }
@@ -185,11 +206,30 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     }
     let mut finished = done.len();
     let started = std::time::Instant::now();
+    let mut skipped: Vec<String> = Vec::new();
     for cell in todo {
         let base = bar.position();
         let w = weight(cell);
+        // Another process (a second worker, a Slurm task) may hold the cell or have finished it.
+        let mut held = match claim::claim(&dir.root, cell.index, &cell.id, std::time::Duration::from_secs(args.stale_after))? {
+            Claimed::Mine(c) => c,
+            Claimed::Held { holder, beat_age_s } => {
+                line(&bar, format!("     {}: skipped, claimed by {} (heartbeat {beat_age_s} s ago)", cell.id, holder.describe()));
+                skipped.push(cell.id.clone());
+                bar.set_position(base + w);
+                continue;
+            }
+        };
+        if dir.cell(cell.index).exists() {
+            bar.set_position(base + w);
+            continue;
+        }
+        if let Some(h) = &held.took_over {
+            line(&bar, format!("     {}: took over a stale claim of {}", cell.id, h.describe()));
+        }
         bar.set_prefix(format!("cell {}/{}", finished + 1, cells.len()));
         let r = study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
+            held.beat();
             let frac = ((p.epoch - 1) as f64 + p.step as f64 / p.steps.max(1) as f64) / p.epochs.max(1) as f64;
             bar.set_position(base + (frac * w as f64) as u64);
             bar.set_message(format!("{} epoch {}/{} step {}/{}", cell.id, p.epoch, p.epochs, p.step, p.steps));
@@ -211,6 +251,9 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         }
     }
     bar.finish_and_clear();
+    if !skipped.is_empty() {
+        eprintln!("qcreep: {} cells were held by other processes and not run here (first: {}); collect when they finish, or rerun with --resume", skipped.len(), skipped[0]);
+    }
     let command = format!("qcreep study --preset {} --out {}", args.preset.as_deref().unwrap_or(&spec.name), args.out.display());
     let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command)?;
     print_conclusion(&c, &args.out);
