@@ -38,7 +38,7 @@ use crate::BenchError;
 use crate::design::{Block, Cell, Design, config, plan, variants};
 use qcreep_data::datasets::Dataset;
 use qcreep_train::{SplitRecord, Trainer};
-use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, StudyReport};
+use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, ReadoutRecord, StudyReport};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -446,6 +446,21 @@ struct Partial {
     seconds: f64,
 }
 
+fn readout_record(r: qcreep_train::readout::Readout) -> ReadoutRecord {
+    ReadoutRecord {
+        images: r.images,
+        loss: r.loss,
+        logit_range: r.logit_range,
+        logit_std: r.logit_std,
+        psi_norm_sq_min: r.psi_norm_sq_min,
+        psi_norm_sq_mean: r.psi_norm_sq_mean,
+        psi_norm_sq_max: r.psi_norm_sq_max,
+        bias: r.bias,
+        ce_floor_unit: r.ce_floor_unit,
+        ce_floor: r.ce_floor,
+    }
+}
+
 fn drift_record(d: qcreep_train::drift::Drift) -> DriftRecord {
     DriftRecord { psi_norm: d.psi_norm, unitarity: d.unitarity, hermiticity: d.hermiticity }
 }
@@ -495,6 +510,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             train_acc: m.train_accs[e],
             test_acc: m.test_accs[e],
             drift: drift_record(t.drift(test, &drift_idx)?),
+            readout: t.readout(test, &test_idx)?.map(readout_record),
         });
         part.seconds = base + start.elapsed().as_secs_f64();
         t.save(&ckpt)?;
@@ -573,8 +589,10 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let mut design = serde_json::to_value(&df.spec.design).unwrap_or_default();
     design["device"] = df.spec.device.clone().into();
     design["dtype"] = df.spec.dtype.clone().into();
-    let report = qcreep_reports::study::build(&df.spec.name, design, &planned, cells.into_values().map(|c| c.1).collect());
+    let mut report = qcreep_reports::study::build(&df.spec.name, design, &planned, cells.into_values().map(|c| c.1).collect());
     let (logs, skipped_logs) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
+    let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
+    report.reproduction = qcreep_reports::reproduce::compare(&report, &logs, &paper);
     let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
@@ -594,7 +612,6 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         }
     }
     qcreep_reports::write_json(&out.join("study.json"), &report)?;
-    let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
     let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command);
     qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(Collected { report, plots, skipped_logs })

@@ -226,3 +226,108 @@ fn wait_for(ids: &[String]) {
         std::thread::sleep(Duration::from_millis(500));
     }
 }
+
+/// Level 2, both anchors (complex and real parameters), 2 epochs on 400 images.
+const READOUT: &str = r#"
+name = "readout"
+datasets = ["fashion-mnist"]
+levels = [2]
+seeds = [1]
+epochs = 2
+limit_train = 400
+limit_test = 200
+variants = ["torch", "jax"]
+"#;
+
+#[test]
+fn level2_readout_and_its_floor_on_trained_models() {
+    // The floor of `qcreep_train::readout` against real trained models: the measured test loss
+    // is never below the bound with each image's own ‖ψ‖², and with real parameters (‖ψ‖ = 1)
+    // never below the unit-norm floor; the readout's own loss is the test loss.
+    need_fashion_mnist();
+    let root = tmpdir("readout");
+    let toml = root.join("readout.toml");
+    std::fs::write(&toml, READOUT).unwrap();
+    let out = root.join("run");
+    ok(&study(&["--preset", toml.to_str().unwrap(), "--out", out.to_str().unwrap()]), "readout study");
+    let report: serde_json::Value = serde_json::from_str(&read(&out.join("study.json"))).unwrap();
+    let mut failures = Vec::new();
+    for c in report["cells"].as_array().unwrap() {
+        let id = c["id"].as_str().unwrap();
+        let real = c["config"]["param_dtype"] == "real";
+        for e in c["epochs"].as_array().unwrap() {
+            let r = &e["readout"];
+            let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{id}: readout.{k} missing in {e}"));
+            let loss = e["test_loss"].as_f64().unwrap();
+            if (f("loss") - loss).abs() > 1e-4 * loss.abs().max(1.0) {
+                failures.push(format!("{id}: readout loss {} vs test loss {loss} (relative 1e-4)", f("loss")));
+            }
+            if loss < f("ce_floor") - 1e-6 {
+                failures.push(format!("{id}: test loss {loss} below the norm-aware floor {}", f("ce_floor")));
+            }
+            if real {
+                if (f("psi_norm_sq_min") - 1.0).abs() > 1e-4 || (f("psi_norm_sq_max") - 1.0).abs() > 1e-4 {
+                    failures.push(format!("{id}: real parameters but ‖ψ‖² in [{}, {}] (|·−1| ≤ 1e-4 in f32)", f("psi_norm_sq_min"), f("psi_norm_sq_max")));
+                }
+                if loss < f("ce_floor_unit") - 1e-4 {
+                    failures.push(format!("{id}: real parameters but test loss {loss} below the unit-norm floor {}", f("ce_floor_unit")));
+                }
+            }
+            if !(f("logit_range") > 0.0 && f("logit_std") >= 0.0) || r["bias"].as_array().map_or(0, Vec::len) != 10 {
+                failures.push(format!("{id}: implausible readout {r}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// One level-2 cell long enough (3,000 images at one thread: seconds) for a second process to
+/// find it claimed.
+const CLAIM: &str = r#"
+name = "claim"
+datasets = ["fashion-mnist"]
+levels = [2]
+seeds = [1]
+epochs = 1
+limit_train = 3000
+limit_test = 100
+variants = ["jax"]
+"#;
+
+#[test]
+fn a_claimed_cell_is_refused_and_a_dead_claim_taken_over() {
+    need_fashion_mnist();
+    let root = tmpdir("claim");
+    let toml = root.join("claim.toml");
+    std::fs::write(&toml, CLAIM).unwrap();
+    let out = root.join("run");
+    let (t, o) = (toml.to_str().unwrap(), out.to_str().unwrap());
+    // A claim left by a process that is gone (a pid no process has, this host): taken over.
+    let claims = out.join("claims");
+    std::fs::create_dir_all(&claims).unwrap();
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap().trim().to_string();
+    std::fs::write(claims.join("0000.json"), format!(r#"{{"schema":"qcreep.study-claim/1","cell":"x","host":"{host}","pid":4194303,"pid_start":1,"job":null,"claimed_at":0}}"#)).unwrap();
+    let mut first = bin().args(["study", "--preset", t, "--out", o, "--cell", "0"]).env("QCREEP_FIXTURES", "/nonexistent").env("RAYON_NUM_THREADS", "1").stderr(std::process::Stdio::piped()).spawn().unwrap();
+    // Wait until the first process holds the cell (its claim replaced the dead one).
+    let start = Instant::now();
+    while !read_opt(&claims.join("0000.json")).contains(&format!("\"pid\": {}", first.id())) {
+        assert!(start.elapsed() < Duration::from_secs(60), "the first process did not claim the cell");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = study(&["--preset", t, "--out", o, "--cell", "0"]);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(3), "a held cell is refused with status 3:\n{err}");
+    assert!(err.contains(&format!("claimed by process {} on host {host}", first.id())), "the refusal names the holder:\n{err}");
+    let status = first.wait().unwrap();
+    let mut first_err = String::new();
+    std::io::Read::read_to_string(first.stderr.as_mut().unwrap(), &mut first_err).unwrap();
+    assert!(status.success(), "the holder finished:\n{first_err}");
+    assert!(first_err.contains("took over a stale claim of process 4194303"), "the holder says it took the dead claim over:\n{first_err}");
+    assert!(out.join("cells/0000.json").exists() && !claims.join("0000.json").exists(), "the cell is finished and its claim released");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+fn read_opt(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}

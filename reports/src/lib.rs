@@ -28,6 +28,7 @@
 pub mod paper;
 pub mod perf;
 pub mod plot;
+pub mod reproduce;
 pub mod study;
 
 use serde::{Deserialize, Serialize};

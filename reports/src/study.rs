@@ -10,7 +10,11 @@
 //!   "data": [ SplitRecord ],            // files, images used, subset seed (train, test)
 //!   "initial_drift": { "psi_norm", "unitarity", "hermiticity" },   // before the first step
 //!   "epochs": [ { "epoch", "train_loss", "test_loss", "train_acc", "test_acc",
-//!                 "psi_norm", "unitarity", "hermiticity" } ],    // after each epoch
+//!                 "psi_norm", "unitarity", "hermiticity",        // after each epoch
+//!                 "readout": { "images", "loss", "logit_range", "logit_std",
+//!                              "psi_norm_sq_min", "psi_norm_sq_mean", "psi_norm_sq_max",
+//!                              "bias": [f64], "ce_floor_unit", "ce_floor" } } ],
+//!                 // readout: level 2 only, over the whole test sample (qcreep_train::readout)
 //!   "seconds": f64 }                    // wall time (the only field that is not deterministic)
 //! ```
 //! Accuracies are fractions. Drift measures are `null` where the level has no such layer (see
@@ -28,10 +32,15 @@
 //!                  "n", "anchor_mean", "variant_mean", "mean_diff", "ci_low", "ci_high",
 //!                  "identical" } ],
 //!   "interval": "…",                    // how the intervals are computed
-//!   "conclusion": [ sentence ] }
+//!   "conclusion": [ sentence ],
+//!   "reproduction": [ { "dataset", "level", "anchor", "epoch", "metric",
+//!                       "ours": { "source", "n", "mean", "std" }, "theirs": { … },
+//!                       "diff", "ci": [lo, hi] | null, "method", "verdict" } ] }
+//!                       // the anchors against the authors' runs (crate::reproduce)
 //! ```
-//! Everything in `study.json` is a function of the cell records minus their wall times, so a
-//! study run on a cluster and the same study run locally give byte-identical files.
+//! Everything in `study.json` is a function of the cell records minus their wall times (and, for
+//! `reproduction`, of the authors' logs and the paper's tables), so a study run on a cluster and
+//! the same study run locally give byte-identical files.
 use crate::paper::PaperTables;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -56,7 +65,7 @@ pub struct DriftRecord {
 }
 
 /// The metrics after one epoch.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochRecord {
     /// 1-based.
     pub epoch: usize,
@@ -71,6 +80,36 @@ pub struct EpochRecord {
     /// Drift after the epoch.
     #[serde(flatten)]
     pub drift: DriftRecord,
+    /// The level-2 readout over the test sample after the epoch (`qcreep_train::readout`);
+    /// absent below level 2 and in cells run before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub readout: Option<ReadoutRecord>,
+}
+
+/// The level-2 readout over the test sample (`qcreep_train::readout::Readout`, whose docs derive
+/// the floor).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReadoutRecord {
+    /// Images.
+    pub images: usize,
+    /// Mean cross-entropy over them.
+    pub loss: f64,
+    /// Mean over images of `max_k z_k − min_k z_k`.
+    pub logit_range: f64,
+    /// Mean over classes of the standard deviation of `z_k` over the images.
+    pub logit_std: f64,
+    /// Smallest `‖ψ‖²`.
+    pub psi_norm_sq_min: f64,
+    /// Mean `‖ψ‖²`.
+    pub psi_norm_sq_mean: f64,
+    /// Largest `‖ψ‖²`.
+    pub psi_norm_sq_max: f64,
+    /// The head's bias (real part).
+    pub bias: Vec<f64>,
+    /// The floor for normalised states: mean of `log(1 + Σ_{j≠y} e^{b_j − b_y − 1})`.
+    pub ce_floor_unit: f64,
+    /// The floor with each image's own `‖ψ‖²`.
+    pub ce_floor: f64,
 }
 
 impl EpochRecord {
@@ -228,6 +267,10 @@ pub struct StudyReport {
     pub interval: String,
     /// The conclusion, one sentence per dataset and level.
     pub conclusion: Vec<String>,
+    /// The anchors against the authors' runs ([`crate::reproduce`]); empty for a subsampled
+    /// study or when the collect had no fixtures.
+    #[serde(default)]
+    pub reproduction: Vec<crate::reproduce::Comparison>,
 }
 
 /// The two-sided 97.5% quantile of Student's t with `df` degrees of freedom: exact to 3
@@ -455,6 +498,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
         effects,
         interval: INTERVAL.into(),
         cells,
+        reproduction: Vec::new(),
     }
 }
 
@@ -472,6 +516,8 @@ pub struct AuthorLog {
     pub runs: usize,
     /// Metric (qcreep's name) → mean per epoch.
     pub mean: BTreeMap<String, Vec<f64>>,
+    /// Metric → one series per run (each cut to the shortest run's length), for intervals.
+    pub per_run: BTreeMap<String, Vec<Vec<f64>>>,
 }
 
 /// Read the authors' logs under `dir` (`authors-torch/*.json`, `authors-jax/*.json`); files
@@ -521,13 +567,15 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
         .into_iter()
         .map(|((fw, ds, level), rs)| {
             let mut mean = BTreeMap::new();
+            let mut per_run = BTreeMap::new();
             for m in ["train_loss", "test_loss", "train_acc", "test_acc"] {
                 let len = rs.iter().map(|r| r.get(m).map_or(0, Vec::len)).min().unwrap_or(0);
                 if len > 0 {
                     mean.insert(m.to_string(), (0..len).map(|e| rs.iter().map(|r| r[m][e]).sum::<f64>() / rs.len() as f64).collect());
+                    per_run.insert(m.to_string(), rs.iter().map(|r| r[m][..len].to_vec()).collect());
                 }
             }
-            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), mean }
+            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), mean, per_run }
         })
         .collect();
     (logs, skipped)
@@ -577,6 +625,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         s.push_str(&format!("- {c}\n"));
     }
     s.push_str(&format!("\nIntervals: {}. \"identical runs\" means the factor does not act at that level (e.g. parameter dtype at level 0, which has no quantum parameter).\n\n", r.interval));
+    s.push_str(&crate::reproduce::markdown(&r.reproduction, r));
     s.push_str("## Effects (variant − anchor)\n\n");
     let keys = dataset_levels(&r.effects, |e| (&e.dataset, e.level));
     for (ds, level) in &keys {

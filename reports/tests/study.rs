@@ -11,7 +11,7 @@ fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], 
     let epochs = test_loss
         .iter()
         .enumerate()
-        .map(|(e, &l)| EpochRecord { epoch: e + 1, train_loss: l * 0.9, test_loss: l, train_acc: 1.0 - l / 4.0, test_acc: 1.0 - l / 3.0, drift: DriftRecord { psi_norm: unitarity, unitarity, hermiticity: unitarity.map(|u| 2.0 * u) } })
+        .map(|(e, &l)| EpochRecord { epoch: e + 1, train_loss: l * 0.9, test_loss: l, train_acc: 1.0 - l / 4.0, test_acc: 1.0 - l / 3.0, drift: DriftRecord { psi_norm: unitarity, unitarity, hermiticity: unitarity.map(|u| 2.0 * u) }, readout: None })
         .collect();
     CellRecord {
         schema: qcreep_reports::study::CELL_SCHEMA.into(),
@@ -160,7 +160,7 @@ fn every_plot_renders_with_its_curves() {
     let cells = synthetic();
     let r = build("synthetic", serde_json::json!({}), &cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>(), cells);
     let groups: Vec<_> = r.groups.iter().collect();
-    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 5, mean: Default::default() };
+    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 5, mean: Default::default(), per_run: Default::default() };
     log.mean.insert("test_loss".into(), vec![1.4, 1.2, 1.0]);
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {

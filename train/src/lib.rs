@@ -12,7 +12,9 @@
 //! - [`trainer`]: [`Trainer`] (steps, epochs, checkpoints, resume) and [`read_checkpoint`];
 //! - [`metrics`]: [`Metrics`], `metrics.json` ([`MetricsFile`], `qcreep.train/1`), [`SplitRecord`],
 //!   [`RunFiles`];
-//! - [`drift`]: unitarity, Hermiticity and normalisation drift of a model.
+//! - [`drift`]: unitarity, Hermiticity and normalisation drift of a model;
+//! - [`readout`]: the level-2 readout over a test set (logit spread, ‖ψ‖²) and the cross-entropy
+//!   floor the state's norm puts under the loss.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
@@ -22,6 +24,7 @@ pub mod drift;
 pub mod error;
 pub mod evaluate;
 pub mod metrics;
+pub mod readout;
 pub mod trainer;
 
 pub use adam::Adam;

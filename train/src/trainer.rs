@@ -99,6 +99,13 @@ impl Trainer {
         Ok(crate::drift::drift(&m, batch_tensor(ds, idx, &self.device, self.precision)))
     }
 
+    /// The level-2 readout of the current parameters over the images `idx` of `ds`
+    /// ([`crate::readout`]); `None` below level 2.
+    pub fn readout(&self, ds: &Dataset, idx: &[usize]) -> Result<Option<crate::readout::Readout>, TrainError> {
+        let m = self.model()?;
+        crate::readout::readout(&m, ds, idx, 200, &self.device, self.precision)
+    }
+
     /// The training order of epoch `e` (0-based) over `n` samples: a function of `(seed, e)` only.
     pub fn order(&self, e: usize, n: usize) -> Vec<usize> {
         SplitMix64(mix(self.cfg.seed ^ 0xE90C_4A1D_3B7F_2E65).wrapping_add(e as u64)).permutation(n)

@@ -1,0 +1,299 @@
+//! Do qcreep's anchors reproduce the authors' own runs? (issue 17)
+//!
+//! An effect measured from the anchors says something about the authors' code only if the
+//! anchors behave like it. For every (dataset, level, anchor, epoch, metric) where the other side
+//! exists, this compares the anchor's seeds with
+//!
+//! 1. the authors' per-epoch logs (`fixtures/authors-torch/`, `authors-jax/`; the torch anchor
+//!    with the PyTorch logs, the jax anchor with the JAX logs): **Welch's** interval of the
+//!    difference of means (unequal variances, Welch–Satterthwaite degrees of freedom, rounded
+//!    down so the interval errs wide);
+//! 2. the paper's tables where no log exists: after the first epoch
+//!    `tab:res-avg-{torch,jax}-first-iter`, which print a mean of 5 repetitions and no spread, so
+//!    the interval is a **one-sample** t interval of our mean around the printed value (it holds
+//!    our spread only, and so errs narrow); at the protocol's last epoch `tab:res-avg*` with
+//!    `tab:res-std*` (mean and std of 5 runs): Welch again.
+//!
+//! Only a study on the full training and test sets is compared (the authors' numbers are on
+//! the full sets; a subsample answers another question), and only at epochs both sides have.
+//!
+//! Verdict per row: **reproduced** when the 95% interval of `ours − theirs` contains 0, **not
+//! reproduced** when it excludes 0, **no interval** when a side has fewer than 2 runs and no
+//! spread. The summary verdict of a (dataset, level, anchor, epoch) is on the two test metrics
+//! (accuracy and loss): reproduced when both are.
+use crate::paper::PaperTables;
+use crate::study::{AuthorLog, Group, StudyReport, mean_std, t975};
+use serde::{Deserialize, Serialize};
+
+/// One side of a comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Side {
+    /// Where the numbers come from: `qcreep`, `authors' pytorch logs`, `tab:res-avg-...`.
+    pub source: String,
+    /// Runs.
+    pub n: usize,
+    /// Mean over runs.
+    pub mean: f64,
+    /// Sample standard deviation over runs (`None`: not known, e.g. a table that prints means).
+    pub std: Option<f64>,
+}
+
+/// One comparison (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// `torch` or `jax`.
+    pub anchor: String,
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// `test_acc`, `test_loss`, `train_acc`, `train_loss`.
+    pub metric: String,
+    /// The anchor's seeds.
+    pub ours: Side,
+    /// The authors'.
+    pub theirs: Side,
+    /// `ours.mean − theirs.mean`.
+    pub diff: f64,
+    /// 95% interval of the difference.
+    pub ci: Option<(f64, f64)>,
+    /// `Welch (df 7)`, `one-sample t (df 4): the table prints no spread`.
+    pub method: String,
+    /// `reproduced`, `not reproduced` or `no interval`.
+    pub verdict: String,
+}
+
+/// The metrics compared, in report order.
+pub const METRICS: [&str; 4] = ["test_acc", "test_loss", "train_acc", "train_loss"];
+
+/// Welch's 95% interval of `mean(a) − mean(b)` from summaries, with its degrees of freedom
+/// (Welch–Satterthwaite, rounded down). `None` below two runs on a side.
+pub fn welch((m1, s1, n1): (f64, f64, usize), (m2, s2, n2): (f64, f64, usize)) -> Option<((f64, f64), usize)> {
+    if n1 < 2 || n2 < 2 {
+        return None;
+    }
+    let (v1, v2) = (s1 * s1 / n1 as f64, s2 * s2 / n2 as f64);
+    let se = (v1 + v2).sqrt();
+    let d = m1 - m2;
+    if se == 0.0 {
+        return Some(((d, d), n1 + n2 - 2));
+    }
+    let df = (v1 + v2).powi(2) / (v1 * v1 / (n1 - 1) as f64 + v2 * v2 / (n2 - 1) as f64);
+    let df = (df.floor() as usize).max(1);
+    let h = t975(df) * se;
+    Some(((d - h, d + h), df))
+}
+
+/// One-sample 95% interval of `mean(a) − c` (`None` below two runs).
+pub fn one_sample((m, s, n): (f64, f64, usize), c: f64) -> Option<((f64, f64), usize)> {
+    if n < 2 {
+        return None;
+    }
+    let h = t975(n - 1) * s / (n as f64).sqrt();
+    Some(((m - c - h, m - c + h), n - 1))
+}
+
+fn verdict(ci: Option<(f64, f64)>) -> String {
+    match ci {
+        Some((lo, hi)) if lo <= 0.0 && hi >= 0.0 => "reproduced".into(),
+        Some(_) => "not reproduced".into(),
+        None => "no interval".into(),
+    }
+}
+
+/// The per-seed values of `metric` at `epoch` (1-based) of an anchor group, from the report's
+/// cells.
+fn ours(r: &StudyReport, g: &Group, metric: &str, epoch: usize) -> Vec<f64> {
+    r.cells.iter().filter(|c| c.dataset == g.dataset && c.level == g.level && c.variant == g.variant).filter_map(|c| c.epochs.get(epoch - 1).and_then(|e| e.get(metric))).collect()
+}
+
+/// Whether the study ran on the full training and test sets.
+pub fn full_data(r: &StudyReport) -> bool {
+    r.design.get("limit_train").is_none_or(|v| v.is_null()) && r.design.get("limit_test").is_none_or(|v| v.is_null())
+}
+
+/// Every comparison of the anchors with the authors (module docs); empty for a subsampled study.
+pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    if !full_data(r) {
+        return out;
+    }
+    for g in r.groups.iter().filter(|g| g.factor.is_none()) {
+        let fw = if g.anchor == "torch" { "pytorch" } else { "jax" };
+        let last_epoch = if g.anchor == "torch" { 50 } else { 100 };
+        let log = logs.iter().find(|l| l.framework == fw && l.dataset == g.dataset && l.level == g.level);
+        let epochs = g.metrics.get("test_acc").map_or(0, |s| s.mean.len());
+        for epoch in 1..=epochs {
+            for m in METRICS {
+                let v = ours(r, g, m, epoch);
+                if v.is_empty() {
+                    continue;
+                }
+                let (om, os) = mean_std(&v);
+                let our_side = Side { source: "qcreep".into(), n: v.len(), mean: om, std: Some(os) };
+                let from_log = log.and_then(|l| l.per_run.get(m)).map(|runs| runs.iter().filter_map(|r| r.get(epoch - 1).copied()).collect::<Vec<f64>>()).filter(|x| !x.is_empty());
+                let (theirs, ci, method) = if let Some(x) = from_log {
+                    let (tm, ts) = mean_std(&x);
+                    let theirs = Side { source: format!("authors' {fw} logs"), n: x.len(), mean: tm, std: (x.len() > 1).then_some(ts) };
+                    match welch((om, os, v.len()), (tm, ts, x.len())) {
+                        Some((ci, df)) => (theirs, Some(ci), format!("Welch (df {df})")),
+                        None => match one_sample((om, os, v.len()), tm) {
+                            Some((ci, df)) => (theirs, Some(ci), format!("one-sample t (df {df}): a single run of theirs")),
+                            None => (theirs, None, "one run on each side".into()),
+                        },
+                    }
+                } else if let Some((t, std)) = paper_value(paper, &g.dataset, g.level, &g.anchor, m, epoch, last_epoch) {
+                    match std {
+                        Some((s, label)) => {
+                            let theirs = Side { source: format!("{t} and {label}"), n: 5, mean: t_value(paper, &t, &g.dataset, g.level, m).unwrap_or(f64::NAN), std: Some(s) };
+                            let w = welch((om, os, v.len()), (theirs.mean, s, 5));
+                            (theirs, w.map(|x| x.0), w.map_or("—".into(), |x| format!("Welch (df {})", x.1)))
+                        }
+                        None => {
+                            let tv = t_value(paper, &t, &g.dataset, g.level, m).unwrap_or(f64::NAN);
+                            let theirs = Side { source: t.clone(), n: 5, mean: tv, std: None };
+                            let o = one_sample((om, os, v.len()), tv);
+                            (theirs, o.map(|x| x.0), o.map_or("—".into(), |x| format!("one-sample t (df {}): the table prints no spread", x.1)))
+                        }
+                    }
+                } else {
+                    continue;
+                };
+                out.push(Comparison { dataset: g.dataset.clone(), level: g.level, anchor: g.anchor.clone(), epoch, metric: m.into(), diff: om - theirs.mean, ours: our_side, theirs, verdict: verdict(ci), ci, method });
+            }
+        }
+    }
+    out
+}
+
+/// The paper's table for this anchor and epoch, and its std table (value, label) when it has one.
+fn paper_value(paper: &PaperTables, ds: &str, level: u8, anchor: &str, metric: &str, epoch: usize, last_epoch: usize) -> Option<(String, Option<(f64, String)>)> {
+    let suffix = if anchor == "torch" { "" } else { "-jax" };
+    if epoch == 1 {
+        let label = format!("tab:res-avg-{anchor}-first-iter");
+        t_value(paper, &label, ds, level, metric)?;
+        return Some((label, None));
+    }
+    if epoch == last_epoch {
+        let label = format!("tab:res-avg{suffix}");
+        let std_label = format!("tab:res-std{suffix}");
+        t_value(paper, &label, ds, level, metric)?;
+        let s = t_value(paper, &std_label, ds, level, metric)?;
+        return Some((label, Some((s, std_label))));
+    }
+    None
+}
+
+/// A value of a paper table in qcreep's units (fractions for accuracies).
+fn t_value(paper: &PaperTables, label: &str, ds: &str, level: u8, metric: &str) -> Option<f64> {
+    let t = paper.tables.iter().find(|t| t.label == label)?;
+    let want = match metric {
+        "train_loss" => "Train Loss",
+        "test_loss" => "Test Loss",
+        "train_acc" => "Train Accuracy",
+        "test_acc" => "Test Accuracy",
+        _ => return None,
+    };
+    let row = t.rows.iter().find(|r| r.dataset == crate::study::paper_dataset(ds) && r.metric == want)?;
+    let i = row.levels.iter().position(|&l| l == level)?;
+    Some(row.values[i] * t.scale / if row.percent { 100.0 } else { 1.0 })
+}
+
+/// The summary verdict of one (dataset, level, anchor, epoch) on its test metrics (module docs).
+pub fn summary_verdict(cs: &[&Comparison]) -> &'static str {
+    let test: Vec<&&Comparison> = cs.iter().filter(|c| c.metric.starts_with("test_")).collect();
+    if test.is_empty() || test.iter().any(|c| c.verdict == "no interval") {
+        "no interval"
+    } else if test.iter().all(|c| c.verdict == "reproduced") {
+        "reproduced"
+    } else {
+        "not reproduced"
+    }
+}
+
+/// The markdown section: a summary table per epoch and the full comparison.
+pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
+    let mut s = String::from("## Do the anchors reproduce the authors' runs?\n\n");
+    if !full_data(r) {
+        s.push_str("Not compared: this study trains and tests on class-balanced samples, and the authors' numbers are on the full datasets, so a difference would measure the sample size. The `first-epoch` and `horizon` presets run on full data.\n\n");
+        return s;
+    }
+    if cs.is_empty() {
+        s.push_str("No anchor cell has an authors' log or a paper table at the same dataset, level and epoch.\n\n");
+        return s;
+    }
+    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: the authors' per-epoch logs where they exist (Welch's 95% interval of the difference of means, Welch–Satterthwaite df rounded down), else the paper's first-epoch table (a mean of 5 runs without spread: a one-sample t interval of ours around it, which holds our spread only). **reproduced**: the 95% interval of ours − theirs contains 0 for both test accuracy and test loss. Accuracies in %, differences in points.\n\n");
+    s.push_str("| dataset | level | anchor | epoch | test acc: ours | theirs | ours − theirs [95%] | test loss: ours | theirs | ours − theirs [95%] | against | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
+    keys.dedup();
+    let fmt_side = |x: &Side, pct: bool| {
+        let k = if pct { 100.0 } else { 1.0 };
+        let d = if pct { 2 } else { 4 };
+        match x.std {
+            Some(sd) => format!("{:.d$} ± {:.d$} (n {})", k * x.mean, k * sd, x.n),
+            None => format!("{:.d$} (n {}, no spread)", k * x.mean, x.n),
+        }
+    };
+    let fmt_diff = |c: &Comparison, pct: bool| {
+        let k = if pct { 100.0 } else { 1.0 };
+        let d = if pct { 2 } else { 4 };
+        let body = match c.ci {
+            Some((lo, hi)) => format!("{:+.d$} [{:+.d$}, {:+.d$}]", k * c.diff, k * lo, k * hi),
+            None => format!("{:+.d$} (no interval)", k * c.diff),
+        };
+        if c.verdict == "not reproduced" { format!("**{body}**") } else { body }
+    };
+    for (ds, level, anchor, epoch) in &keys {
+        let here: Vec<&Comparison> = cs.iter().filter(|c| &c.dataset == ds && c.level == *level && &c.anchor == anchor && c.epoch == *epoch).collect();
+        let get = |m: &str| here.iter().find(|c| c.metric == m);
+        let (Some(a), Some(l)) = (get("test_acc"), get("test_loss")) else { continue };
+        s.push_str(&format!(
+            "| {ds} | {level} | {anchor} | {epoch} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            fmt_side(&a.ours, true),
+            fmt_side(&a.theirs, true),
+            fmt_diff(a, true),
+            fmt_side(&l.ours, false),
+            fmt_side(&l.theirs, false),
+            fmt_diff(l, false),
+            a.theirs.source,
+            summary_verdict(&here)
+        ));
+    }
+    s.push_str("\nTrain metrics (the mean over the epoch's batches, before or after each update as the anchor's framework logs them):\n\n| dataset | level | anchor | epoch | metric | ours | theirs | ours − theirs [95%] | method | verdict |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for c in cs.iter().filter(|c| c.metric.starts_with("train_")) {
+        let pct = c.metric.ends_with("acc");
+        s.push_str(&format!("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", c.dataset, c.level, c.anchor, c.epoch, c.metric, fmt_side(&c.ours, pct), fmt_side(&c.theirs, pct), fmt_diff(c, pct), c.method, c.verdict));
+    }
+    s.push('\n');
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn welch_matches_a_hand_computation() {
+        // a: mean 1, s 1, n 5; b: mean 0, s 2, n 5. v1 = 0.2, v2 = 0.8, se = 1;
+        // df = 1 / (0.04/4 + 0.64/4) = 5.88 -> 5; t(5) = 2.571.
+        let ((lo, hi), df) = welch((1.0, 1.0, 5), (0.0, 2.0, 5)).unwrap();
+        assert_eq!(df, 5);
+        assert!((lo - (1.0 - 2.571)).abs() < 1e-12 && (hi - (1.0 + 2.571)).abs() < 1e-12, "[{lo}, {hi}]");
+        assert!(welch((1.0, 1.0, 1), (0.0, 1.0, 5)).is_none());
+        // Equal variances and sizes: df = 2n − 2 exactly.
+        assert_eq!(welch((0.0, 1.0, 5), (0.0, 1.0, 5)).unwrap().1, 8);
+    }
+
+    #[test]
+    fn verdicts() {
+        assert_eq!(verdict(Some((-1.0, 1.0))), "reproduced");
+        assert_eq!(verdict(Some((0.1, 1.0))), "not reproduced");
+        assert_eq!(verdict(Some((-1.0, -0.1))), "not reproduced");
+        assert_eq!(verdict(None), "no interval");
+        let ((lo, hi), df) = one_sample((2.0, 1.0, 5), 2.0).unwrap();
+        assert_eq!(df, 4);
+        assert!(lo < 0.0 && hi > 0.0 && (hi + lo).abs() < 1e-12);
+    }
+}
