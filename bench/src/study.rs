@@ -553,8 +553,9 @@ pub struct Collected {
 
 /// Merge the finished cells of `dirs` (which must hold the same study) and write
 /// `out/study.json`, `out/report.md` and `out/plots/*.svg`. `fixtures`: where the authors'
-/// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere.
-pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str) -> Result<Collected, BenchError> {
+/// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere; `axis`: the plots' x-axis
+/// (epochs, optimizer steps or images seen).
+pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis) -> Result<Collected, BenchError> {
     let mut spec: Option<(PathBuf, DesignFile)> = None;
     let mut cells: BTreeMap<usize, (PathBuf, CellRecord)> = BTreeMap::new();
     for d in dirs {
@@ -601,11 +602,25 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     for (ds, level) in &keys {
         let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
+        // One epoch's images and batch per variant (and for the authors' runs: the full
+        // training set with their protocol's batch), for the steps and images axes.
+        let size = |v: &str| -> Option<(usize, usize)> {
+            let full = if ds == "cifar10" { 50_000 } else { 60_000 };
+            match v {
+                "authors-pytorch" => return Some((full, 200)),
+                "authors-jax" => return Some((full, 1000)),
+                _ => {}
+            }
+            let c = report.cells.iter().find(|c| &c.dataset == ds && c.level == *level && c.variant == v)?;
+            let images = c.data.get(0).and_then(|d| d["images_used"].as_u64())? as usize;
+            let batch = c.config["batch"].as_u64()? as usize;
+            Some((images, batch))
+        };
         for m in qcreep_reports::study::METRICS {
             let title = format!("{ds}, level {level}: {} (mean ± std over seeds)", qcreep_reports::plot::label(m));
             let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
-            if let Some(svg) = qcreep_reports::plot::svg(&title, m, &gs, &logs_here).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
-                let name = format!("plots/{ds}-level{level}-{m}.svg");
+            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &logs_here, axis, &size).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
+                let name = format!("plots/{ds}-level{level}-{m}{}.svg", axis.suffix());
                 qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes())?;
                 plots.push(name);
             }

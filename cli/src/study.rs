@@ -66,6 +66,10 @@ enum StudyCmd {
         out: Option<PathBuf>,
         #[arg(long)]
         fixtures: Option<PathBuf>,
+        /// The plots' x-axis: epochs, or optimizer steps or training images seen (the
+        /// protocols' batches differ, 200 against 1000).
+        #[arg(long, default_value = "epochs", value_parser = ["epochs", "steps", "images"])]
+        x_axis: String,
     },
 }
 
@@ -121,10 +125,12 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
 }
 
 pub fn study(args: StudyArgs) -> Result<ExitCode> {
-    if let Some(StudyCmd::Collect { dirs, out, fixtures: fx }) = args.cmd {
+    if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
+        let axis = qcreep_reports::plot::XAxis::parse(&x_axis).ok_or_else(|| anyhow!("--x-axis: expected epochs, steps or images, found {x_axis:?}"))?;
         let out = out.unwrap_or_else(|| dirs[0].clone());
         let command = format!("qcreep study collect {}", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" "));
-        let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command)?;
+        let command = if axis == qcreep_reports::plot::XAxis::Epochs { command } else { format!("{command} --x-axis {x_axis}") };
+        let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command, axis)?;
         print_conclusion(&c, &out);
         if !c.report.missing.is_empty() {
             eprintln!("qcreep: {} planned cells have no result (first: {})", c.report.missing.len(), c.report.missing[0]);
@@ -255,7 +261,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         eprintln!("qcreep: {} cells were held by other processes and not run here (first: {}); collect when they finish, or rerun with --resume", skipped.len(), skipped[0]);
     }
     let command = format!("qcreep study --preset {} --out {}", args.preset.as_deref().unwrap_or(&spec.name), args.out.display());
-    let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command)?;
+    let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command, qcreep_reports::plot::XAxis::Epochs)?;
     print_conclusion(&c, &args.out);
     Ok(ExitCode::SUCCESS)
 }

@@ -422,44 +422,98 @@ pub fn dataset_levels<'a, T: 'a>(items: impl IntoIterator<Item = &'a T>, key: im
     })
 }
 
-/// The conclusion: for each dataset and level, which factor moves the final test loss (and
-/// accuracy) most among those whose interval excludes zero, and what initialisation does.
-pub fn conclusion(effects: &[Effect]) -> Vec<String> {
+/// Whether a design is a smoke test, and why: a subsampled study gives the jax protocol (batch
+/// 1000) far fewer optimizer steps than the authors' first epoch (60), so its effects describe the
+/// budget, not PyTorch against JAX. `None` for a study on the full datasets.
+pub fn smoke_test(design: &serde_json::Value) -> Option<String> {
+    let limit = design.get("limit_train").and_then(|v| v.as_u64());
+    let limit_test = design.get("limit_test").and_then(|v| v.as_u64());
+    if limit.is_none() && limit_test.is_none() {
+        return None;
+    }
+    let epochs = design.get("epochs").and_then(|v| v.as_u64());
+    let budget = match (limit, epochs) {
+        (Some(n), Some(e)) => format!("{n} training images × {e} epochs give the jax protocol (batch 1000) {} optimizer steps in the whole run, against 60 in the authors' first epoch alone and 6,000 in their 100 epochs", n.div_ceil(1000) * e),
+        (Some(n), None) => format!("{n} training images give the jax protocol (batch 1000) {} optimizer steps an epoch, against the authors' 60", n.div_ceil(1000)),
+        (None, _) => format!("the test sample is {} images, not the authors' full test set", limit_test.unwrap_or(0)),
+    };
+    Some(format!("Smoke test, not a finding: {budget}. At this budget the jax anchor barely trains, so which factor moves a metric most says more about the budget than about PyTorch and JAX. The `first-epoch` and `horizon` presets answer the paper's question on full data."))
+}
+
+/// Per-seed values of `metric` after the first or the last epoch (`at`) of a group's cells.
+fn values_at(cells: &[CellRecord], ds: &str, level: u8, variant: &str, metric: &str, at: &str) -> Vec<f64> {
+    cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == variant).filter_map(|c| if at == "first" { c.epochs.first() } else { c.epochs.last() }.and_then(|e| e.get(metric))).collect()
+}
+
+/// The conclusion. A smoke-test line first for a subsampled study ([`smoke_test`]); then, for
+/// each dataset and level and for the first-epoch and the final gap separately (one line when
+/// the study has one epoch): the gap between the anchors (jax − torch, Welch's 95% interval),
+/// the factor that explains most of it with the share of the gap it moves from each anchor, the
+/// other factors whose intervals exclude zero, and whether the paper's conjecture (the gap is
+/// initialisation) holds there.
+pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json::Value) -> Vec<String> {
+    let mut out: Vec<String> = smoke_test(design).into_iter().collect();
+    let epochs = cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
+    let ats: &[(&str, &str)] = if epochs <= 1 { &[("first", "after the first (and only) epoch")] } else { &[("first", "first-epoch"), ("final", "final")] };
     let keys = dataset_levels(effects, |e| (&e.dataset, e.level));
-    let mut out = Vec::new();
     for (ds, level) in keys {
-        for (metric, what, pct) in [("test_loss", "final test loss", false), ("test_acc", "final test accuracy", true)] {
-            let here: Vec<&Effect> = effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && e.at == "final").collect();
-            let mut factors: Vec<String> = here.iter().map(|e| e.factor.clone()).collect();
-            factors.sort();
-            factors.dedup();
-            let of = |f: &str| -> Vec<&Effect> { here.iter().copied().filter(|e| e.factor == f).collect() };
-            let describe = |f: &str| -> String { of(f).iter().map(|e| format!("{} from the {} anchor", interval(e, pct), e.anchor)).collect::<Vec<_>>().join(", ") };
-            let size = |f: &str| of(f).iter().filter(|e| e.separates()).map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
-            let mut sep: Vec<String> = factors.iter().filter(|f| of(f).iter().any(|e| e.separates())).cloned().collect();
-            sep.sort_by(|a, b| size(b).total_cmp(&size(a)));
-            let mut s = format!("{ds}, level {level}, {what}: ");
-            match sep.first() {
-                None => s.push_str("no factor's 95% interval excludes zero; nothing separates at this scale."),
-                Some(top) => {
-                    s.push_str(&format!("`{top}` moves it most, by {}.", describe(top)));
-                    if sep.len() > 1 {
-                        let rest: Vec<String> = sep[1..].iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
-                        s.push_str(&format!(" Also separating: {}.", rest.join("; ")));
+        for &(at, when) in ats {
+            for (metric, what, pct) in [("test_loss", "test loss", false), ("test_acc", "test accuracy", true)] {
+                let here: Vec<&Effect> = effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && e.at == at).collect();
+                let mut factors: Vec<String> = here.iter().map(|e| e.factor.clone()).collect();
+                factors.sort();
+                factors.dedup();
+                let of = |f: &str| -> Vec<&Effect> { here.iter().copied().filter(|e| e.factor == f).collect() };
+                let (t, j) = (values_at(cells, &ds, level, "torch", metric, at), values_at(cells, &ds, level, "jax", metric, at));
+                let gap = (!t.is_empty() && !j.is_empty()).then(|| {
+                    let ((mt, st), (mj, sj)) = (mean_std(&t), mean_std(&j));
+                    (mj - mt, crate::reproduce::welch((mj, sj, j.len()), (mt, st, t.len())).map(|x| x.0))
+                });
+                let share = |e: &Effect| -> String {
+                    match gap {
+                        // From the torch anchor a factor that explains the gap moves it by +gap,
+                        // from the jax anchor by −gap.
+                        Some((g, _)) if g != 0.0 && !e.identical => format!(" ({:.0}% of the gap)", 100.0 * if e.anchor == "torch" { e.mean_diff / g } else { -e.mean_diff / g }),
+                        _ => String::new(),
+                    }
+                };
+                let describe = |f: &str| -> String { of(f).iter().map(|e| format!("the {} anchor by {}{}", e.anchor, interval(e, pct), share(e))).collect::<Vec<_>>().join(", ") };
+                let size = |f: &str| of(f).iter().filter(|e| e.separates()).map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
+                let mut sep: Vec<String> = factors.iter().filter(|f| of(f).iter().any(|e| e.separates())).cloned().collect();
+                sep.sort_by(|a, b| size(b).total_cmp(&size(a)));
+                let mut s = format!("{ds}, level {level}, {when} {what}: ");
+                if let Some((g, ci)) = gap {
+                    let k = if pct { 100.0 } else { 1.0 };
+                    let unit = if pct { " pt" } else { "" };
+                    match ci {
+                        Some((lo, hi)) => s.push_str(&format!("the anchors differ by jax − torch = {:+.3}{unit} [{:+.3}, {:+.3}] (Welch){}. ", k * g, k * lo, k * hi, if lo > 0.0 || hi < 0.0 { "" } else { ", an interval that contains zero" })),
+                        None => s.push_str(&format!("the anchors differ by jax − torch = {:+.3}{unit} (one seed: no interval). ", k * g)),
                     }
                 }
+                match sep.first() {
+                    None => s.push_str("No factor's 95% interval excludes zero; nothing separates at this scale."),
+                    Some(top) => {
+                        s.push_str(&format!("`{top}` moves it most: flipping it moves {}.", describe(top)));
+                        if sep.len() > 1 {
+                            let rest: Vec<String> = sep[1..].iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
+                            s.push_str(&format!(" Also separating: {}.", rest.join("; ")));
+                        }
+                    }
+                }
+                if factors.iter().any(|f| f == "init") {
+                    let verdict = if of("init").iter().all(|e| e.identical) {
+                        "cannot be tested here: `init` does not act at this level".to_string()
+                    } else if sep.first().map(String::as_str) == Some("init") {
+                        "holds here: `init` is the factor that moves it most".to_string()
+                    } else if of("init").iter().any(|e| e.separates()) {
+                        format!("holds only in part: `init` separates (it moves {}), but `{}` moves it more", describe("init"), sep[0])
+                    } else {
+                        format!("does not hold here: `init` moves {}, intervals that contain zero", describe("init"))
+                    };
+                    s.push_str(&format!(" The paper's conjecture (the gap is initialisation) {verdict}."));
+                }
+                out.push(s);
             }
-            if factors.iter().any(|f| f == "init") && sep.first().map(String::as_str) != Some("init") {
-                let verdict = if of("init").iter().all(|e| e.identical) {
-                    "does not act at this level"
-                } else if of("init").iter().any(|e| e.separates()) {
-                    "separates too"
-                } else {
-                    "does not separate (its interval contains zero from every anchor)"
-                };
-                s.push_str(&format!(" Initialisation (`init`: {}) {verdict}.", describe("init")));
-            }
-            out.push(s);
         }
     }
     out
@@ -485,6 +539,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
         }
     };
     let effects = effects(&cells);
+    let conclusion = conclusion(&effects, &cells, &design);
     StudyReport {
         schema: STUDY_SCHEMA.into(),
         name: name.into(),
@@ -494,7 +549,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
         cells_done: cells.len(),
         missing,
         groups: groups(&cells),
-        conclusion: conclusion(&effects),
+        conclusion,
         effects,
         interval: INTERVAL.into(),
         cells,

@@ -95,9 +95,11 @@ fn effects_pair_by_seed_and_the_conclusion_names_the_factor() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     let c = &r.conclusion;
-    assert_eq!(c.len(), 2, "{c:?}");
-    assert!(c[0].contains("`param_dtype` moves it most, by +1.000 [+1.000, +1.000] from the torch anchor"), "{}", c[0]);
-    assert!(c[0].contains("Initialisation (`init`: -0.00") && c[0].contains("does not separate"), "{}", c[0]);
+    // Two epochs: the first-epoch and the final gap separately, loss and accuracy each.
+    assert_eq!(c.len(), 4, "{c:?}");
+    assert!(c[2].starts_with("fashion-mnist, level 2, final test loss") && c[2].contains("`param_dtype` moves it most: flipping it moves the torch anchor by +1.000 [+1.000, +1.000]"), "{}", c[2]);
+    assert!(c[2].contains("`init` moves the torch anchor by -0.00") && c[2].contains("does not hold here"), "{}", c[2]);
+    assert!(c[0].starts_with("fashion-mnist, level 2, first-epoch test loss"), "{}", c[0]);
     // Drift aggregates: the variant with real parameters stays unitary.
     let g = r.groups.iter().find(|g| g.variant == "torch+param_dtype").unwrap();
     assert_eq!(g.metrics["unitarity"].mean, [1e-6, 1e-6]);
@@ -105,11 +107,38 @@ fn effects_pair_by_seed_and_the_conclusion_names_the_factor() {
 }
 
 #[test]
+fn the_gap_its_share_and_the_smoke_test_line() {
+    // Both anchors, 3 seeds, one epoch: jax − torch = +1.0 in test loss; flipping `protocol` on
+    // the torch anchor moves it by +0.8 (80% of the gap), on the jax anchor by −0.9 (90%);
+    // `init` adds zero-mean noise.
+    let mut v = Vec::new();
+    let noise = [0.01, -0.02, 0.01];
+    for seed in 1..=3u64 {
+        let n = noise[seed as usize - 1];
+        for (variant, l) in [("torch", 1.0), ("torch+protocol", 1.8), ("torch+init", 1.0 + 3.0 * n), ("jax", 2.0), ("jax+protocol", 1.1), ("jax+init", 2.0 - 2.0 * n)] {
+            let mut c = cell(v.len(), 2, variant, seed, [l + n, 0.0], None);
+            c.epochs.truncate(1);
+            v.push(c);
+        }
+    }
+    let full = serde_json::json!({"limit_train": null, "limit_test": null, "epochs": 1});
+    let c = conclusion(&qcreep_reports::study::effects(&v), &v, &full);
+    assert!(c[0].starts_with("fashion-mnist, level 2, after the first (and only) epoch test loss: the anchors differ by jax − torch = +1.000 ["), "{}", c[0]);
+    assert!(c[0].contains("`protocol` moves it most: flipping it moves the torch anchor by +0.800") && c[0].contains("(80% of the gap)") && c[0].contains("(90% of the gap)"), "{}", c[0]);
+    assert!(c[0].contains("The paper's conjecture (the gap is initialisation) does not hold here"), "{}", c[0]);
+    // A subsampled design says first that it is a smoke test, with the jax protocol's steps.
+    let quick = serde_json::json!({"limit_train": 2000, "limit_test": 1000, "epochs": 3});
+    let c = conclusion(&qcreep_reports::study::effects(&v), &v, &quick);
+    assert!(c[0].starts_with("Smoke test, not a finding: 2000 training images × 3 epochs give the jax protocol (batch 1000) 6 optimizer steps"), "{}", c[0]);
+    assert!(qcreep_reports::study::smoke_test(&full).is_none());
+}
+
+#[test]
 fn nothing_separates_is_said() {
     // Two seeds whose differences have opposite signs.
     let cells = vec![cell(0, 0, "jax", 1, [1.0, 0.5], None), cell(1, 0, "jax+init", 1, [1.1, 0.6], None), cell(2, 0, "jax", 2, [1.0, 0.5], None), cell(3, 0, "jax+init", 2, [0.9, 0.4], None)];
     let r = build("s", serde_json::json!({}), &cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>(), cells);
-    let c = conclusion(&r.effects);
+    let c = conclusion(&r.effects, &r.cells, &r.design);
     assert!(c[0].contains("nothing separates at this scale"), "{}", c[0]);
     assert!(r.groups[0].metrics.get("unitarity").is_none(), "level 0 has no drift series");
 }
