@@ -444,6 +444,18 @@ struct Partial {
     initial_drift: DriftRecord,
     epochs: Vec<EpochRecord>,
     seconds: f64,
+    #[serde(default)]
+    cpu_seconds: f64,
+}
+
+/// User + system CPU time of this process, all threads (fields 14 and 15 of /proc/self/stat, in
+/// USER_HZ = 100 ticks a second on Linux); `None` without /proc.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &s[s.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (u, k): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + k) / 100.0)
 }
 
 fn readout_record(r: qcreep_train::readout::Readout) -> ReadoutRecord {
@@ -494,10 +506,10 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
         None => {
             let t = fresh()?;
             let initial_drift = drift_record(t.drift(test, &drift_idx)?);
-            (t, Partial { id: cell.id.clone(), initial_drift, epochs: Vec::new(), seconds: 0.0 })
+            (t, Partial { id: cell.id.clone(), initial_drift, epochs: Vec::new(), seconds: 0.0, cpu_seconds: 0.0 })
         }
     };
-    let base = part.seconds;
+    let (base, cpu_base, cpu_start) = (part.seconds, part.cpu_seconds, process_cpu_seconds());
     while t.epoch < cfg.epochs {
         let epochs = cfg.epochs;
         t.run_epoch(train, test, &mut |p| progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps }))?;
@@ -513,6 +525,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             readout: t.readout(test, &test_idx)?.map(readout_record),
         });
         part.seconds = base + start.elapsed().as_secs_f64();
+        part.cpu_seconds = cpu_base + process_cpu_seconds().zip(cpu_start).map_or(0.0, |(now, then)| now - then);
         t.save(&ckpt)?;
         qcreep_reports::write_json(&part_path, &part)?;
     }
@@ -534,6 +547,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
         initial_drift: part.initial_drift,
         epochs: part.epochs,
         seconds: Some(part.seconds),
+        cpu_seconds: cpu_start.map(|_| part.cpu_seconds),
     };
     qcreep_reports::write_json(&dir.cell(cell.index), &rec)?;
     let _ = std::fs::remove_dir_all(&work);
@@ -576,7 +590,7 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
                 return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {i} is {:?}, the plan says {:?}", c.id, plan_id.unwrap_or_default()) });
             }
             if let Some((p, prev)) = cells.get(&i) {
-                let strip = |c: &CellRecord| CellRecord { seconds: None, ..c.clone() };
+                let strip = |c: &CellRecord| CellRecord { seconds: None, cpu_seconds: None, ..c.clone() };
                 if strip(prev) != strip(&c) {
                     return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {} differs from {}", c.id, p.display()) });
                 }
@@ -735,4 +749,84 @@ fi
     }
     written.push(submit);
     Ok(written)
+}
+
+/// CPU seconds per training image and epoch (testing included) of a full-data cell, by level,
+/// parameter dtype and batch, measured on the 2-core reference machine at one thread per cell
+/// (`first-epoch`, revision 21e4904f5261: two workers side by side): the fallback of
+/// [`estimate`] where a study folder has no finished cell of that kind.
+pub fn default_rate(level: u8, param_dtype: &str, batch: usize) -> f64 {
+    match (level, param_dtype == "complex", batch >= 1000) {
+        (0, true, _) => 8.7e-5,
+        (0, false, _) => 3.0e-5,
+        (1, true, _) => 1.7e-4,
+        (1, false, _) => 4.8e-5,
+        // Level 2: complex parameters take the Taylor fallback once they drift (issue 18).
+        (_, true, _) => 5.0e-3,
+        (_, false, _) => 3.5e-3,
+    }
+}
+
+/// The estimated CPU time of one level of a study.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LevelEstimate {
+    /// Level.
+    pub level: u8,
+    /// Cells planned.
+    pub cells: usize,
+    /// Cells finished.
+    pub done: usize,
+    /// Estimated CPU hours of all its cells.
+    pub cpu_hours: f64,
+    /// Estimated CPU hours of the unfinished ones.
+    pub cpu_hours_left: f64,
+    /// How many finished cells the rates come from (0: [`default_rate`] only).
+    pub measured_cells: usize,
+}
+
+/// The estimated CPU time per level: each cell's training images × epochs times a rate, the
+/// rate measured from the folder's finished cells of the same level, parameter dtype and batch
+/// (CPU seconds where recorded, else wall seconds) and [`default_rate`] where none is finished.
+pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>) -> Vec<LevelEstimate> {
+    let units = |cfg: &qcreep_train::TrainConfig| {
+        let full = if cfg.dataset == "cifar10" { 50_000 } else { 60_000 };
+        (cfg.limit_train.unwrap_or(full) * cfg.epochs) as f64
+    };
+    let kind = |cfg: &qcreep_train::TrainConfig| (cfg.level, format!("{:?}", cfg.param_dtype).to_lowercase(), cfg.batch);
+    let mut measured: BTreeMap<(u8, String, usize), (f64, f64, usize)> = BTreeMap::new();
+    let cells = spec.plan();
+    for c in &cells {
+        let Some(r) = done.get(&c.index) else { continue };
+        let Some(sec) = r.cpu_seconds.or(r.seconds) else { continue };
+        let cfg = spec.config(c);
+        let e = measured.entry(kind(&cfg)).or_default();
+        e.0 += sec;
+        e.1 += units(&cfg);
+        e.2 += 1;
+    }
+    let mut out: Vec<LevelEstimate> = Vec::new();
+    for &level in &crate::design::blocks(&spec.design).iter().flat_map(|b| b.levels.clone()).fold(Vec::new(), |mut v, l| {
+        if !v.contains(&l) {
+            v.push(l);
+        }
+        v
+    }) {
+        let mut est = LevelEstimate { level, cells: 0, done: 0, cpu_hours: 0.0, cpu_hours_left: 0.0, measured_cells: 0 };
+        for c in cells.iter().filter(|c| c.level == level) {
+            let cfg = spec.config(c);
+            let k = kind(&cfg);
+            let rate = measured.get(&k).map_or_else(|| default_rate(k.0, &k.1, k.2), |m| m.0 / m.1);
+            let h = rate * units(&cfg) / 3600.0;
+            est.cells += 1;
+            est.cpu_hours += h;
+            if done.contains_key(&c.index) {
+                est.done += 1;
+            } else {
+                est.cpu_hours_left += h;
+            }
+        }
+        est.measured_cells = measured.iter().filter(|(k, _)| k.0 == level).map(|(_, v)| v.2).sum();
+        out.push(est);
+    }
+    out
 }

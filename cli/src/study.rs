@@ -143,7 +143,19 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     let cells = spec.plan();
     if args.plan {
         let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "config": spec.config(c) })).collect();
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "schema": study::DESIGN_SCHEMA, "spec": spec, "cells": rows }))?);
+        // Measured cell costs from --out when it holds this study, else the built-in rates.
+        let done = match dir.read_design() {
+            Ok(Some(d)) if d.spec == spec => dir.finished().unwrap_or_default(),
+            _ => Default::default(),
+        };
+        let est = study::estimate(&spec, &done);
+        for e in &est {
+            let from = if e.measured_cells > 0 { format!("rates from {} finished cells in {}", e.measured_cells, dir.root.display()) } else { "built-in rates (qcreep_bench::study::default_rate)".into() };
+            eprintln!("level {}: {} cells ({} finished), estimated CPU time {:.2} h in all, {:.2} h left ({from})", e.level, e.cells, e.done, e.cpu_hours, e.cpu_hours_left);
+        }
+        let (all, left): (f64, f64) = (est.iter().map(|e| e.cpu_hours).sum(), est.iter().map(|e| e.cpu_hours_left).sum());
+        eprintln!("all levels: {:.2} CPU hours, {:.2} left (wall time: divide by the cores that run cells at once)", all, left);
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "schema": study::DESIGN_SCHEMA, "spec": spec, "cells": rows, "estimate": est }))?);
         return Ok(ExitCode::SUCCESS);
     }
     let had_results = dir.prepare(&spec)?;

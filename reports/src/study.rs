@@ -15,7 +15,8 @@
 //!                              "psi_norm_sq_min", "psi_norm_sq_mean", "psi_norm_sq_max",
 //!                              "bias": [f64], "ce_floor_unit", "ce_floor" } } ],
 //!                 // readout: level 2 only, over the whole test sample (qcreep_train::readout)
-//!   "seconds": f64 }                    // wall time (the only field that is not deterministic)
+//!   "seconds": f64,                     // wall time (not deterministic)
+//!   "cpu_seconds": f64 }                // CPU time, all threads (not deterministic)
 //! ```
 //! Accuracies are fractions. Drift measures are `null` where the level has no such layer (see
 //! `qcreep_train::drift`).
@@ -164,6 +165,10 @@ pub struct CellRecord {
     /// Wall time (not deterministic; left out of `study.json`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seconds: Option<f64>,
+    /// CPU time of the process while it trained the cell, all threads (not deterministic; left
+    /// out of `study.json`; absent in cells run before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_seconds: Option<f64>,
 }
 
 /// Mean and sample standard deviation per epoch.
@@ -523,6 +528,7 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
 pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: Vec<CellRecord>) -> StudyReport {
     let mut cells: Vec<CellRecord> = cells.into_iter().map(|mut c| {
         c.seconds = None;
+        c.cpu_seconds = None;
         c
     }).collect();
     cells.sort_by_key(|c| c.index);

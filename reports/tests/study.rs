@@ -30,6 +30,7 @@ fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], 
         initial_drift: DriftRecord::default(),
         epochs,
         seconds: Some(1.0 + index as f64),
+        cpu_seconds: None,
     }
 }
 
