@@ -331,3 +331,43 @@ fn a_claimed_cell_is_refused_and_a_dead_claim_taken_over() {
 fn read_opt(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_default()
 }
+
+#[test]
+fn slurm_two_tasks_for_one_cell_one_runs_one_refuses() {
+    // submit.sh resubmits unfinished cells, so a cell still running on a slow node can get a
+    // second task: the claim lets one run and the other refuse, naming the holder.
+    if !cluster_up() {
+        assert!(std::env::var_os("QCREEP_REQUIRE_SLURM").is_none(), "QCREEP_REQUIRE_SLURM is set but `sinfo` finds no Slurm cluster");
+        eprintln!("SKIPPED slurm_two_tasks_for_one_cell_one_runs_one_refuses: no Slurm cluster here (sinfo fails); .ci/run starts one (.ci/slurm-up)");
+        return;
+    }
+    need_fashion_mnist();
+    let root = tmpdir("slurm-claim");
+    let toml = root.join("claim.toml");
+    std::fs::write(&toml, CLAIM).unwrap();
+    let dir = root.join("run");
+    ok(&study(&["--preset", toml.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--emit", "slurm"]), "--emit slurm");
+    // Two array tasks for cell 0, one CPU each so that both run at once on the one node, each
+    // with an output file of its own.
+    let logs = dir.join("slurm/logs");
+    let submit = |tag: &str| {
+        let o = std::process::Command::new("sbatch")
+            .args(["--parsable", "--array=0", "--cpus-per-task=1"])
+            .arg(format!("--output={}/dup-{tag}-%A_%a.out", logs.display()))
+            .arg(format!("--error={}/dup-{tag}-%A_%a.out", logs.display()))
+            .arg(dir.join("slurm/level2.sbatch"))
+            .output()
+            .unwrap();
+        ok(&o, "sbatch");
+        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    };
+    let (a, b) = (submit("a"), submit("b"));
+    wait_for(&[a.clone(), b.clone()]);
+    let text = |tag: &str, id: &str| read(&logs.join(format!("dup-{tag}-{id}_0.out")));
+    let (ta, tb) = (text("a", &a), text("b", &b));
+    let ran = |t: &str| t.contains("epoch 1/1 done");
+    let refused = |t: &str, other: &str| t.contains("not started: it is claimed by process") && t.contains(&format!("(Slurm job {other}_0)"));
+    assert!((ran(&ta) && refused(&tb, &a)) || (ran(&tb) && refused(&ta, &b)), "one task trains the cell, the other refuses naming the first's job:\n--- task {a}:\n{ta}\n--- task {b}:\n{tb}");
+    assert!(dir.join("cells/0000.json").exists() && !dir.join("claims/0000.json").exists(), "the cell is finished once and its claim released");
+    let _ = std::fs::remove_dir_all(&root);
+}
