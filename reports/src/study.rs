@@ -677,6 +677,9 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         d["device"].as_str().unwrap_or("?"),
         d["dtype"].as_str().unwrap_or("?"),
     ));
+    if let Some(w) = smoke_test(&r.design) {
+        s.push_str(&format!("> **{w}**\n\n"));
+    }
     if !r.missing.is_empty() {
         s.push_str(&format!("**Incomplete: {} cells missing** (first: `{}`); numbers below use the finished cells only.\n\n", r.missing.len(), r.missing[0]));
     }
@@ -764,6 +767,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         let f = |m: &str| g.metrics.get(m).and_then(|s| Some(format!("{:.3e} ± {:.1e}", s.mean.last()?, s.std.last()?))).unwrap_or_else(|| "—".into());
         s.push_str(&format!("| {} | {} | {} | {} | {} | {} |\n", g.dataset, g.level, g.variant, f("unitarity"), f("hermiticity"), f("psi_norm")));
     }
+    s.push_str(&readout_markdown(r));
     s.push_str("\n## Per epoch: anchors beside the authors' own runs\n\nMean ± std over seeds (ours) and the mean of the authors' published per-epoch logs (`fixtures/authors-*`, full datasets) at the same epoch.\n\n");
     for g in r.groups.iter().filter(|g| g.factor.is_none()) {
         let fw = if g.anchor == "torch" { "pytorch" } else { "jax" };
@@ -797,6 +801,49 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
             s.push_str(&format!("![{p}]({p})\n"));
         }
     }
+    s
+}
+
+/// The level-2 readout section: per variant and epoch, the test loss beside the floor the
+/// state's norm puts under it, ‖ψ‖² and the spread of the logits (means over seeds). Empty when
+/// no cell recorded a readout.
+pub fn readout_markdown(r: &StudyReport) -> String {
+    let with: Vec<&CellRecord> = r.cells.iter().filter(|c| c.epochs.iter().any(|e| e.readout.is_some())).collect();
+    if with.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from("## Level 2: the test loss, its floor and the readout\n\nThe head's logits are `z_k = p_k + b_k` with `p_k ≥ 0` and `Σ_k p_k ≤ ‖ψ‖²`, so an image of label `y` has loss at least `log(1 + Σ_{j≠y} e^{b_j − b_y − ‖ψ‖²})` (derived in `qcreep_train::readout`). **floor (‖ψ‖² = 1)**: that bound's mean over the test set with the trained biases, the floor of real parameters, which no training passes without moving the biases; **floor (own ‖ψ‖²)**: with each image's measured norm, a bound for any parameters. Logit range: mean over images of max − min logit; logit std: mean over classes of the std of a logit over the images. Means over seeds.\n\n| dataset | variant | parameters | epoch | test loss | floor (‖ψ‖² = 1) | floor (own ‖ψ‖²) | ‖ψ‖² mean [min, max] | logit range | logit std |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut keys: Vec<(String, String)> = with.iter().map(|c| (c.dataset.clone(), c.variant.clone())).collect();
+    keys.dedup();
+    let mut seen = Vec::new();
+    keys.retain(|k| if seen.contains(k) { false } else { seen.push(k.clone()); true });
+    for (ds, v) in keys {
+        let cs: Vec<&&CellRecord> = with.iter().filter(|c| c.dataset == ds && c.variant == v).collect();
+        let epochs = cs.iter().map(|c| c.epochs.len()).min().unwrap_or(0);
+        let dtype = cs[0].config["param_dtype"].as_str().unwrap_or("?").to_string();
+        for e in 0..epochs {
+            let rs: Vec<&ReadoutRecord> = cs.iter().filter_map(|c| c.epochs[e].readout.as_ref()).collect();
+            if rs.len() != cs.len() {
+                continue;
+            }
+            let m = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|r| f(r)).collect::<Vec<_>>()).0;
+            let lo = rs.iter().map(|r| r.psi_norm_sq_min).fold(f64::INFINITY, f64::min);
+            let hi = rs.iter().map(|r| r.psi_norm_sq_max).fold(f64::NEG_INFINITY, f64::max);
+            s.push_str(&format!(
+                "| {ds} | {v} | {dtype} | {} | {:.4} | {:.4} | {:.4} | {:.4} [{:.4}, {:.4}] | {:.3} | {:.3} |\n",
+                e + 1,
+                m(&|r| r.loss),
+                m(&|r| r.ce_floor_unit),
+                m(&|r| r.ce_floor),
+                m(&|r| r.psi_norm_sq_mean),
+                lo,
+                hi,
+                m(&|r| r.logit_range),
+                m(&|r| r.logit_std)
+            ));
+        }
+    }
+    s.push('\n');
     s
 }
 
