@@ -9,10 +9,14 @@
 //!    difference of means (unequal variances, Welch–Satterthwaite degrees of freedom, rounded
 //!    down so the interval errs wide);
 //! 2. the paper's tables where no log exists: after the first epoch
-//!    `tab:res-avg-{torch,jax}-first-iter`, which print a mean of 5 repetitions and no spread, so
-//!    the interval is a **one-sample** t interval of our mean around the printed value (it holds
-//!    our spread only, and so errs narrow); at the protocol's last epoch `tab:res-avg*` with
-//!    `tab:res-std*` (mean and std of 5 runs): Welch again.
+//!    `tab:res-avg-{torch,jax}-first-iter`, which print a mean of 5 repetitions and no spread; at
+//!    the protocol's last epoch `tab:res-avg*` with `tab:res-std*` (mean and std of 5 runs):
+//!    Welch again.
+//!
+//! Where their side has no spread (a table of means, or a single logged run) the interval takes
+//! their run-to-run spread to be ours: `ours − theirs ± t(n − 1) · s · √(1/n + 1/m)` with `m`
+//! their runs ([`equal_spread`]). An interval of our mean around their value alone would ignore
+//! that their value is itself a mean of `m` noisy runs (or one run) and err narrow.
 //!
 //! Only a study on the full training and test sets is compared (the authors' numbers are on
 //! the full sets; a subsample answers another question), and only at epochs both sides have.
@@ -59,7 +63,7 @@ pub struct Comparison {
     pub diff: f64,
     /// 95% interval of the difference.
     pub ci: Option<(f64, f64)>,
-    /// `Welch (df 7)`, `one-sample t (df 4): the table prints no spread`.
+    /// `Welch (df 7)`, `t (df 4), their spread taken as ours: …`.
     pub method: String,
     /// `reproduced`, `not reproduced` or `no interval`.
     pub verdict: String,
@@ -86,13 +90,14 @@ pub fn welch((m1, s1, n1): (f64, f64, usize), (m2, s2, n2): (f64, f64, usize)) -
     Some(((d - h, d + h), df))
 }
 
-/// One-sample 95% interval of `mean(a) − c` (`None` below two runs).
-pub fn one_sample((m, s, n): (f64, f64, usize), c: f64) -> Option<((f64, f64), usize)> {
-    if n < 2 {
+/// 95% interval of `mean(a) − c` where `c` is the mean of `m` runs whose spread is unknown and
+/// taken to be `a`'s: `± t(n − 1) · s · √(1/n + 1/m)` (`None` below two runs of `a`).
+pub fn equal_spread((mean, s, n): (f64, f64, usize), c: f64, m: usize) -> Option<((f64, f64), usize)> {
+    if n < 2 || m == 0 {
         return None;
     }
-    let h = t975(n - 1) * s / (n as f64).sqrt();
-    Some(((m - c - h, m - c + h), n - 1))
+    let h = t975(n - 1) * s * (1.0 / n as f64 + 1.0 / m as f64).sqrt();
+    Some(((mean - c - h, mean - c + h), n - 1))
 }
 
 fn verdict(ci: Option<(f64, f64)>) -> String {
@@ -139,8 +144,8 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                     let theirs = Side { source: format!("authors' {fw} logs"), n: x.len(), mean: tm, std: (x.len() > 1).then_some(ts) };
                     match welch((om, os, v.len()), (tm, ts, x.len())) {
                         Some((ci, df)) => (theirs, Some(ci), format!("Welch (df {df})")),
-                        None => match one_sample((om, os, v.len()), tm) {
-                            Some((ci, df)) => (theirs, Some(ci), format!("one-sample t (df {df}): a single run of theirs")),
+                        None => match equal_spread((om, os, v.len()), tm, x.len()) {
+                            Some((ci, df)) => (theirs, Some(ci), format!("t (df {df}), their spread taken as ours: a single run of theirs")),
                             None => (theirs, None, "one run on each side".into()),
                         },
                     }
@@ -154,8 +159,8 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                         None => {
                             let tv = t_value(paper, &t, &g.dataset, g.level, m).unwrap_or(f64::NAN);
                             let theirs = Side { source: t.clone(), n: 5, mean: tv, std: None };
-                            let o = one_sample((om, os, v.len()), tv);
-                            (theirs, o.map(|x| x.0), o.map_or("—".into(), |x| format!("one-sample t (df {}): the table prints no spread", x.1)))
+                            let o = equal_spread((om, os, v.len()), tv, 5);
+                            (theirs, o.map(|x| x.0), o.map_or("—".into(), |x| format!("t (df {}), their spread taken as ours: the table prints a mean of 5 runs", x.1)))
                         }
                     }
                 } else {
@@ -224,7 +229,7 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         s.push_str("No anchor cell has an authors' log or a paper table at the same dataset, level and epoch.\n\n");
         return s;
     }
-    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: the authors' per-epoch logs where they exist (Welch's 95% interval of the difference of means, Welch–Satterthwaite df rounded down), else the paper's first-epoch table (a mean of 5 runs without spread: a one-sample t interval of ours around it, which holds our spread only). **reproduced**: the 95% interval of ours − theirs contains 0 for both test accuracy and test loss. Accuracies in %, differences in points.\n\n");
+    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: the authors' per-epoch logs where they exist (Welch's 95% interval of the difference of means, Welch–Satterthwaite df rounded down), else the paper's first-epoch table (a mean of 5 runs without spread). Where their side has no spread (the table, or a single logged run) their run-to-run spread is taken to be ours: ours − theirs ± t·s·√(1/n + 1/m). **reproduced**: the 95% interval of ours − theirs contains 0 for both test accuracy and test loss. Accuracies in %, differences in points.\n\n");
     s.push_str("| dataset | level | anchor | epoch | test acc: ours | theirs | ours − theirs [95%] | test loss: ours | theirs | ours − theirs [95%] | against | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
     keys.dedup();
@@ -292,8 +297,12 @@ mod tests {
         assert_eq!(verdict(Some((0.1, 1.0))), "not reproduced");
         assert_eq!(verdict(Some((-1.0, -0.1))), "not reproduced");
         assert_eq!(verdict(None), "no interval");
-        let ((lo, hi), df) = one_sample((2.0, 1.0, 5), 2.0).unwrap();
+        // s = 1, n = 5, m = 5: half-width t(4)·√0.4 = 2.776·0.6325.
+        let ((lo, hi), df) = equal_spread((2.0, 1.0, 5), 2.0, 5).unwrap();
         assert_eq!(df, 4);
-        assert!(lo < 0.0 && hi > 0.0 && (hi + lo).abs() < 1e-12);
+        assert!((hi - 2.776 * 0.4f64.sqrt()).abs() < 1e-12 && (hi + lo).abs() < 1e-12, "[{lo}, {hi}]");
+        // A single run of theirs: √(1/5 + 1).
+        let ((_, hi), _) = equal_spread((0.0, 1.0, 5), 0.0, 1).unwrap();
+        assert!((hi - 2.776 * 1.2f64.sqrt()).abs() < 1e-12);
     }
 }
