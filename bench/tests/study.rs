@@ -26,6 +26,45 @@ fn presets_are_valid_and_sized_as_documented() {
     assert_eq!(p.plan().len(), 3 * 3 * 12 * 5);
     assert_eq!(p.design.epochs, None, "the paper preset trains each protocol's epochs");
     assert!(StudySpec::preset("slow").is_none());
+    // first-epoch: both anchors × 5 seeds on all three datasets at levels 0–2, then the 10
+    // one-factor variants × 3 seeds on Fashion-MNIST; one epoch, full data.
+    let f = StudySpec::preset("first-epoch").unwrap();
+    f.validate().unwrap();
+    let cells = f.plan();
+    assert_eq!(cells.len(), 3 * 3 * 2 * 5 + 3 * 10 * 3);
+    assert_eq!((f.design.epochs, f.design.limit_train, f.design.limit_test), (Some(1), None, None));
+    let count = |pred: &dyn Fn(&qcreep_bench::design::Cell) -> bool| cells.iter().filter(|c| pred(c)).count();
+    assert_eq!(count(&|c| c.variant.factor.is_none()), 90, "anchors: 3 datasets × 3 levels × 2 × 5 seeds");
+    assert_eq!(count(&|c| c.variant.factor.is_some() && c.dataset == "fashion-mnist" && c.seed <= 3), 90, "variants on Fashion-MNIST only, seeds 1–3");
+    assert!(cells.iter().enumerate().all(|(i, c)| c.index == i), "indices are positions");
+    let mut ids: Vec<&str> = cells.iter().map(|c| c.id.as_str()).collect();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), cells.len(), "every cell once");
+    // horizon: level 2, 3 epochs, anchors and param_dtype variants before protocol and init.
+    let h = StudySpec::preset("horizon").unwrap();
+    h.validate().unwrap();
+    let names: Vec<String> = h.plan().iter().map(|c| c.variant.name.clone()).collect();
+    assert_eq!(names.len(), 24);
+    assert_eq!(&names[..12].iter().map(String::as_str).collect::<Vec<_>>(), &["torch", "torch", "torch", "jax", "jax", "jax", "torch+param_dtype", "torch+param_dtype", "torch+param_dtype", "jax+param_dtype", "jax+param_dtype", "jax+param_dtype"]);
+    assert_eq!(h.design.epochs, Some(3));
+}
+
+#[test]
+fn blocks_in_a_study_file() {
+    let text = format!("{GOOD}\n[[blocks]]\ndatasets = [\"mnist\"]\nlevels = [1]\nvariants = [\"jax\", \"jax+init\"]\nseeds = [7]\n");
+    let s = StudySpec::from_toml(&text, "blocks.toml").unwrap();
+    let cells = s.plan();
+    assert_eq!(cells.len(), 2 * 3 * 3 + 2, "the grid, then the block");
+    assert_eq!(cells.last().unwrap().id, "mnist/level1/jax+init/seed7");
+    // A block that repeats grid cells plans them once.
+    let dup = format!("{GOOD}\n[[blocks]]\ndatasets = [\"fashion-mnist\"]\nlevels = [0]\nvariants = [\"torch\"]\nseeds = [1, 9]\n");
+    assert_eq!(StudySpec::from_toml(&dup, "dup.toml").unwrap().plan().len(), 2 * 3 * 3 + 1);
+    for (bad, key) in [("variants = [\"torch+lr\"]", "blocks[0].variants"), ("variants = []", "blocks[0].variants"), ("speed = 1\nvariants = [\"jax\"]", "speed")] {
+        let text = format!("{GOOD}\n[[blocks]]\ndatasets = [\"mnist\"]\nlevels = [1]\nseeds = [7]\n{bad}\n");
+        let e = StudySpec::from_toml(&text, "b.toml").unwrap_err().to_string();
+        assert!(e.starts_with("b.toml") && e.contains(key), "{bad}: {e}");
+    }
 }
 
 #[test]
