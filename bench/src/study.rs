@@ -38,7 +38,7 @@ use crate::BenchError;
 use crate::design::{Block, Cell, Design, config, plan, variants};
 use qcreep_data::datasets::Dataset;
 use qcreep_train::{SplitRecord, Trainer};
-use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, ReadoutRecord, StudyReport};
+use qcreep_reports::study::{CELL_SCHEMA, CellRecord, DriftRecord, EpochRecord, StudyReport};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -458,21 +458,6 @@ pub fn process_cpu_seconds() -> Option<f64> {
     Some((u + k) / 100.0)
 }
 
-fn readout_record(r: qcreep_train::readout::Readout) -> ReadoutRecord {
-    ReadoutRecord {
-        images: r.images,
-        loss: r.loss,
-        logit_range: r.logit_range,
-        logit_std: r.logit_std,
-        psi_norm_sq_min: r.psi_norm_sq_min,
-        psi_norm_sq_mean: r.psi_norm_sq_mean,
-        psi_norm_sq_max: r.psi_norm_sq_max,
-        bias: r.bias,
-        ce_floor_unit: r.ce_floor_unit,
-        ce_floor: r.ce_floor,
-    }
-}
-
 fn drift_record(d: qcreep_train::drift::Drift) -> DriftRecord {
     DriftRecord { psi_norm: d.psi_norm, unitarity: d.unitarity, hermiticity: d.hermiticity }
 }
@@ -522,7 +507,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             train_acc: m.train_accs[e],
             test_acc: m.test_accs[e],
             drift: drift_record(t.drift(test, &drift_idx)?),
-            readout: t.readout(test, &test_idx)?.map(readout_record),
+            readout: t.readout(test, &test_idx)?,
         });
         part.seconds = base + start.elapsed().as_secs_f64();
         part.cpu_seconds = cpu_base + process_cpu_seconds().zip(cpu_start).map_or(0.0, |(now, then)| now - then);

@@ -168,13 +168,20 @@ fn cluster_up() -> bool {
     std::process::Command::new("sinfo").arg("-h").output().map(|o| o.status.success() && !o.stdout.is_empty()).unwrap_or(false)
 }
 
+/// Whether the one-node cluster is up. .ci/run starts it and sets QCREEP_REQUIRE_SLURM=1:
+/// there, no cluster is a failure. Elsewhere the test says loudly that it did not run.
+fn cluster_or_skip(test: &str) -> bool {
+    if cluster_up() {
+        return true;
+    }
+    assert!(std::env::var_os("QCREEP_REQUIRE_SLURM").is_none(), "QCREEP_REQUIRE_SLURM is set but `sinfo` finds no Slurm cluster");
+    eprintln!("SKIPPED {test}: no Slurm cluster here (sinfo fails); .ci/run starts one (.ci/slurm-up)");
+    false
+}
+
 #[test]
 fn slurm_job_arrays_give_the_local_study() {
-    // .ci/run starts a one-node cluster and sets QCREEP_REQUIRE_SLURM=1: there, no cluster is a
-    // failure. Elsewhere the test says loudly that it did not run.
-    if !cluster_up() {
-        assert!(std::env::var_os("QCREEP_REQUIRE_SLURM").is_none(), "QCREEP_REQUIRE_SLURM is set but `sinfo` finds no Slurm cluster");
-        eprintln!("SKIPPED slurm_job_arrays_give_the_local_study: no Slurm cluster here (sinfo fails); .ci/run starts one (.ci/slurm-up)");
+    if !cluster_or_skip("slurm_job_arrays_give_the_local_study") {
         return;
     }
     need_fashion_mnist();
@@ -336,9 +343,7 @@ fn read_opt(p: &Path) -> String {
 fn slurm_two_tasks_for_one_cell_one_runs_one_refuses() {
     // submit.sh resubmits unfinished cells, so a cell still running on a slow node can get a
     // second task: the claim lets one run and the other refuse, naming the holder.
-    if !cluster_up() {
-        assert!(std::env::var_os("QCREEP_REQUIRE_SLURM").is_none(), "QCREEP_REQUIRE_SLURM is set but `sinfo` finds no Slurm cluster");
-        eprintln!("SKIPPED slurm_two_tasks_for_one_cell_one_runs_one_refuses: no Slurm cluster here (sinfo fails); .ci/run starts one (.ci/slurm-up)");
+    if !cluster_or_skip("slurm_two_tasks_for_one_cell_one_runs_one_refuses") {
         return;
     }
     need_fashion_mnist();

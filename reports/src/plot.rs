@@ -1,8 +1,12 @@
-//! SVG plots of the study (the `plotters` crate): one per dataset, level and metric, mean ± std
-//! bands over seeds per epoch, like the paper's figures. Anchors are drawn thick, the torch-side
-//! variants in warm colours, the jax-side ones in cool colours, the authors' own per-epoch logs
-//! dashed (dark red: PyTorch, dark blue: JAX); axes are labelled and every series is in the
-//! legend (a column of its own, so it hides no curve). A loss axis is log10 when one curve dwarfs the others ([`LOG_LOSS_RATIO`]).
+//! SVG plots of the study (the `plotters` crate): one figure per dataset, level and metric, small
+//! multiples ([`panels`]): a panel with both anchors and the authors' runs, then a panel per factor
+//! with each anchor and the variant that flips it, all on the same axes; mean ± std bands (and
+//! bars, the only marks for a one-epoch study) over seeds, like the paper's figures. Anchors are
+//! drawn thick, the torch-side variants in warm colours, the jax-side ones in cool colours, the
+//! authors' own per-epoch logs dashed with crosses (dark red: PyTorch, dark blue: JAX); axes are
+//! labelled and every series is in the legend (a column of its own, so it hides no curve). The
+//! x-axis is epochs, optimizer steps or images seen ([`XAxis`]). A loss axis is log10 when one
+//! curve dwarfs the others ([`LOG_LOSS_RATIO`]).
 use crate::study::{AuthorLog, Group};
 use plotters::prelude::*;
 
@@ -66,117 +70,6 @@ struct BandPoint {
 
 fn logged(metric: &str, log: bool) -> bool {
     matches!(metric, "psi_norm" | "unitarity" | "hermiticity") || (log && metric.ends_with("loss"))
-}
-
-/// One SVG: every group's `metric` per epoch with a ±1 std band, and the authors' curves.
-/// Returns `None` when no group has the metric.
-pub fn svg(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog]) -> Result<Option<String>, String> {
-    let raw = groups.iter().filter_map(|g| g.metrics.get(metric)).flat_map(|s| s.mean.iter().zip(&s.std).flat_map(|(m, sd)| [m + sd, (m - sd).max(m * 0.5)]).collect::<Vec<_>>());
-    let (rmin, rmax) = raw.fold((f64::INFINITY, 0.0f64), |(a, b), v| if v.is_finite() && v > 0.0 { (a.min(v), b.max(v)) } else { (a, b) });
-    let log = metric.ends_with("loss") && rmax > LOG_LOSS_RATIO * rmin;
-    let transform = |m: &str, v: f64| transform(m, log, v);
-    let mut series: Vec<(String, RGBColor, u32, Vec<BandPoint>)> = Vec::new();
-    for g in groups {
-        let Some(s) = g.metrics.get(metric) else { continue };
-        let pts = (0..s.mean.len())
-            .map(|e| {
-                let (m, sd) = (s.mean[e], s.std[e]);
-                // On a log axis a band edge at or below zero cannot be drawn: the lower edge
-                // stops at the mean there (the legend says so).
-                let lower = if logged(metric, log) && m - sd <= 0.0 { m } else { m - sd };
-                let (a, b) = (transform(metric, lower), transform(metric, m + sd));
-                let mean = transform(metric, m);
-                BandPoint { x: e as f64 + 1.0, mean, lo: a.min(b).min(mean), hi: a.max(b).max(mean) }
-            })
-            .collect();
-        let width = if g.factor.is_none() { 4 } else { 2 };
-        series.push((g.variant.clone(), colour(&g.variant), width, pts));
-    }
-    if series.is_empty() {
-        return Ok(None);
-    }
-    let epochs = series.iter().map(|s| s.3.len()).max().unwrap_or(1).max(2) as f64;
-    let mut authors: Vec<(String, RGBColor, Vec<(f64, f64)>)> = Vec::new();
-    for l in logs {
-        if let Some(v) = l.mean.get(metric) {
-            let pts: Vec<(f64, f64)> = v.iter().take(epochs as usize).enumerate().map(|(e, &y)| (e as f64 + 1.0, transform(metric, y))).collect();
-            if !pts.is_empty() {
-                let c = if l.framework == "pytorch" { RGBColor(90, 0, 0) } else { RGBColor(0, 0, 90) };
-                authors.push((format!("authors' {} ({} runs, full data)", l.framework, l.runs), c, pts));
-            }
-        }
-    }
-    let ys = series.iter().flat_map(|s| s.3.iter().flat_map(|p| [p.lo, p.hi]).collect::<Vec<_>>()).chain(authors.iter().flat_map(|a| a.2.iter().map(|p| p.1).collect::<Vec<_>>()));
-    let (mut lo, mut hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| if y.is_finite() { (a.min(y), b.max(y)) } else { (a, b) });
-    if !lo.is_finite() {
-        return Ok(None);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-3 * hi.abs().max(1.0));
-    lo -= pad;
-    hi += pad;
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, (1120, 600)).into_drawing_area();
-        let e = |x: &dyn std::fmt::Display| x.to_string();
-        root.fill(&WHITE).map_err(|x| e(&x))?;
-        // The legend gets its own column on the right, so it never hides a curve.
-        let (plot, legend) = root.split_horizontally(880);
-        let mut chart = ChartBuilder::on(&plot)
-            .caption(title, ("sans-serif", 20))
-            .margin(14)
-            .x_label_area_size(44)
-            .y_label_area_size(76)
-            .build_cartesian_2d(1f64..epochs, lo..hi)
-            .map_err(|x| e(&x))?;
-        let y_desc = match metric {
-            "psi_norm" | "unitarity" | "hermiticity" => format!("{} (0 drawn at {})", label(metric), LOG_FLOOR.log10()),
-            _ if log => format!("log10 {}", label(metric)),
-            _ => label(metric).to_string(),
-        };
-        chart
-            .configure_mesh()
-            .x_desc("epoch")
-            .y_desc(y_desc)
-            .x_labels(epochs as usize)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .light_line_style(WHITE)
-            .draw()
-            .map_err(|x| e(&x))?;
-        for (_, c, w, pts) in &series {
-            let (c, w) = (*c, *w);
-            let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.lo)).collect();
-            poly.extend(pts.iter().rev().map(|p| (p.x, p.hi)));
-            chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(|x| e(&x))?;
-            chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.x, p.mean)), c.stroke_width(w))).map_err(|x| e(&x))?;
-        }
-        for (_, c, pts) in &authors {
-            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2))).map_err(|x| e(&x))?;
-        }
-        let mut head = vec!["bands: ± 1 std over seeds"];
-        if logged(metric, log) {
-            head.extend(["(log axis: the lower edge stops", "at the mean where mean − std ≤ 0)"]);
-        }
-        let mut y = 14;
-        for h in head {
-            legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
-            y += 16;
-        }
-        y += 14;
-        for (name, c, w, _) in &series {
-            legend.draw(&PathElement::new(vec![(10, y), (40, y)], c.stroke_width(*w))).map_err(|x| e(&x))?;
-            legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
-            y += 22;
-        }
-        for (name, c, _) in &authors {
-            for x0 in [10, 24] {
-                legend.draw(&PathElement::new(vec![(x0, y), (x0 + 9, y)], c.stroke_width(2))).map_err(|x| e(&x))?;
-            }
-            legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
-            y += 22;
-        }
-        root.present().map_err(|x| e(&x))?;
-    }
-    Ok(Some(out))
 }
 
 /// The x-axis of the small-multiple plots.

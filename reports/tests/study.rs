@@ -1,6 +1,7 @@
 //! The study's statistics, effects, conclusion, report and plots, on synthetic cells whose
 //! answers are known: a factor that shifts every seed by a constant, one that adds only noise,
 //! one that does not act at all.
+use qcreep_reports::plot::XAxis::Epochs;
 use qcreep_reports::study::{CellRecord, DriftRecord, EpochRecord, build, conclusion, dataset_levels, markdown, mean_std, t975, t_interval};
 
 fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], unitarity: Option<f64>) -> CellRecord {
@@ -195,8 +196,8 @@ fn every_plot_renders_with_its_curves() {
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {
         let logs = if m == "test_loss" { vec![&log] } else { vec![] };
-        let svg = qcreep_reports::plot::svg(&format!("synthetic {m}"), m, &groups, &logs).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
-        for needle in ["epoch", qcreep_reports::plot::label(m), "torch+param_dtype"] {
+        let svg = qcreep_reports::plot::panels(&format!("synthetic {m}"), m, &groups, &logs, Epochs, &|_| None).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
+        for needle in ["epoch", qcreep_reports::plot::label(m), "torch+param_dtype", "the anchors and the authors", "`param_dtype` flipped", "`init` flipped", "`train_acc` flipped"] {
             if !svg.contains(needle) {
                 failures.push(format!("{m}: no {needle:?} in the SVG"));
             }
@@ -217,7 +218,11 @@ fn every_plot_renders_with_its_curves() {
     // No plot for a metric nobody has.
     let l0: Vec<_> = vec![cell(0, 0, "jax", 1, [1.0, 0.5], None)];
     let r0 = build("s", serde_json::json!({}), &["x".into()], l0);
-    assert!(qcreep_reports::plot::svg("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[]).unwrap().is_none());
+    assert!(qcreep_reports::plot::panels("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[], Epochs, &|_| None).unwrap().is_none());
+    // Optimizer steps on the x-axis: the torch anchor's epoch (1000 images, batch 200) is 5
+    // steps, so its last mark sits at step 10, and the axis says steps.
+    let svg = qcreep_reports::plot::panels("s", "test_loss", &groups, &[], qcreep_reports::plot::XAxis::Steps, &|_| Some((1000, 200))).unwrap().unwrap();
+    assert!(svg.contains("optimizer steps") && !svg.contains(">epoch<"), "the steps axis is labelled");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 

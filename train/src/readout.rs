@@ -25,7 +25,6 @@ use qcreep_backends::model::{Head, HybridNet};
 use burn::tensor::Device;
 use qcreep_backends::Precision;
 use qcreep_data::datasets::Dataset;
-use serde::{Deserialize, Serialize};
 
 /// `log(1 + Σ_{j≠y} e^{b_j − b_y − r})`: the least loss an image of label `y` can have when its
 /// readout has total mass at most `r` (module docs). Computed without overflow.
@@ -40,32 +39,10 @@ pub fn ce_floor(bias: &[f64], y: usize, r: f64) -> f64 {
     big + ((-big).exp() + a.iter().map(|&x| (x - big).exp()).sum::<f64>()).ln()
 }
 
-/// The readout of a level-2 model over a set of images (module docs).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Readout {
-    /// Images.
-    pub images: usize,
-    /// Mean cross-entropy over them.
-    pub loss: f64,
-    /// Mean over images of `max_k z_k − min_k z_k`: how decided each prediction is.
-    pub logit_range: f64,
-    /// Mean over the ten classes of the standard deviation of `z_k` over the images: how much
-    /// the input moves the logits at all.
-    pub logit_std: f64,
-    /// Smallest `‖ψ‖²`.
-    pub psi_norm_sq_min: f64,
-    /// Mean `‖ψ‖²`.
-    pub psi_norm_sq_mean: f64,
-    /// Largest `‖ψ‖²`.
-    pub psi_norm_sq_max: f64,
-    /// The head's bias (its real part, which is all the output keeps).
-    pub bias: Vec<f64>,
-    /// Mean over the images of `f(b, y_i, 1)`: the floor for a normalised state (real
-    /// parameters); a bound on `loss` whenever every `‖ψ‖² ≤ 1`.
-    pub ce_floor_unit: f64,
-    /// Mean over the images of `f(b, y_i, ‖ψ_i‖²)`: a bound on `loss` for any parameters.
-    pub ce_floor: f64,
-}
+/// The readout of a level-2 model over a set of images (module docs): the study's record of it,
+/// `qcreep_reports::study::ReadoutRecord` (images, loss, logit range and std, ‖ψ‖² min, mean
+/// and max, the bias, and both floors).
+pub use qcreep_reports::study::ReadoutRecord as Readout;
 
 /// The readout of `model` over the images `idx` of `ds`, in batches of `batch`; `None` below
 /// level 2 (no state).
