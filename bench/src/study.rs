@@ -593,6 +593,11 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let (logs, skipped_logs) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
     let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
     report.reproduction = qcreep_reports::reproduce::compare(&report, &logs, &paper);
+    if let Some(line) = qcreep_reports::reproduce::summary(&report.reproduction) {
+        // After the smoke-test line (if any), before the per-gap lines.
+        let at = usize::from(qcreep_reports::study::smoke_test(&report.design).is_some());
+        report.conclusion.insert(at, line);
+    }
     let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;

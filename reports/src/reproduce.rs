@@ -218,6 +218,46 @@ pub fn summary_verdict(cs: &[&Comparison]) -> &'static str {
     }
 }
 
+/// One sentence on the whole comparison: in how many (dataset, level, anchor, epoch) rows the
+/// anchors reproduce the authors, and which rows do not (`None` when nothing was compared).
+pub fn summary(cs: &[Comparison]) -> Option<String> {
+    let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
+    keys.dedup();
+    let mut seen = Vec::new();
+    keys.retain(|k| if seen.contains(k) { false } else { seen.push(k.clone()); true });
+    let verdicts: Vec<((String, u8, String, usize), &str)> = keys
+        .into_iter()
+        .map(|k| {
+            let here: Vec<&Comparison> = cs.iter().filter(|c| c.dataset == k.0 && c.level == k.1 && c.anchor == k.2 && c.epoch == k.3).collect();
+            let v = summary_verdict(&here);
+            (k, v)
+        })
+        .collect();
+    if verdicts.is_empty() {
+        return None;
+    }
+    let ok = verdicts.iter().filter(|v| v.1 == "reproduced").count();
+    let not: Vec<String> = verdicts
+        .iter()
+        .filter(|v| v.1 == "not reproduced")
+        .map(|((ds, l, a, e), _)| {
+            let acc = cs.iter().find(|c| &c.dataset == ds && c.level == *l && &c.anchor == a && c.epoch == *e && c.metric == "test_acc");
+            let d = acc.map(|c| format!(": test accuracy {:+.2} pt{}", 100.0 * c.diff, c.ci.map(|(lo, hi)| format!(" [{:+.2}, {:+.2}]", 100.0 * lo, 100.0 * hi)).unwrap_or_default())).unwrap_or_default();
+            format!("{ds} level {l} {a} anchor, epoch {e}{d}")
+        })
+        .collect();
+    let mut s = format!("The anchors reproduce the authors' runs (test accuracy and test loss, 95% intervals of ours − theirs containing 0) in {ok} of {} dataset × level × anchor × epoch rows", verdicts.len());
+    if !not.is_empty() {
+        s.push_str(&format!("; not in {}: {}", not.len(), not.join("; ")));
+    }
+    let none = verdicts.iter().filter(|v| v.1 == "no interval").count();
+    if none > 0 {
+        s.push_str(&format!("; {none} without an interval"));
+    }
+    s.push('.');
+    Some(s)
+}
+
 /// The markdown section: a summary table per epoch and the full comparison.
 pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
     let mut s = String::from("## Do the anchors reproduce the authors' runs?\n\n");
@@ -230,6 +270,9 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         return s;
     }
     s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: the authors' per-epoch logs where they exist (Welch's 95% interval of the difference of means, Welch–Satterthwaite df rounded down), else the paper's first-epoch table (a mean of 5 runs without spread). Where their side has no spread (the table, or a single logged run) their run-to-run spread is taken to be ours: ours − theirs ± t·s·√(1/n + 1/m). **reproduced**: the 95% interval of ours − theirs contains 0 for both test accuracy and test loss. Accuracies in %, differences in points.\n\n");
+    if let Some(line) = summary(cs) {
+        s.push_str(&format!("{line}\n\n"));
+    }
     s.push_str("| dataset | level | anchor | epoch | test acc: ours | theirs | ours − theirs [95%] | test loss: ours | theirs | ours − theirs [95%] | against | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
     keys.dedup();
@@ -289,6 +332,21 @@ mod tests {
         assert!(welch((1.0, 1.0, 1), (0.0, 1.0, 5)).is_none());
         // Equal variances and sizes: df = 2n − 2 exactly.
         assert_eq!(welch((0.0, 1.0, 5), (0.0, 1.0, 5)).unwrap().1, 8);
+    }
+
+    fn cmp(level: u8, metric: &str, ci: (f64, f64)) -> Comparison {
+        let side = Side { source: "x".into(), n: 5, mean: 0.5, std: Some(0.1) };
+        Comparison { dataset: "cifar10".into(), level, anchor: "jax".into(), epoch: 1, metric: metric.into(), ours: side.clone(), theirs: side, diff: (ci.0 + ci.1) / 2.0, ci: Some(ci), method: "Welch".into(), verdict: verdict(Some(ci)) }
+    }
+
+    #[test]
+    fn summary_names_the_rows_that_do_not_reproduce() {
+        let cs = vec![cmp(0, "test_acc", (-0.1, 0.1)), cmp(0, "test_loss", (-0.1, 0.1)), cmp(1, "test_acc", (-0.12, -0.02)), cmp(1, "test_loss", (-0.1, 0.1)), cmp(1, "train_acc", (0.1, 0.2))];
+        let s = summary(&cs).unwrap();
+        assert!(s.contains("in 1 of 2 dataset × level × anchor × epoch rows; not in 1: cifar10 level 1 jax anchor, epoch 1: test accuracy -7.00 pt [-12.00, -2.00]"), "{s}");
+        // A train metric alone does not decide a row.
+        assert_eq!(summary_verdict(&cs.iter().filter(|c| c.level == 0).chain(std::iter::once(&cs[4])).collect::<Vec<_>>()), "reproduced");
+        assert!(summary(&[]).is_none());
     }
 
     #[test]

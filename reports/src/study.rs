@@ -460,7 +460,7 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
     let mut out: Vec<String> = smoke_test(design).into_iter().collect();
     let epochs = cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
     let ats: &[(&str, &str)] = if epochs <= 1 { &[("first", "after the first (and only) epoch")] } else { &[("first", "first-epoch"), ("final", "final")] };
-    let keys = dataset_levels(effects, |e| (&e.dataset, e.level));
+    let keys = dataset_levels(cells, |c| (&c.dataset, c.level));
     for (ds, level) in keys {
         for &(at, when) in ats {
             for (metric, what, pct) in [("test_loss", "test loss", false), ("test_acc", "test accuracy", true)] {
@@ -496,6 +496,7 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                     }
                 }
                 match sep.first() {
+                    None if here.is_empty() => s.push_str("No one-factor variant was run here, so nothing says which factor the gap comes from."),
                     None => s.push_str("No factor's 95% interval excludes zero; nothing separates at this scale."),
                     Some(top) => {
                         s.push_str(&format!("`{top}` moves it most: flipping it moves {}.", describe(top)));
@@ -520,8 +521,34 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                 out.push(s);
             }
         }
+        if let Some(f) = floor_sentence(cells, &ds, level) {
+            out.push(f);
+        }
     }
     out
+}
+
+/// At level 2, after the last epoch: each anchor's test loss beside the floor its readout puts
+/// under it (`qcreep_train::readout`) and its ‖ψ‖² (`None` without readout records).
+pub fn floor_sentence(cells: &[CellRecord], ds: &str, level: u8) -> Option<String> {
+    let mut parts = Vec::new();
+    for a in ["torch", "jax"] {
+        let rs: Vec<(&CellRecord, &ReadoutRecord)> = cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == a).filter_map(|c| Some((c, c.epochs.last()?.readout.as_ref()?))).collect();
+        if rs.is_empty() {
+            continue;
+        }
+        let m = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|(_, r)| f(r)).collect::<Vec<_>>()).0;
+        let epoch = rs[0].0.epochs.len();
+        let dtype = rs[0].0.config["param_dtype"].as_str().unwrap_or("?").to_string();
+        parts.push(format!(
+            "the {a} anchor ({dtype} parameters) ends epoch {epoch} at test loss {:.3} against a floor of {:.3} for a normalised state and {:.3} for its own ‖ψ‖² (mean {:.3})",
+            m(&|r| r.loss),
+            m(&|r| r.ce_floor_unit),
+            m(&|r| r.ce_floor),
+            m(&|r| r.psi_norm_sq_mean)
+        ));
+    }
+    (!parts.is_empty()).then(|| format!("{ds}, level {level}, the readout: {} (means over seeds; the floor is derived in qcreep_train::readout).", parts.join("; ")))
 }
 
 /// Build `study.json` from the finished cells (any order; wall times dropped).
