@@ -631,7 +631,7 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         }
     }
     qcreep_reports::write_json(&out.join("study.json"), &report)?;
-    let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command);
+    let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command, &qcreep_reports::reproduce::markdown(&report.reproduction, &report));
     qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(Collected { report, plots, skipped_logs })
 }

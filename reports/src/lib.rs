@@ -29,6 +29,7 @@ pub mod paper;
 pub mod perf;
 pub mod plot;
 pub mod reproduce;
+pub mod stats;
 pub mod study;
 
 use serde::{Deserialize, Serialize};

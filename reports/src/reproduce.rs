@@ -26,79 +26,12 @@
 //! spread. The summary verdict of a (dataset, level, anchor, epoch) is on the two test metrics
 //! (accuracy and loss): reproduced when both are.
 use crate::paper::PaperTables;
-use crate::study::{AuthorLog, Group, StudyReport, mean_std, t975};
-use serde::{Deserialize, Serialize};
-
-/// One side of a comparison.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Side {
-    /// Where the numbers come from: `qcreep`, `authors' pytorch logs`, `tab:res-avg-...`.
-    pub source: String,
-    /// Runs.
-    pub n: usize,
-    /// Mean over runs.
-    pub mean: f64,
-    /// Sample standard deviation over runs (`None`: not known, e.g. a table that prints means).
-    pub std: Option<f64>,
-}
-
-/// One comparison (module docs).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Comparison {
-    /// Dataset.
-    pub dataset: String,
-    /// Level.
-    pub level: u8,
-    /// `torch` or `jax`.
-    pub anchor: String,
-    /// 1-based epoch.
-    pub epoch: usize,
-    /// `test_acc`, `test_loss`, `train_acc`, `train_loss`.
-    pub metric: String,
-    /// The anchor's seeds.
-    pub ours: Side,
-    /// The authors'.
-    pub theirs: Side,
-    /// `ours.mean − theirs.mean`.
-    pub diff: f64,
-    /// 95% interval of the difference.
-    pub ci: Option<(f64, f64)>,
-    /// `Welch (df 7)`, `t (df 4), their spread taken as ours: …`.
-    pub method: String,
-    /// `reproduced`, `not reproduced` or `no interval`.
-    pub verdict: String,
-}
+use crate::stats::{equal_spread, mean_std, welch};
+pub use crate::study::{Comparison, Side};
+use crate::study::{AuthorLog, Group, StudyReport};
 
 /// The metrics compared, in report order.
 pub const METRICS: [&str; 4] = ["test_acc", "test_loss", "train_acc", "train_loss"];
-
-/// Welch's 95% interval of `mean(a) − mean(b)` from summaries, with its degrees of freedom
-/// (Welch–Satterthwaite, rounded down). `None` below two runs on a side.
-pub fn welch((m1, s1, n1): (f64, f64, usize), (m2, s2, n2): (f64, f64, usize)) -> Option<((f64, f64), usize)> {
-    if n1 < 2 || n2 < 2 {
-        return None;
-    }
-    let (v1, v2) = (s1 * s1 / n1 as f64, s2 * s2 / n2 as f64);
-    let se = (v1 + v2).sqrt();
-    let d = m1 - m2;
-    if se == 0.0 {
-        return Some(((d, d), n1 + n2 - 2));
-    }
-    let df = (v1 + v2).powi(2) / (v1 * v1 / (n1 - 1) as f64 + v2 * v2 / (n2 - 1) as f64);
-    let df = (df.floor() as usize).max(1);
-    let h = t975(df) * se;
-    Some(((d - h, d + h), df))
-}
-
-/// 95% interval of `mean(a) − c` where `c` is the mean of `m` runs whose spread is unknown and
-/// taken to be `a`'s: `± t(n − 1) · s · √(1/n + 1/m)` (`None` below two runs of `a`).
-pub fn equal_spread((mean, s, n): (f64, f64, usize), c: f64, m: usize) -> Option<((f64, f64), usize)> {
-    if n < 2 || m == 0 {
-        return None;
-    }
-    let h = t975(n - 1) * s * (1.0 / n as f64 + 1.0 / m as f64).sqrt();
-    Some(((mean - c - h, mean - c + h), n - 1))
-}
 
 fn verdict(ci: Option<(f64, f64)>) -> String {
     match ci {

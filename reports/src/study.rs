@@ -43,6 +43,7 @@
 //! `reproduction`, of the authors' logs and the paper's tables), so a study run on a cluster and
 //! the same study run locally give byte-identical files.
 use crate::paper::PaperTables;
+pub use crate::stats::{mean_std, t975, t_interval};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -245,6 +246,46 @@ impl Effect {
 /// How the intervals are computed (stored in `study.json`).
 pub const INTERVAL: &str = "95% Student-t interval of the mean paired difference (variant − anchor, paired by seed), n − 1 degrees of freedom";
 
+/// One side of a comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Side {
+    /// Where the numbers come from: `qcreep`, `authors' pytorch logs`, `tab:res-avg-...`.
+    pub source: String,
+    /// Runs.
+    pub n: usize,
+    /// Mean over runs.
+    pub mean: f64,
+    /// Sample standard deviation over runs (`None`: not known, e.g. a table that prints means).
+    pub std: Option<f64>,
+}
+
+/// One comparison of an anchor with the authors' runs (`crate::reproduce` computes them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// `torch` or `jax`.
+    pub anchor: String,
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// `test_acc`, `test_loss`, `train_acc`, `train_loss`.
+    pub metric: String,
+    /// The anchor's seeds.
+    pub ours: Side,
+    /// The authors'.
+    pub theirs: Side,
+    /// `ours.mean − theirs.mean`.
+    pub diff: f64,
+    /// 95% interval of the difference.
+    pub ci: Option<(f64, f64)>,
+    /// `Welch (df 7)`, `t (df 4), their spread taken as ours: …`.
+    pub method: String,
+    /// `reproduced`, `not reproduced` or `no interval`.
+    pub verdict: String,
+}
+
 /// `study.json` (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StudyReport {
@@ -272,44 +313,10 @@ pub struct StudyReport {
     pub interval: String,
     /// The conclusion, one sentence per dataset and level.
     pub conclusion: Vec<String>,
-    /// The anchors against the authors' runs ([`crate::reproduce`]); empty for a subsampled
+    /// The anchors against the authors' runs (computed by `crate::reproduce`); empty for a subsampled
     /// study or when the collect had no fixtures.
     #[serde(default)]
-    pub reproduction: Vec<crate::reproduce::Comparison>,
-}
-
-/// The two-sided 97.5% quantile of Student's t with `df` degrees of freedom: exact to 3
-/// decimals from a table up to 30, then `1.96 + 2.5/df` (within 0.002 of the true value).
-pub fn t975(df: usize) -> f64 {
-    const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-        2.045, 2.042,
-    ];
-    match df {
-        0 => f64::NAN,
-        1..=30 => T[df - 1],
-        _ => 1.96 + 2.5 / df as f64,
-    }
-}
-
-/// Mean and sample standard deviation (`n − 1`; 0 for one value).
-pub fn mean_std(x: &[f64]) -> (f64, f64) {
-    let n = x.len() as f64;
-    let m = x.iter().sum::<f64>() / n;
-    if x.len() < 2 {
-        return (m, 0.0);
-    }
-    (m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
-}
-
-/// Mean of `d` with its 95% t interval (`None` below two values).
-pub fn t_interval(d: &[f64]) -> (f64, Option<(f64, f64)>) {
-    let (m, s) = mean_std(d);
-    if d.len() < 2 {
-        return (m, None);
-    }
-    let h = t975(d.len() - 1) * s / (d.len() as f64).sqrt();
-    (m, Some((m - h, m + h)))
+    pub reproduction: Vec<Comparison>,
 }
 
 fn group_key(c: &CellRecord) -> (String, u8, String) {
@@ -472,7 +479,7 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                 let (t, j) = (values_at(cells, &ds, level, "torch", metric, at), values_at(cells, &ds, level, "jax", metric, at));
                 let gap = (!t.is_empty() && !j.is_empty()).then(|| {
                     let ((mt, st), (mj, sj)) = (mean_std(&t), mean_std(&j));
-                    (mj - mt, crate::reproduce::welch((mj, sj, j.len()), (mt, st, t.len())).map(|x| x.0))
+                    (mj - mt, crate::stats::welch((mj, sj, j.len()), (mt, st, t.len())).map(|x| x.0))
                 });
                 let share = |e: &Effect| -> String {
                     match gap {
@@ -683,9 +690,9 @@ fn fmt_metric(v: f64, pct: bool) -> String {
     if pct { format!("{:.1}", 100.0 * v) } else { format!("{v:.3}") }
 }
 
-/// `report.md`: conclusion, effects, the paper's tables beside ours, drift, per-epoch anchors
+/// `report.md`: conclusion, `reproduction` (the section `crate::reproduce::markdown` writes), effects, the paper's tables beside ours, drift, per-epoch anchors
 /// beside the authors' logs, plots.
-pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots: &[String], command: &str) -> String {
+pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots: &[String], command: &str, reproduction: &str) -> String {
     let mut s = String::new();
     let d = &r.design;
     s.push_str(&format!("# Discrepancy study `{}`\n\n", r.name));
@@ -716,7 +723,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         s.push_str(&format!("- {c}\n"));
     }
     s.push_str(&format!("\nIntervals: {}. \"identical runs\" means the factor does not act at that level (e.g. parameter dtype at level 0, which has no quantum parameter).\n\n", r.interval));
-    s.push_str(&crate::reproduce::markdown(&r.reproduction, r));
+    s.push_str(reproduction);
     s.push_str("## Effects (variant − anchor)\n\n");
     let keys = dataset_levels(&r.effects, |e| (&e.dataset, e.level));
     for (ds, level) in &keys {

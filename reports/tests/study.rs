@@ -153,7 +153,7 @@ fn missing_cells_are_listed_and_the_report_has_the_paper_beside_ours() {
     let r = build("synthetic", serde_json::json!({"datasets": ["fashion-mnist"], "levels": [2], "seeds": [1, 2, 3, 4], "epochs": 2, "limit_train": 100, "limit_test": null, "subset_seed": 5, "device": "flex", "dtype": "f32"}), &planned, cells);
     assert_eq!(r.missing, [planned.last().unwrap().clone()]);
     let paper = qcreep_reports::paper::PaperTables::bundled().unwrap();
-    let md = markdown(&r, &paper, &[], &["plots/x.svg".into()], "qcreep study --preset x");
+    let md = markdown(&r, &paper, &[], &["plots/x.svg".into()], "qcreep study --preset x", &qcreep_reports::reproduce::markdown(&r.reproduction, &r));
     let mut failures = Vec::new();
     for want in [
         "**Incomplete: 1 cells missing**",
