@@ -114,8 +114,13 @@ impl Claim {
 }
 
 impl Drop for Claim {
+    /// Release the claim, if it is still this process's (another may have taken it over as
+    /// stale, say after this process was stopped for longer than the stale limit).
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        let mine = std::fs::read_to_string(&self.path).ok().and_then(|t| serde_json::from_str::<Holder>(&t).ok()).is_some_and(|h| h.pid == std::process::id() && h.host == hostname());
+        if mine {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 
@@ -248,6 +253,14 @@ mod tests {
         }
         drop(c);
         assert!(!path(&d, 3).exists(), "dropping the claim removes its file");
+        // A claim taken over by another process is not removed by the old holder's release.
+        let Claimed::Mine(c) = claim(&d, 3, "x", Duration::from_secs(600)).unwrap() else { panic!("claim refused") };
+        let mut other = Holder::me("x");
+        other.pid = 1;
+        std::fs::write(path(&d, 3), serde_json::to_string(&other).unwrap()).unwrap();
+        drop(c);
+        assert!(path(&d, 3).exists(), "the other process's claim stays");
+        std::fs::remove_file(path(&d, 3)).unwrap();
         assert!(matches!(claim(&d, 3, "x", Duration::from_secs(600)).unwrap(), Claimed::Mine(_)));
         let _ = std::fs::remove_dir_all(&d);
     }
