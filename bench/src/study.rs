@@ -820,3 +820,16 @@ pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>) -> Vec<Lev
     }
     out
 }
+
+/// Threads for each of `workers` processes running cells side by side on this machine: the
+/// available cores shared out (at least one each).
+pub fn threads_per_worker(workers: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (cores / workers.max(1)).max(1)
+}
+
+/// Size this process's global thread pool (before anything has used it); a pool already built
+/// keeps its size, which is what the `Err` says.
+pub fn set_threads(n: usize) -> Result<(), String> {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| e.to_string())
+}

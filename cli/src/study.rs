@@ -51,6 +51,15 @@ pub struct StudyArgs {
     /// by a live process is skipped (or, with --cell, refused with exit status 3).
     #[arg(long, default_value_t = qcreep_bench::claim::STALE_AFTER_S)]
     stale_after: u64,
+    /// Run this many cells at a time on this machine: this process and N − 1 more
+    /// `qcreep study --resume` workers on the same folder, each claiming its cells, each with the
+    /// cores shared out (RAYON_NUM_THREADS, unless set); the others' output goes to
+    /// DIR/workers/K.log. The reports are written once all have finished.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// A worker started by --workers: write no reports at the end.
+    #[arg(long, hide = true)]
+    no_collect: bool,
 }
 
 #[derive(clap::Subcommand)]
@@ -206,6 +215,33 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     if had_results && !args.resume {
         bail!("{}: already holds results of this study; pass --resume to continue it or choose another --out", dir.root.display());
     }
+    if args.workers == 0 {
+        bail!("--workers: expected at least 1, found 0");
+    }
+    let mut children = Vec::new();
+    if args.workers > 1 {
+        let threads = std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or_else(|| study::threads_per_worker(args.workers));
+        if let Err(e) = study::set_threads(threads) {
+            eprintln!("warning: this process keeps its thread pool ({e})");
+        }
+        let logs = dir.root.join("workers");
+        std::fs::create_dir_all(&logs)?;
+        let exe = std::env::current_exe()?;
+        for k in 1..args.workers {
+            let log = logs.join(format!("{k}.log"));
+            let f = std::fs::File::create(&log).map_err(|e| anyhow!("{}: {e}", log.display()))?;
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.arg("study").arg("--out").arg(&args.out).arg("--resume").arg("--no-collect").arg("--stale-after").arg(args.stale_after.to_string());
+            if let Some(d) = &args.data {
+                cmd.arg("--data").arg(d);
+            }
+            cmd.env("RAYON_NUM_THREADS", threads.to_string()).stdout(f.try_clone()?).stderr(f);
+            children.push((k, log, cmd.spawn().map_err(|e| anyhow!("starting worker {k}: {e}"))?));
+            // Let each worker claim its first cell before the next one looks.
+            std::thread::sleep(std::time::Duration::from_millis(300));
+        }
+        eprintln!("{} workers, {threads} thread(s) each; the others' output in {}", args.workers, logs.display());
+    }
     let done = dir.finished()?;
     let weight = |c: &qcreep_bench::design::Cell| {
         let cfg = spec.config(c);
@@ -269,13 +305,26 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         }
     }
     bar.finish_and_clear();
+    let mut worker_failed = false;
+    for (k, log, mut child) in children {
+        let status = child.wait()?;
+        if !status.success() {
+            worker_failed = true;
+            eprintln!("qcreep: worker {k} exited with {status}; its output: {}", log.display());
+        }
+    }
+    // Cells the other workers held are done now, unless one of them failed.
+    let skipped: Vec<String> = skipped.into_iter().filter(|id| cells.iter().find(|c| &c.id == id).is_none_or(|c| !dir.cell(c.index).exists())).collect();
+    if args.no_collect {
+        return Ok(ExitCode::SUCCESS);
+    }
     if !skipped.is_empty() {
         eprintln!("qcreep: {} cells were held by other processes and not run here (first: {}); collect when they finish, or rerun with --resume", skipped.len(), skipped[0]);
     }
     let command = format!("qcreep study --preset {} --out {}", args.preset.as_deref().unwrap_or(&spec.name), args.out.display());
     let c = study::collect(&[args.out.clone()], &args.out, fixtures(args.fixtures.clone()).as_deref(), &command, qcreep_reports::plot::XAxis::Epochs)?;
     print_conclusion(&c, &args.out);
-    Ok(ExitCode::SUCCESS)
+    Ok(if worker_failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }
 
 /// A finished cell in one line: its final test loss and accuracy, its wall time.

@@ -376,3 +376,23 @@ fn slurm_two_tasks_for_one_cell_one_runs_one_refuses() {
     assert!(dir.join("cells/0000.json").exists() && !dir.join("claims/0000.json").exists(), "the cell is finished once and its claim released");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn two_workers_on_one_folder_give_the_study_of_one() {
+    need_fashion_mnist();
+    let root = tmpdir("workers");
+    let toml = root.join("w.toml");
+    std::fs::write(&toml, TINY.replace("levels = [0, 2]", "levels = [0]")).unwrap();
+    let t = toml.to_str().unwrap();
+    let (one, two) = (root.join("one"), root.join("two"));
+    ok(&study(&["--preset", t, "--out", one.to_str().unwrap()]), "one worker");
+    let o = study(&["--preset", t, "--out", two.to_str().unwrap(), "--workers", "2"]);
+    ok(&o, "two workers");
+    assert_eq!(read(&two.join("study.json")), read(&one.join("study.json")), "the same study.json");
+    let log = read(&two.join("workers/1.log"));
+    assert!(log.contains("fashion-mnist/level0/"), "the second worker ran cells: {log}");
+    assert_eq!(std::fs::read_dir(two.join("claims")).unwrap().count(), 0, "every claim released");
+    let o = study(&["--preset", t, "--out", root.join("zero").to_str().unwrap(), "--workers", "0"]);
+    assert_eq!(o.status.code(), Some(2), "--workers 0 is bad input");
+    let _ = std::fs::remove_dir_all(&root);
+}
