@@ -21,6 +21,8 @@
 //! Only a study on the full training and test sets is compared (the authors' numbers are on
 //! the full sets; a subsample answers another question), and only at epochs both sides have.
 //!
+//! Every interval is widened by [`ROUNDING`] (float32 values on both sides).
+//!
 //! Verdict per row: **reproduced** when the 95% interval of `ours − theirs` contains 0, **not
 //! reproduced** when it excludes 0, **no interval** when a side has fewer than 2 runs and no
 //! spread. The summary verdict of a (dataset, level, anchor, epoch) is on the two test metrics
@@ -29,6 +31,17 @@ use crate::paper::PaperTables;
 use crate::stats::{equal_spread, mean_std, welch};
 pub use crate::study::{Comparison, Side};
 use crate::study::{AuthorLog, Group, StudyReport};
+
+/// Every interval is widened by this relative amount on each side: the authors' logs (and our
+/// cells' float32 metrics) hold float32 values, so an accuracy of exactly 10% on both sides
+/// (chance) differs by ~1e-9 after conversion and must still read as the same number.
+pub const ROUNDING: f64 = 1e-6;
+
+/// `ci` widened by [`ROUNDING`] of the larger of the two means on each side.
+pub fn widen((lo, hi): (f64, f64), a: f64, b: f64) -> (f64, f64) {
+    let slack = ROUNDING * a.abs().max(b.abs());
+    (lo - slack, hi + slack)
+}
 
 /// The metrics compared, in report order.
 pub const METRICS: [&str; 4] = ["test_acc", "test_loss", "train_acc", "train_loss"];
@@ -99,6 +112,7 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                 } else {
                     continue;
                 };
+                let ci = ci.map(|ci| widen(ci, om, theirs.mean));
                 out.push(Comparison { dataset: g.dataset.clone(), level: g.level, anchor: g.anchor.clone(), epoch, metric: m.into(), diff: om - theirs.mean, ours: our_side, theirs, verdict: verdict(ci), ci, method });
             }
         }
@@ -280,6 +294,17 @@ mod tests {
         // A train metric alone does not decide a row.
         assert_eq!(summary_verdict(&cs.iter().filter(|c| c.level == 0).chain(std::iter::once(&cs[4])).collect::<Vec<_>>()), "reproduced");
         assert!(summary(&[]).is_none());
+    }
+
+    #[test]
+    fn chance_on_both_sides_is_the_same_number() {
+        // 10% from our cells against 10% stored as float32 by the authors, both without spread.
+        let theirs = 0.1f32 as f64;
+        let ((lo, hi), _) = equal_spread((0.1, 0.0, 2), theirs, 1).unwrap();
+        assert_eq!(verdict(Some((lo, hi))), "not reproduced", "the bare interval is a point off zero");
+        assert_eq!(verdict(Some(widen((lo, hi), 0.1, theirs))), "reproduced");
+        // A real difference is not hidden by the slack.
+        assert_eq!(verdict(Some(widen((0.001, 0.002), 0.1, 0.1))), "not reproduced");
     }
 
     #[test]

@@ -520,6 +520,8 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                         "holds here: `init` is the factor that moves it most".to_string()
                     } else if of("init").iter().any(|e| e.separates()) {
                         format!("holds only in part: `init` separates (it moves {}), but `{}` moves it more", describe("init"), sep[0])
+                    } else if of("init").iter().all(|e| e.ci_low.is_none()) {
+                        format!("cannot be judged yet: `init` moves {}, with one seed and so no interval", describe("init"))
                     } else {
                         format!("does not hold here: `init` moves {}, intervals that contain zero", describe("init"))
                     };
