@@ -504,6 +504,13 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                 }
                 match sep.first() {
                     None if here.is_empty() => s.push_str("No one-factor variant was run here, so nothing says which factor the gap comes from."),
+                    None if here.iter().all(|e| e.ci_low.is_none()) => {
+                        let mut by: Vec<String> = factors.iter().filter(|f| !of(f).iter().all(|e| e.identical)).cloned().collect();
+                        let point = |f: &str| of(f).iter().map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
+                        by.sort_by(|a, b| point(b).total_cmp(&point(a)));
+                        let top: Vec<String> = by.iter().take(2).map(|f| format!("`{f}` ({})", describe(f))).collect();
+                        s.push_str(&format!("One seed per variant so far, so no interval; the largest point estimates: {}.", top.join("; ")));
+                    }
                     None => s.push_str("No factor's 95% interval excludes zero; nothing separates at this scale."),
                     Some(top) => {
                         s.push_str(&format!("`{top}` moves it most: flipping it moves {}.", describe(top)));
