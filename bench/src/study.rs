@@ -606,6 +606,16 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     for (ds, level) in &keys {
         let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
+        // The anchors over the variants' seeds (when the variants have fewer seeds than the
+        // anchors, as in `first-epoch`), for the factor panels.
+        let variant_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_some()).map(|c| c.seed).collect();
+        let anchor_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_none()).map(|c| c.seed).collect();
+        let paired: Vec<qcreep_reports::study::Group> = if !variant_seeds.is_empty() && variant_seeds != anchor_seeds {
+            let subset: Vec<CellRecord> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_none() && variant_seeds.contains(&c.seed)).cloned().collect();
+            qcreep_reports::study::groups(&subset)
+        } else {
+            Vec::new()
+        };
         // One epoch's images and batch per variant (and for the authors' runs: the full
         // training set with their protocol's batch), for the steps and images axes.
         let size = |v: &str| -> Option<(usize, usize)> {
@@ -623,7 +633,7 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         for m in qcreep_reports::study::METRICS {
             let title = format!("{ds}, level {level}: {} (mean ± std over seeds)", qcreep_reports::plot::label(m));
             let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
-            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &logs_here, axis, &size).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
+            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &paired.iter().collect::<Vec<_>>(), &logs_here, axis, &size).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
                 let name = format!("plots/{ds}-level{level}-{m}{}.svg", axis.suffix());
                 qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes())?;
                 plots.push(name);

@@ -127,9 +127,11 @@ fn x_of(axis: XAxis, epoch: f64, size: Option<(usize, usize)>) -> f64 {
 /// authors' curves, then one panel per factor with each anchor and its variant that flips the
 /// factor (thick: anchor, thin: variant; bands and bars ± 1 std over seeds), every panel on the
 /// same axes. `size(variant)` gives an epoch's images and batch for the steps and images axes
-/// (`"authors-pytorch"` / `"authors-jax"` for the authors' runs). Returns `None` when no group
-/// has the metric.
-pub fn panels(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog], axis: XAxis, size: EpochSize) -> Result<Option<String>, String> {
+/// (`"authors-pytorch"` / `"authors-jax"` for the authors' runs). `paired`: the anchors over
+/// the variants' seeds only, drawn in the factor panels instead of the anchors over all their
+/// seeds, so that an anchor and its variant are compared over the same seeds (empty: the
+/// anchors of `groups`). Returns `None` when no group has the metric.
+pub fn panels(title: &str, metric: &str, groups: &[&Group], paired: &[&Group], logs: &[&AuthorLog], axis: XAxis, size: EpochSize) -> Result<Option<String>, String> {
     let raw = groups.iter().filter_map(|g| g.metrics.get(metric)).flat_map(|s| s.mean.iter().zip(&s.std).flat_map(|(m, sd)| [m + sd, (m - sd).max(m * 0.5)]).collect::<Vec<_>>());
     let (rmin, rmax) = raw.fold((f64::INFINITY, 0.0f64), |(a, b), v| if v.is_finite() && v > 0.0 { (a.min(v), b.max(v)) } else { (a, b) });
     let log = metric.ends_with("loss") && rmax > LOG_LOSS_RATIO * rmin;
@@ -178,7 +180,10 @@ pub fn panels(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog],
     factors.retain(|f| if seen.contains(f) { false } else { seen.push(f.clone()); true });
     let mut panels: Vec<(String, Vec<&Group>)> = vec![("the anchors and the authors' runs".into(), groups.iter().copied().filter(|g| g.factor.is_none()).collect())];
     for f in &factors {
-        panels.push((format!("`{f}` flipped"), groups.iter().copied().filter(|g| g.factor.is_none() || g.factor.as_deref() == Some(f.as_str())).collect()));
+        let anchors: Vec<&Group> = if paired.is_empty() { groups.iter().copied().filter(|g| g.factor.is_none()).collect() } else { paired.to_vec() };
+        let mut gs = anchors;
+        gs.extend(groups.iter().copied().filter(|g| g.factor.as_deref() == Some(f.as_str())));
+        panels.push((format!("`{f}` flipped"), gs));
     }
     // Shared axes.
     let all: Vec<BandPoint> = groups.iter().filter_map(|g| band(g)).flatten().collect();
@@ -249,7 +254,8 @@ pub fn panels(title: &str, metric: &str, groups: &[&Group], logs: &[&AuthorLog],
             }
         }
         let mut y = 20;
-        for h in ["thick: anchor, thin: variant", "bands and bars: ± 1 std over seeds", "dashed, ×: the authors' own runs"] {
+        let paired_note = if paired.is_empty() { "" } else { "factor panels: anchors over the variants' seeds" };
+        for h in ["thick: anchor, thin: variant", "bands and bars: ± 1 std over seeds", "dashed, ×: the authors' own runs", paired_note] {
             legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
             y += 16;
         }

@@ -196,7 +196,7 @@ fn every_plot_renders_with_its_curves() {
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {
         let logs = if m == "test_loss" { vec![&log] } else { vec![] };
-        let svg = qcreep_reports::plot::panels(&format!("synthetic {m}"), m, &groups, &logs, Epochs, &|_| None).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
+        let svg = qcreep_reports::plot::panels(&format!("synthetic {m}"), m, &groups, &[], &logs, Epochs, &|_| None).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
         for needle in ["epoch", qcreep_reports::plot::label(m), "torch+param_dtype", "the anchors and the authors", "`param_dtype` flipped", "`init` flipped", "`train_acc` flipped"] {
             if !svg.contains(needle) {
                 failures.push(format!("{m}: no {needle:?} in the SVG"));
@@ -218,10 +218,10 @@ fn every_plot_renders_with_its_curves() {
     // No plot for a metric nobody has.
     let l0: Vec<_> = vec![cell(0, 0, "jax", 1, [1.0, 0.5], None)];
     let r0 = build("s", serde_json::json!({}), &["x".into()], l0);
-    assert!(qcreep_reports::plot::panels("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[], Epochs, &|_| None).unwrap().is_none());
+    assert!(qcreep_reports::plot::panels("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[], &[], Epochs, &|_| None).unwrap().is_none());
     // Optimizer steps on the x-axis: the torch anchor's epoch (1000 images, batch 200) is 5
     // steps, so its last mark sits at step 10, and the axis says steps.
-    let svg = qcreep_reports::plot::panels("s", "test_loss", &groups, &[], qcreep_reports::plot::XAxis::Steps, &|_| Some((1000, 200))).unwrap().unwrap();
+    let svg = qcreep_reports::plot::panels("s", "test_loss", &groups, &[], &[], qcreep_reports::plot::XAxis::Steps, &|_| Some((1000, 200))).unwrap().unwrap();
     assert!(svg.contains("optimizer steps") && !svg.contains(">epoch<"), "the steps axis is labelled");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
