@@ -209,10 +209,16 @@ fn alive(pid: u32, start: Option<u64>) -> bool {
 
 /// Start time of `pid` in clock ticks since boot (field 22 of /proc/PID/stat).
 fn pid_start(pid: u32) -> Option<u64> {
+    proc_stat_field(&pid.to_string(), 22)
+}
+
+/// Field `n` (1-based, as `proc(5)` numbers them, from 3 on) of `/proc/PID/stat`, `PID` a number
+/// or `self`; `None` without it.
+pub fn proc_stat_field(pid: &str, n: usize) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The command name (field 2) is in parentheses and may hold spaces: split after the last ')'.
     let rest = &s[s.rfind(')')? + 1..];
-    rest.split_whitespace().nth(19)?.parse().ok()
+    rest.split_whitespace().nth(n.checked_sub(3)?)?.parse().ok()
 }
 
 /// This machine's host name.

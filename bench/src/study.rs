@@ -451,11 +451,8 @@ struct Partial {
 /// User + system CPU time of this process, all threads (fields 14 and 15 of /proc/self/stat, in
 /// USER_HZ = 100 ticks a second on Linux); `None` without /proc.
 pub fn process_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let rest = &s[s.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let (u, k): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
-    Some((u + k) / 100.0)
+    let (u, k) = (crate::claim::proc_stat_field("self", 14)?, crate::claim::proc_stat_field("self", 15)?);
+    Some((u + k) as f64 / 100.0)
 }
 
 fn drift_record(d: qcreep_train::drift::Drift) -> DriftRecord {
@@ -507,7 +504,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             train_acc: m.train_accs[e],
             test_acc: m.test_accs[e],
             drift: drift_record(t.drift(test, &drift_idx)?),
-            readout: t.readout(test, &test_idx)?,
+            readout: t.readout.take(),
         });
         part.seconds = base + start.elapsed().as_secs_f64();
         part.cpu_seconds = cpu_base + process_cpu_seconds().zip(cpu_start).map_or(0.0, |(now, then)| now - then);
@@ -619,10 +616,10 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         // One epoch's images and batch per variant (and for the authors' runs: the full
         // training set with their protocol's batch), for the steps and images axes.
         let size = |v: &str| -> Option<(usize, usize)> {
-            let full = if ds == "cifar10" { 50_000 } else { 60_000 };
+            let full = qcreep_data::datasets::full_size(ds)?.0;
             match v {
-                "authors-pytorch" => return Some((full, 200)),
-                "authors-jax" => return Some((full, 1000)),
+                "authors-pytorch" => return Some((full, qcreep_train::Protocol::Torch.defaults().0)),
+                "authors-jax" => return Some((full, qcreep_train::Protocol::Jax.defaults().0)),
                 _ => {}
             }
             let c = report.cells.iter().find(|c| &c.dataset == ds && c.level == *level && c.variant == v)?;
@@ -654,8 +651,8 @@ pub fn slurm_resources(spec: &StudySpec, level: u8) -> (usize, usize, usize) {
     let d = &spec.design;
     let per_image = if level == 2 { 4e-3 } else { 1.2e-4 };
     let images = |ds: &str| -> f64 {
-        let (train, test) = if ds == "cifar10" { (50_000.0, 10_000.0) } else { (60_000.0, 10_000.0) };
-        d.limit_train.map_or(train, |l| l as f64) + 0.3 * d.limit_test.map_or(test, |l| l as f64)
+        let (train, test) = qcreep_data::datasets::full_size(ds).unwrap_or((60_000, 10_000));
+        d.limit_train.unwrap_or(train) as f64 + 0.3 * d.limit_test.unwrap_or(test) as f64
     };
     let worst = d.datasets.iter().map(|ds| images(ds)).fold(0.0, f64::max);
     let epochs = d.epochs.unwrap_or(100) as f64;
@@ -752,19 +749,42 @@ fi
 }
 
 /// CPU seconds per training image and epoch (testing included) of a full-data cell, by level,
-/// parameter dtype and batch, measured on the 2-core reference machine at one thread per cell
-/// (`first-epoch`, revision 21e4904f5261: two workers side by side): the fallback of
-/// [`estimate`] where a study folder has no finished cell of that kind.
+/// parameter dtype and batch: the medians of the `first-epoch` cells' wall seconds per training
+/// image (revision 21e4904f5261, one thread a cell, two cells at a time on the 2-core reference
+/// machine; 153 cells). The fallback of [`estimate`] where a study folder has no finished cell
+/// of that kind, and the weights of `qcreep study`'s progress bar.
 pub fn default_rate(level: u8, param_dtype: &str, batch: usize) -> f64 {
     match (level, param_dtype == "complex", batch >= 1000) {
-        (0, true, _) => 8.7e-5,
-        (0, false, _) => 3.0e-5,
-        (1, true, _) => 1.7e-4,
-        (1, false, _) => 4.8e-5,
-        // Level 2: complex parameters take the Taylor fallback once they drift (issue 18).
-        (_, true, _) => 5.0e-3,
-        (_, false, _) => 3.5e-3,
+        (0, true, false) => 8.6e-5,
+        (0, true, true) => 2.4e-5,
+        (0, false, false) => 9.0e-5,
+        (0, false, true) => 2.6e-5,
+        (1, true, false) => 1.7e-4,
+        (1, true, true) => 4.6e-5,
+        (1, false, false) => 1.4e-4,
+        (1, false, true) => 6.7e-5,
+        // Level 2: complex parameters take the Taylor fallback once they drift (issue 18); the
+        // jax protocol scores each batch again after its update.
+        (_, true, false) => 4.7e-3,
+        (_, true, true) => 3.7e-3,
+        (_, false, false) => 3.0e-3,
+        (_, false, true) => 6.2e-3,
     }
+}
+
+/// Training images × epochs of a cell (the unit of [`default_rate`]).
+pub fn image_epochs(cfg: &qcreep_train::TrainConfig) -> f64 {
+    let full = qcreep_data::datasets::full_size(&cfg.dataset).map_or(60_000, |s| s.0);
+    (cfg.limit_train.unwrap_or(full) * cfg.epochs) as f64
+}
+
+/// The CPU seconds [`default_rate`] expects a cell to take.
+pub fn default_cost(cfg: &qcreep_train::TrainConfig) -> f64 {
+    default_rate(cfg.level, &param_dtype_name(cfg), cfg.batch) * image_epochs(cfg)
+}
+
+fn param_dtype_name(cfg: &qcreep_train::TrainConfig) -> String {
+    format!("{:?}", cfg.param_dtype).to_lowercase()
 }
 
 /// The estimated CPU time of one level of a study.
@@ -788,11 +808,8 @@ pub struct LevelEstimate {
 /// rate measured from the folder's finished cells of the same level, parameter dtype and batch
 /// (CPU seconds where recorded, else wall seconds) and [`default_rate`] where none is finished.
 pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>) -> Vec<LevelEstimate> {
-    let units = |cfg: &qcreep_train::TrainConfig| {
-        let full = if cfg.dataset == "cifar10" { 50_000 } else { 60_000 };
-        (cfg.limit_train.unwrap_or(full) * cfg.epochs) as f64
-    };
-    let kind = |cfg: &qcreep_train::TrainConfig| (cfg.level, format!("{:?}", cfg.param_dtype).to_lowercase(), cfg.batch);
+    let units = image_epochs;
+    let kind = |cfg: &qcreep_train::TrainConfig| (cfg.level, param_dtype_name(cfg), cfg.batch);
     let mut measured: BTreeMap<(u8, String, usize), (f64, f64, usize)> = BTreeMap::new();
     let cells = spec.plan();
     for c in &cells {

@@ -111,11 +111,6 @@ fn load_spec(args: &StudyArgs, dir: &StudyDir) -> Result<StudySpec> {
     Ok(spec)
 }
 
-/// Relative cost of one training image at a level (for the ETA; bench/README.md step times).
-fn cost(level: u8) -> u64 {
-    if level == 2 { 70 } else { 1 }
-}
-
 /// Print a line above the bar, or plainly when the bar is hidden (stderr not a terminal: Slurm
 /// output files, CI logs), where indicatif would drop it.
 fn line(bar: &ProgressBar, s: String) {
@@ -243,11 +238,8 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         eprintln!("{} workers, {threads} thread(s) each; the others' output in {}", args.workers, logs.display());
     }
     let done = dir.finished()?;
-    let weight = |c: &qcreep_bench::design::Cell| {
-        let cfg = spec.config(c);
-        let n = cfg.limit_train.unwrap_or(60_000) as u64;
-        n * cfg.epochs as u64 * cost(c.level)
-    };
+    // Each cell weighs its expected CPU time (milliseconds; study::default_rate).
+    let weight = |c: &qcreep_bench::design::Cell| (1e3 * study::default_cost(&spec.config(c))).ceil() as u64;
     let total: u64 = cells.iter().map(weight).sum();
     let bar = ProgressBar::new(total);
     bar.set_style(ProgressStyle::with_template("[{elapsed_precise}] [{bar:30}] {percent:>3}% ETA {eta_precise}  {prefix}  {msg}").expect("template").progress_chars("=> "));
@@ -292,7 +284,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             Ok(r) => {
                 finished += 1;
                 bar.set_position(base + w);
-                // The ETA weighs the cells still to run by images × epochs × level cost.
+                // The ETA weighs the cells still to run by their expected CPU time.
                 let (run, left) = ((base + w - before) as f64, (total - base - w) as f64);
                 let eta = started.elapsed().as_secs_f64() * left / run.max(1.0);
                 line(&bar, format!("{:>4}/{} {}; ETA {}", finished, cells.len(), summary(&r), hms(eta)));

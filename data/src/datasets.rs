@@ -113,6 +113,15 @@ pub fn balanced_subset(labels: &[u8], n: Option<usize>, seed: u64) -> Vec<usize>
 /// The dataset names qcreep knows.
 pub const DATASETS: [&str; 3] = ["mnist", "fashion-mnist", "cifar10"];
 
+/// `(training, test)` images of a dataset in full (SPEC §7); `None` for an unknown name.
+pub fn full_size(name: &str) -> Option<(usize, usize)> {
+    match name {
+        "mnist" | "fashion-mnist" => Some((60_000, 10_000)),
+        "cifar10" => Some((50_000, 10_000)),
+        _ => None,
+    }
+}
+
 /// Largest IDX file accepted after decompression (70,000 28×28 images are 55 MB).
 pub const MAX_IDX_BYTES: u64 = 1 << 30;
 

@@ -165,7 +165,7 @@ pub fn panels(title: &str, metric: &str, groups: &[&Group], paired: &[&Group], l
     let authors: Vec<(String, String, RGBColor, Vec<(f64, f64)>)> = logs
         .iter()
         .filter_map(|l| {
-            let v = l.mean.get(metric)?;
+            let v = l.mean(metric)?;
             let key = format!("authors-{}", l.framework);
             let anchor = if l.framework == "pytorch" { "torch" } else { "jax" };
             let pts: Vec<(f64, f64)> = v.iter().take(epochs).enumerate().map(|(e, &y)| (x_of(axis, e as f64 + 1.0, size(&key)) + jitter(anchor, false), tr(y))).collect();
@@ -174,10 +174,7 @@ pub fn panels(title: &str, metric: &str, groups: &[&Group], paired: &[&Group], l
         })
         .collect();
     // The panels: anchors first, then every factor some variant flips.
-    let mut factors: Vec<String> = groups.iter().filter_map(|g| g.factor.clone()).collect();
-    factors.dedup();
-    let mut seen = Vec::new();
-    factors.retain(|f| if seen.contains(f) { false } else { seen.push(f.clone()); true });
+    let factors: Vec<String> = crate::first_seen(groups.iter().copied().filter(|g| g.factor.is_some()), |g| g.factor.clone().unwrap_or_default());
     let mut panels: Vec<(String, Vec<&Group>)> = vec![("the anchors and the authors' runs".into(), groups.iter().copied().filter(|g| g.factor.is_none()).collect())];
     for f in &factors {
         let anchors: Vec<&Group> = if paired.is_empty() { groups.iter().copied().filter(|g| g.factor.is_none()).collect() } else { paired.to_vec() };
@@ -254,8 +251,8 @@ pub fn panels(title: &str, metric: &str, groups: &[&Group], paired: &[&Group], l
             }
         }
         let mut y = 20;
-        let paired_note = if paired.is_empty() { "" } else { "factor panels: anchors over the variants' seeds" };
-        for h in ["thick: anchor, thin: variant", "bands and bars: ± 1 std over seeds", "dashed, ×: the authors' own runs", paired_note] {
+        let paired_note = (!paired.is_empty()).then_some("factor panels: anchors over the variants' seeds");
+        for h in ["thick: anchor, thin: variant", "bands and bars: ± 1 std over seeds", "dashed, ×: the authors' own runs"].into_iter().chain(paired_note) {
             legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
             y += 16;
         }

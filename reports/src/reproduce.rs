@@ -30,7 +30,7 @@
 use crate::paper::PaperTables;
 use crate::stats::{equal_spread, mean_std, welch};
 pub use crate::study::{Comparison, Side};
-use crate::study::{AuthorLog, Group, StudyReport};
+use crate::study::{AuthorLog, StudyReport, values_at};
 
 /// Every interval is widened by this relative amount on each side: the authors' logs (and our
 /// cells' float32 metrics) hold float32 values, so an accuracy of exactly 10% on both sides
@@ -54,12 +54,6 @@ fn verdict(ci: Option<(f64, f64)>) -> String {
     }
 }
 
-/// The per-seed values of `metric` at `epoch` (1-based) of an anchor group, from the report's
-/// cells.
-fn ours(r: &StudyReport, g: &Group, metric: &str, epoch: usize) -> Vec<f64> {
-    r.cells.iter().filter(|c| c.dataset == g.dataset && c.level == g.level && c.variant == g.variant).filter_map(|c| c.epochs.get(epoch - 1).and_then(|e| e.get(metric))).collect()
-}
-
 /// Whether the study ran on the full training and test sets.
 pub fn full_data(r: &StudyReport) -> bool {
     r.design.get("limit_train").is_none_or(|v| v.is_null()) && r.design.get("limit_test").is_none_or(|v| v.is_null())
@@ -78,7 +72,7 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
         let epochs = g.metrics.get("test_acc").map_or(0, |s| s.mean.len());
         for epoch in 1..=epochs {
             for m in METRICS {
-                let v = ours(r, g, m, epoch);
+                let v = values_at(&r.cells, &g.dataset, g.level, &g.variant, m, &epoch.to_string());
                 if v.is_empty() {
                     continue;
                 }
@@ -95,16 +89,15 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                             None => (theirs, None, "one run on each side".into()),
                         },
                     }
-                } else if let Some((t, std)) = paper_value(paper, &g.dataset, g.level, &g.anchor, m, epoch, last_epoch) {
+                } else if let Some((label, tv, std)) = paper_value(paper, &g.dataset, g.level, &g.anchor, m, epoch, last_epoch) {
                     match std {
-                        Some((s, label)) => {
-                            let theirs = Side { source: format!("{t} and {label}"), n: 5, mean: t_value(paper, &t, &g.dataset, g.level, m).unwrap_or(f64::NAN), std: Some(s) };
-                            let w = welch((om, os, v.len()), (theirs.mean, s, 5));
+                        Some((sd, std_label)) => {
+                            let theirs = Side { source: format!("{label} and {std_label}"), n: 5, mean: tv, std: Some(sd) };
+                            let w = welch((om, os, v.len()), (tv, sd, 5));
                             (theirs, w.map(|x| x.0), w.map_or("—".into(), |x| format!("Welch (df {})", x.1)))
                         }
                         None => {
-                            let tv = t_value(paper, &t, &g.dataset, g.level, m).unwrap_or(f64::NAN);
-                            let theirs = Side { source: t.clone(), n: 5, mean: tv, std: None };
+                            let theirs = Side { source: label, n: 5, mean: tv, std: None };
                             let o = equal_spread((om, os, v.len()), tv, 5);
                             (theirs, o.map(|x| x.0), o.map_or("—".into(), |x| format!("t (df {}), their spread taken as ours: the table prints a mean of 5 runs", x.1)))
                         }
@@ -120,20 +113,20 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
     out
 }
 
-/// The paper's table for this anchor and epoch, and its std table (value, label) when it has one.
-fn paper_value(paper: &PaperTables, ds: &str, level: u8, anchor: &str, metric: &str, epoch: usize, last_epoch: usize) -> Option<(String, Option<(f64, String)>)> {
+/// The paper's table for this anchor and epoch: its label, its value, and the std table's value
+/// and label when it has one.
+fn paper_value(paper: &PaperTables, ds: &str, level: u8, anchor: &str, metric: &str, epoch: usize, last_epoch: usize) -> Option<(String, f64, Option<(f64, String)>)> {
     let suffix = if anchor == "torch" { "" } else { "-jax" };
     if epoch == 1 {
         let label = format!("tab:res-avg-{anchor}-first-iter");
-        t_value(paper, &label, ds, level, metric)?;
-        return Some((label, None));
+        let v = t_value(paper, &label, ds, level, metric)?;
+        return Some((label, v, None));
     }
     if epoch == last_epoch {
-        let label = format!("tab:res-avg{suffix}");
-        let std_label = format!("tab:res-std{suffix}");
-        t_value(paper, &label, ds, level, metric)?;
-        let s = t_value(paper, &std_label, ds, level, metric)?;
-        return Some((label, Some((s, std_label))));
+        let (label, std_label) = (format!("tab:res-avg{suffix}"), format!("tab:res-std{suffix}"));
+        let v = t_value(paper, &label, ds, level, metric)?;
+        let sd = t_value(paper, &std_label, ds, level, metric)?;
+        return Some((label, v, Some((sd, std_label))));
     }
     None
 }
@@ -141,14 +134,7 @@ fn paper_value(paper: &PaperTables, ds: &str, level: u8, anchor: &str, metric: &
 /// A value of a paper table in qcreep's units (fractions for accuracies).
 fn t_value(paper: &PaperTables, label: &str, ds: &str, level: u8, metric: &str) -> Option<f64> {
     let t = paper.tables.iter().find(|t| t.label == label)?;
-    let want = match metric {
-        "train_loss" => "Train Loss",
-        "test_loss" => "Test Loss",
-        "train_acc" => "Train Accuracy",
-        "test_acc" => "Test Accuracy",
-        _ => return None,
-    };
-    let row = t.rows.iter().find(|r| r.dataset == crate::study::paper_dataset(ds) && r.metric == want)?;
+    let row = t.rows.iter().find(|r| r.dataset == crate::study::paper_dataset(ds) && crate::study::metric_key(&r.metric) == Some(metric))?;
     let i = row.levels.iter().position(|&l| l == level)?;
     Some(row.values[i] * t.scale / if row.percent { 100.0 } else { 1.0 })
 }
@@ -165,21 +151,24 @@ pub fn summary_verdict(cs: &[&Comparison]) -> &'static str {
     }
 }
 
+/// A (dataset, level, anchor, epoch) row of the comparison.
+type RowKey = (String, u8, String, usize);
+
+/// The comparisons by row, rows in the order first seen.
+fn rows(cs: &[Comparison]) -> Vec<(RowKey, Vec<&Comparison>)> {
+    crate::first_seen(cs, |c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch))
+        .into_iter()
+        .map(|k| {
+            let here = cs.iter().filter(|c| c.dataset == k.0 && c.level == k.1 && c.anchor == k.2 && c.epoch == k.3).collect();
+            (k, here)
+        })
+        .collect()
+}
+
 /// One sentence on the whole comparison: in how many (dataset, level, anchor, epoch) rows the
 /// anchors reproduce the authors, and which rows do not (`None` when nothing was compared).
 pub fn summary(cs: &[Comparison]) -> Option<String> {
-    let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
-    keys.dedup();
-    let mut seen = Vec::new();
-    keys.retain(|k| if seen.contains(k) { false } else { seen.push(k.clone()); true });
-    let verdicts: Vec<((String, u8, String, usize), &str)> = keys
-        .into_iter()
-        .map(|k| {
-            let here: Vec<&Comparison> = cs.iter().filter(|c| c.dataset == k.0 && c.level == k.1 && c.anchor == k.2 && c.epoch == k.3).collect();
-            let v = summary_verdict(&here);
-            (k, v)
-        })
-        .collect();
+    let verdicts: Vec<(RowKey, &str)> = rows(cs).into_iter().map(|(k, here)| (k, summary_verdict(&here))).collect();
     if verdicts.is_empty() {
         return None;
     }
@@ -221,8 +210,6 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         s.push_str(&format!("{line}\n\n"));
     }
     s.push_str("| dataset | level | anchor | epoch | test acc: ours | theirs | ours − theirs [95%] | test loss: ours | theirs | ours − theirs [95%] | against | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut keys: Vec<(String, u8, String, usize)> = cs.iter().map(|c| (c.dataset.clone(), c.level, c.anchor.clone(), c.epoch)).collect();
-    keys.dedup();
     let fmt_side = |x: &Side, pct: bool| {
         let k = if pct { 100.0 } else { 1.0 };
         let d = if pct { 2 } else { 4 };
@@ -240,8 +227,7 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         };
         if c.verdict == "not reproduced" { format!("**{body}**") } else { body }
     };
-    for (ds, level, anchor, epoch) in &keys {
-        let here: Vec<&Comparison> = cs.iter().filter(|c| &c.dataset == ds && c.level == *level && &c.anchor == anchor && c.epoch == *epoch).collect();
+    for ((ds, level, anchor, epoch), here) in rows(cs) {
         let get = |m: &str| here.iter().find(|c| c.metric == m);
         let (Some(a), Some(l)) = (get("test_acc"), get("test_loss")) else { continue };
         s.push_str(&format!(

@@ -377,10 +377,7 @@ pub fn effects(cells: &[CellRecord]) -> Vec<Effect> {
         let identical = pairs.iter().all(|(a, c)| a.epochs == c.epochs);
         for m in EFFECT_METRICS {
             for at in ["first", "final"] {
-                let pick = |c: &CellRecord| {
-                    let e = if at == "first" { c.epochs.first() } else { c.epochs.last() };
-                    e.and_then(|e| e.get(m))
-                };
+                let pick = |c: &CellRecord| epoch_at(c, at).and_then(|e| e.get(m));
                 let vals: Vec<(f64, f64)> = pairs.iter().filter_map(|(a, c)| Some((pick(a)?, pick(c)?))).collect();
                 if vals.is_empty() {
                     continue;
@@ -452,9 +449,20 @@ pub fn smoke_test(design: &serde_json::Value) -> Option<String> {
     Some(format!("Smoke test, not a finding: {budget}. At this budget the jax anchor barely trains, so which factor moves a metric most says more about the budget than about PyTorch and JAX. The `first-epoch` and `horizon` presets answer the paper's question on full data."))
 }
 
-/// Per-seed values of `metric` after the first or the last epoch (`at`) of a group's cells.
-fn values_at(cells: &[CellRecord], ds: &str, level: u8, variant: &str, metric: &str, at: &str) -> Vec<f64> {
-    cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == variant).filter_map(|c| if at == "first" { c.epochs.first() } else { c.epochs.last() }.and_then(|e| e.get(metric))).collect()
+/// Which epoch of a cell: `"first"`, `"final"` (the last), or the n-th (1-based) as a string
+/// of digits.
+fn epoch_at<'a>(c: &'a CellRecord, at: &str) -> Option<&'a EpochRecord> {
+    match at {
+        "first" => c.epochs.first(),
+        "final" => c.epochs.last(),
+        n => c.epochs.get(n.parse::<usize>().ok()?.checked_sub(1)?),
+    }
+}
+
+/// Per-seed values of `metric` at epoch `at` ([`epoch_at`]: `first`, `final` or `1`, `2`, …) of
+/// one (dataset, level, variant)'s cells.
+pub fn values_at(cells: &[CellRecord], ds: &str, level: u8, variant: &str, metric: &str, at: &str) -> Vec<f64> {
+    cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == variant).filter_map(|c| epoch_at(c, at).and_then(|e| e.get(metric))).collect()
 }
 
 /// The conclusion. A smoke-test line first for a subsampled study ([`smoke_test`]); then, for
@@ -618,10 +626,16 @@ pub struct AuthorLog {
     pub level: u8,
     /// Repetitions averaged.
     pub runs: usize,
-    /// Metric (qcreep's name) → mean per epoch.
-    pub mean: BTreeMap<String, Vec<f64>>,
-    /// Metric → one series per run (each cut to the shortest run's length), for intervals.
+    /// Metric (qcreep's name) → one series per run, each cut to the shortest run's length.
     pub per_run: BTreeMap<String, Vec<Vec<f64>>>,
+}
+
+impl AuthorLog {
+    /// The mean over the runs of `metric` per epoch (`None` where no run logged it).
+    pub fn mean(&self, metric: &str) -> Option<Vec<f64>> {
+        let runs = self.per_run.get(metric).filter(|r| !r.is_empty())?;
+        Some((0..runs[0].len()).map(|e| runs.iter().map(|r| r[e]).sum::<f64>() / runs.len() as f64).collect())
+    }
 }
 
 /// Read the authors' logs under `dir` (`authors-torch/*.json`, `authors-jax/*.json`); files
@@ -670,16 +684,14 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
     let logs = runs
         .into_iter()
         .map(|((fw, ds, level), rs)| {
-            let mut mean = BTreeMap::new();
             let mut per_run = BTreeMap::new();
             for m in ["train_loss", "test_loss", "train_acc", "test_acc"] {
                 let len = rs.iter().map(|r| r.get(m).map_or(0, Vec::len)).min().unwrap_or(0);
                 if len > 0 {
-                    mean.insert(m.to_string(), (0..len).map(|e| rs.iter().map(|r| r[m][e]).sum::<f64>() / rs.len() as f64).collect());
                     per_run.insert(m.to_string(), rs.iter().map(|r| r[m][..len].to_vec()).collect());
                 }
             }
-            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), mean, per_run }
+            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), per_run }
         })
         .collect();
     (logs, skipped)
@@ -828,7 +840,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
                 let sr = &g.metrics[m];
                 let k = if pct { 100.0 } else { 1.0 };
                 let ours = if pct { format!("{:.2} ± {:.2}", k * sr.mean[e], k * sr.std[e]) } else { format!("{:.4} ± {:.4}", sr.mean[e], sr.std[e]) };
-                match log.and_then(|l| l.mean.get(m)).and_then(|v| v.get(e)) {
+                match log.and_then(|l| l.mean(m)).and_then(|v| v.get(e).copied()) {
                     Some(a) if pct => format!("{ours} ({:.2})", k * a),
                     Some(a) => format!("{ours} ({a:.4})"),
                     None => ours,
@@ -856,11 +868,7 @@ pub fn readout_markdown(r: &StudyReport) -> String {
         return String::new();
     }
     let mut s = String::from("## Level 2: the test loss, its floor and the readout\n\nThe head's logits are `z_k = p_k + b_k` with `p_k ≥ 0` and `Σ_k p_k ≤ ‖ψ‖²`, so an image of label `y` has loss at least `log(1 + Σ_{j≠y} e^{b_j − b_y − ‖ψ‖²})` (derived in `qcreep_train::readout`). **floor (‖ψ‖² = 1)**: that bound's mean over the test set with the trained biases, the floor of real parameters, which no training passes without moving the biases; **floor (own ‖ψ‖²)**: with each image's measured norm, a bound for any parameters. Logit range: mean over images of max − min logit; logit std: mean over classes of the std of a logit over the images. Means over seeds.\n\n| dataset | variant | parameters | epoch | test loss | floor (‖ψ‖² = 1) | floor (own ‖ψ‖²) | ‖ψ‖² mean [min, max] | logit range | logit std |\n|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut keys: Vec<(String, String)> = with.iter().map(|c| (c.dataset.clone(), c.variant.clone())).collect();
-    keys.dedup();
-    let mut seen = Vec::new();
-    keys.retain(|k| if seen.contains(k) { false } else { seen.push(k.clone()); true });
-    for (ds, v) in keys {
+    for (ds, v) in crate::first_seen(with.iter().copied(), |c| (c.dataset.clone(), c.variant.clone())) {
         let cs: Vec<&&CellRecord> = with.iter().filter(|c| c.dataset == ds && c.variant == v).collect();
         let epochs = cs.iter().map(|c| c.epochs.len()).min().unwrap_or(0);
         let dtype = cs[0].config["param_dtype"].as_str().unwrap_or("?").to_string();
@@ -890,7 +898,8 @@ pub fn readout_markdown(r: &StudyReport) -> String {
     s
 }
 
-fn metric_key(paper_metric: &str) -> Option<&'static str> {
+/// qcreep's metric name for a row label of the paper's tables (`Test Loss` → `test_loss`).
+pub(crate) fn metric_key(paper_metric: &str) -> Option<&'static str> {
     match paper_metric {
         "Train Loss" => Some("train_loss"),
         "Test Loss" => Some("test_loss"),

@@ -191,8 +191,8 @@ fn every_plot_renders_with_its_curves() {
     let cells = synthetic();
     let r = build("synthetic", serde_json::json!({}), &cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>(), cells);
     let groups: Vec<_> = r.groups.iter().collect();
-    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 5, mean: Default::default(), per_run: Default::default() };
-    log.mean.insert("test_loss".into(), vec![1.4, 1.2, 1.0]);
+    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 5, per_run: Default::default() };
+    log.per_run.insert("test_loss".into(), vec![vec![1.4, 1.2, 1.0]]);
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {
         let logs = if m == "test_loss" { vec![&log] } else { vec![] };

@@ -1,9 +1,10 @@
-//! Scoring a model on a dataset: loss, accuracy and per-class counts, in batches.
+//! Scoring a model on a dataset: loss, accuracy and per-class counts, in batches, and at level 2
+//! the readout of the same pass ([`crate::readout`]).
 use crate::TrainError;
 use qcreep_backends::{Precision, PrecisionExt};
 use qcreep_backends::device::host;
 use qcreep_backends::loss::{argmax, cross_entropy_host};
-use qcreep_backends::model::HybridNet;
+use qcreep_backends::model::{Head, HybridNet};
 use qcreep_data::datasets::Dataset;
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -18,6 +19,8 @@ pub struct Evaluation {
     pub accuracy: f64,
     /// `(correct, total)` per class.
     pub per_class: [(usize, usize); 10],
+    /// At level 2, the readout of the same images ([`crate::readout`]); `None` below.
+    pub readout: Option<crate::readout::Readout>,
 }
 
 impl Evaluation {
@@ -41,13 +44,29 @@ pub fn batch_tensor(ds: &Dataset, idx: &[usize], device: &Device, p: Precision) 
 }
 
 /// Score the images `idx` of `ds` in batches; `progress(done, n, correct)` after each batch.
+///
+/// At level 2 the logits come from the head's final states, `readout(state(features))`, which is
+/// what `HybridNet::forward` computes, so the states' norms for the readout cost nothing more.
 pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, device: &Device, p: Precision, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, TrainError> {
     let n = idx.len();
     let (mut loss, mut ok) = (0.0, 0usize);
     let mut per_class = [(0usize, 0usize); 10];
+    let dru = match &model.head {
+        Head::Dru(d) => Some(d),
+        Head::Linear(_) => None,
+    };
+    let mut readout = dru.map(|d| crate::readout::ReadoutAcc::new(host(&d.bias_re.val())));
     for (c, chunk) in idx.chunks(batch.max(1)).enumerate() {
         let (lo, hi) = (c * batch.max(1), c * batch.max(1) + chunk.len());
-        let logits = host(&model.forward(batch_tensor(ds, chunk, device, p)));
+        let x = batch_tensor(ds, chunk, device, p);
+        let (logits, norms) = match dru {
+            Some(d) => {
+                let psi = d.state(model.features(x).flatten(1, 3));
+                let norms = host(&psi.clone().norm_sqr().sum_dim(1));
+                (host(&d.readout(psi)), norms)
+            }
+            None => (host(&model.forward(x)), Vec::new()),
+        };
         let labels: Vec<usize> = chunk.iter().map(|&i| ds.labels[i] as usize).collect();
         let (l, _) = cross_entropy_host(&logits, &labels);
         if !l.is_finite() {
@@ -61,8 +80,11 @@ pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, de
                 per_class[y].0 += 1;
             }
         }
+        if let Some(r) = readout.as_mut() {
+            r.add(&logits, &norms, &labels);
+        }
         progress(hi, n, ok);
     }
-    Ok(Evaluation { n, loss: loss / n.max(1) as f64, accuracy: ok as f64 / n.max(1) as f64, per_class })
+    Ok(Evaluation { n, loss: loss / n.max(1) as f64, accuracy: ok as f64 / n.max(1) as f64, per_class, readout: readout.map(crate::readout::ReadoutAcc::finish) })
 }
 

@@ -17,14 +17,9 @@
 //! With complex parameters `r` is unbounded and the same bound with each image's own `r_i` still
 //! holds, but it falls as `‖ψ‖²` grows: the loss can go as low as the norm lets it.
 //! `readout_floor` in this module's tests checks the bound against random points of the set and
-//! its attainment at `p = r·e_y`; `cli/tests/horizon.rs` checks it against trained models.
-use crate::TrainError;
-use crate::evaluate::batch_tensor;
-use qcreep_backends::device::host;
-use qcreep_backends::model::{Head, HybridNet};
-use burn::tensor::Device;
-use qcreep_backends::Precision;
-use qcreep_data::datasets::Dataset;
+//! its attainment at `p = r·e_y`; `cli/tests/study.rs` (`level2_readout_and_its_floor_on_trained_models`)
+//! checks it against trained models. The sums are taken during the test evaluation
+//! ([`crate::evaluate::evaluate`], through [`ReadoutAcc`]), from the states and logits it scores.
 
 /// `log(1 + Σ_{j≠y} e^{b_j − b_y − r})`: the least loss an image of label `y` can have when its
 /// readout has total mass at most `r` (module docs). Computed without overflow.
@@ -44,57 +39,71 @@ pub fn ce_floor(bias: &[f64], y: usize, r: f64) -> f64 {
 /// and max, the bias, and both floors).
 pub use qcreep_reports::study::ReadoutRecord as Readout;
 
-/// The readout of `model` over the images `idx` of `ds`, in batches of `batch`; `None` below
-/// level 2 (no state).
-pub fn readout(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, device: &Device, p: Precision) -> Result<Option<Readout>, TrainError> {
-    let Head::Dru(d) = &model.head else { return Ok(None) };
-    let bias: Vec<f64> = host(&d.bias_re.val());
-    let k = bias.len();
-    let n = idx.len();
-    let (mut loss, mut range, mut f1, mut fr) = (0.0, 0.0, 0.0, 0.0);
-    let (mut nmin, mut nmax, mut nsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-    let (mut s1, mut s2) = (vec![0.0; k], vec![0.0; k]);
-    for chunk in idx.chunks(batch.max(1)) {
-        let x = batch_tensor(ds, chunk, device, p);
-        let psi = d.state(model.features(x).flatten(1, 3));
-        let norms = host(&psi.clone().norm_sqr().sum_dim(1));
-        let z = host(&d.readout(psi));
-        for (i, &img) in chunk.iter().enumerate() {
-            let y = ds.labels[img] as usize;
+/// The readout sums over the images of an evaluation, batch by batch; [`evaluate`] feeds it at
+/// level 2 from the same states and logits it scores, so the readout costs no second pass.
+///
+/// [`evaluate`]: crate::evaluate::evaluate
+#[derive(Debug, Clone)]
+pub struct ReadoutAcc {
+    bias: Vec<f64>,
+    n: usize,
+    loss: f64,
+    range: f64,
+    floor_unit: f64,
+    floor: f64,
+    norm_min: f64,
+    norm_max: f64,
+    norm_sum: f64,
+    sum: Vec<f64>,
+    sum_sq: Vec<f64>,
+}
+
+impl ReadoutAcc {
+    /// An empty sum for a head with this bias (its real part).
+    pub fn new(bias: Vec<f64>) -> Self {
+        let k = bias.len();
+        Self { bias, n: 0, loss: 0.0, range: 0.0, floor_unit: 0.0, floor: 0.0, norm_min: f64::INFINITY, norm_max: f64::NEG_INFINITY, norm_sum: 0.0, sum: vec![0.0; k], sum_sq: vec![0.0; k] }
+    }
+
+    /// One batch: its logits (row-major, one row of K a image), each image's `‖ψ‖²` and label.
+    pub fn add(&mut self, z: &[f64], norms: &[f64], labels: &[usize]) {
+        let k = self.bias.len();
+        for (i, (&y, &r)) in labels.iter().zip(norms).enumerate() {
             let zi = &z[i * k..(i + 1) * k];
             let m = zi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let lse = m + zi.iter().map(|v| (v - m).exp()).sum::<f64>().ln();
-            loss += lse - zi[y];
-            range += m - zi.iter().copied().fold(f64::INFINITY, f64::min);
+            self.loss += lse - zi[y];
+            self.range += m - zi.iter().copied().fold(f64::INFINITY, f64::min);
             for (j, &v) in zi.iter().enumerate() {
-                s1[j] += v;
-                s2[j] += v * v;
+                self.sum[j] += v;
+                self.sum_sq[j] += v * v;
             }
-            let r = norms[i];
-            nmin = nmin.min(r);
-            nmax = nmax.max(r);
-            nsum += r;
-            f1 += ce_floor(&bias, y, 1.0);
-            fr += ce_floor(&bias, y, r);
+            self.norm_min = self.norm_min.min(r);
+            self.norm_max = self.norm_max.max(r);
+            self.norm_sum += r;
+            self.floor_unit += ce_floor(&self.bias, y, 1.0);
+            self.floor += ce_floor(&self.bias, y, r);
+            self.n += 1;
         }
     }
-    if !loss.is_finite() {
-        return Err(TrainError::NonFiniteLoss { lo: 0, hi: n, loss });
+
+    /// The means.
+    pub fn finish(self) -> Readout {
+        let (k, nf) = (self.bias.len(), self.n.max(1) as f64);
+        let logit_std = (0..k).map(|j| ((self.sum_sq[j] - self.sum[j] * self.sum[j] / nf) / (nf - 1.0).max(1.0)).max(0.0).sqrt()).sum::<f64>() / k as f64;
+        Readout {
+            images: self.n,
+            loss: self.loss / nf,
+            logit_range: self.range / nf,
+            logit_std,
+            psi_norm_sq_min: self.norm_min,
+            psi_norm_sq_mean: self.norm_sum / nf,
+            psi_norm_sq_max: self.norm_max,
+            bias: self.bias,
+            ce_floor_unit: self.floor_unit / nf,
+            ce_floor: self.floor / nf,
+        }
     }
-    let nf = n.max(1) as f64;
-    let logit_std = (0..k).map(|j| ((s2[j] - s1[j] * s1[j] / nf) / (nf - 1.0).max(1.0)).max(0.0).sqrt()).sum::<f64>() / k as f64;
-    Ok(Some(Readout {
-        images: n,
-        loss: loss / nf,
-        logit_range: range / nf,
-        logit_std,
-        psi_norm_sq_min: nmin,
-        psi_norm_sq_mean: nsum / nf,
-        psi_norm_sq_max: nmax,
-        bias,
-        ce_floor_unit: f1 / nf,
-        ce_floor: fr / nf,
-    }))
 }
 
 #[cfg(test)]

@@ -69,6 +69,8 @@ pub struct Trainer {
     pub epoch: usize,
     /// Metrics so far.
     pub metrics: Metrics,
+    /// At level 2, the readout of the last epoch's test evaluation ([`crate::readout`]).
+    pub readout: Option<crate::readout::Readout>,
     device: Device,
     precision: Precision,
     opts: ModelOptions,
@@ -84,7 +86,7 @@ impl Trainer {
         }
         let params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
         let opts = ModelOptions { convention: cfg.convention()?, prims: qcreep_backends::layers::Primitives::named(&cfg.embedding, &cfg.expm, &cfg.conv)? };
-        Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), precision, opts, device, cfg })
+        Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), readout: None, precision, opts, device, cfg })
     }
 
     /// The model with the current parameters on the plain (non-autodiff) device.
@@ -97,13 +99,6 @@ impl Trainer {
     pub fn drift(&self, ds: &Dataset, idx: &[usize]) -> Result<crate::drift::Drift, TrainError> {
         let m = self.model()?;
         Ok(crate::drift::drift(&m, batch_tensor(ds, idx, &self.device, self.precision)))
-    }
-
-    /// The level-2 readout of the current parameters over the images `idx` of `ds`
-    /// ([`crate::readout`]); `None` below level 2.
-    pub fn readout(&self, ds: &Dataset, idx: &[usize]) -> Result<Option<crate::readout::Readout>, TrainError> {
-        let m = self.model()?;
-        crate::readout::readout(&m, ds, idx, 200, &self.device, self.precision)
     }
 
     /// The training order of epoch `e` (0-based) over `n` samples: a function of `(seed, e)` only.
@@ -154,6 +149,7 @@ impl Trainer {
         self.metrics.train_accs.push(sum_acc / steps as f64);
         self.metrics.test_losses.push(ev.loss);
         self.metrics.test_accs.push(ev.accuracy);
+        self.readout = ev.readout;
         self.epoch += 1;
         Ok(())
     }
