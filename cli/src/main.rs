@@ -154,7 +154,10 @@ enum Cmd {
         batch: usize,
         #[arg(long, value_enum, default_value = "code")]
         convention: ConventionArg,
-        /// Write a `qcreep.evaluate/1` JSON report here.
+        /// Write a `qcreep.evaluate/1` JSON report here: revision, device, dtype, params, level,
+        /// dataset, split, images, data (the split record), loss, accuracy, per_class_accuracy,
+        /// per_class_images, and readout (level 2: `qcreep.study-cell/1`'s readout record, with
+        /// the cross-entropy floor; null below)
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -352,6 +355,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     None => println!("  class {k}: — (no image of this class in the sample)"),
                 }
             }
+            if let Some(r) = &ev.readout {
+                // Level 2: the readout and the cross-entropy floor under the loss (qcreep_train::readout).
+                println!(
+                    "  readout: loss {:.4} against a floor of {:.4} for a normalised state (‖ψ‖² = 1) and {:.4} for the images' own ‖ψ‖² (mean {:.4}, min {:.4}, max {:.4}); logit range {:.3}, logit std {:.3}",
+                    r.loss, r.ce_floor_unit, r.ce_floor, r.psi_norm_sq_mean, r.psi_norm_sq_min, r.psi_norm_sq_max, r.logit_range, r.logit_std
+                );
+            }
             if let Some(p) = &json {
                 let v = serde_json::json!({
                     "schema": "qcreep.evaluate/1",
@@ -363,6 +373,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "loss": loss, "accuracy": acc,
                     "per_class_accuracy": ev.per_class_accuracy(),
                     "per_class_images": per_class.iter().map(|(_, all)| *all).collect::<Vec<_>>(),
+                    "readout": ev.readout,
                 });
                 qcreep_reports::write_json(p, &v)?;
             }

@@ -2,7 +2,8 @@
 //! place) imported and scored on the real Fashion-MNIST test set (Debian `dataset-fashion-mnist`):
 //! each must reproduce the last `test_acc` of its log to within 0.2 percentage points, and so must
 //! the two CIFAR-10 checkpoints on the real CIFAR-10 test set (`.ci/datasets`). Missing fixtures
-//! or a missing dataset fail this test: nothing is skipped.
+//! or a missing dataset fail this test: nothing is skipped. The level-2 checkpoints' readout
+//! (normalised states, the cross-entropy floor under their test loss) is checked too.
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -44,6 +45,27 @@ fn published_fashion_mnist_checkpoints_reproduce_their_logged_test_accuracy() {
         eprintln!("{stem}: {:.2}% vs logged {:.2}%", 100.0 * got, 100.0 * want);
         if (got - want).abs() > 0.002 {
             failures.push(format!("{stem}: {:.2}% vs logged {:.2}%", 100.0 * got, 100.0 * want));
+        }
+        // Level 2 (real parameters, trained 100 epochs): the readout is reported, the state is
+        // normalised (|‖ψ‖² − 1| ≤ 1e-4 over every test image, float32), its loss is the test
+        // loss, and the test loss is not under the floor of a normalised state
+        // (qcreep_train::readout).
+        let r = &v["readout"];
+        if stem.contains("lvl_2") {
+            let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+            let loss = v["loss"].as_f64().unwrap();
+            eprintln!("{stem}: loss {loss:.4}, floor {:.4} (‖ψ‖² = 1), ‖ψ‖² in [{:.6}, {:.6}]", f("ce_floor_unit"), f("psi_norm_sq_min"), f("psi_norm_sq_max"));
+            if !((f("psi_norm_sq_min") - 1.0).abs() <= 1e-4 && (f("psi_norm_sq_max") - 1.0).abs() <= 1e-4) {
+                failures.push(format!("{stem}: real parameters but ‖ψ‖² in [{}, {}]", f("psi_norm_sq_min"), f("psi_norm_sq_max")));
+            }
+            if !((f("loss") - loss).abs() <= 1e-4 * loss) {
+                failures.push(format!("{stem}: readout loss {} vs test loss {loss} (relative 1e-4)", f("loss")));
+            }
+            if !(loss >= f("ce_floor_unit") - 1e-4 && f("ce_floor_unit") > 0.0) {
+                failures.push(format!("{stem}: test loss {loss} under the floor of a normalised state {}", f("ce_floor_unit")));
+            }
+        } else if !r.is_null() {
+            failures.push(format!("{stem}: a readout below level 2: {r}"));
         }
         scored += 1;
     }

@@ -493,7 +493,7 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
                     match gap {
                         // From the torch anchor a factor that explains the gap moves it by +gap,
                         // from the jax anchor by −gap.
-                        Some((g, _)) if g != 0.0 && !e.identical => format!(" ({:.0}% of the gap)", 100.0 * if e.anchor == "torch" { e.mean_diff / g } else { -e.mean_diff / g }),
+                        Some((g, _)) if g != 0.0 && !e.identical => share_of_gap(if e.anchor == "torch" { e.mean_diff / g } else { -e.mean_diff / g }),
                         _ => String::new(),
                     }
                 };
@@ -552,27 +552,64 @@ pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json:
     out
 }
 
-/// At level 2, after the last epoch: each anchor's test loss beside the floor its readout puts
-/// under it (`qcreep_train::readout`) and its ‖ψ‖² (`None` without readout records).
+/// How far a factor moves an anchor, as a fraction `r` of the gap towards the other anchor: a
+/// percentage while it is a share of the gap (|r| ≤ 3), else a multiple, with the direction,
+/// since an effect many times the gap (a diverging variant) is no share of it.
+pub fn share_of_gap(r: f64) -> String {
+    if r.abs() <= 3.0 {
+        format!(" ({:.0}% of the gap)", 100.0 * r)
+    } else {
+        let way = if r > 0.0 { "past the other anchor" } else { "away from the other anchor" };
+        format!(" ({} × the gap, {way}: not a share of it)", num(r.abs()))
+    }
+}
+
+/// A number for a table: four decimals, or scientific notation from 10⁴ on.
+fn num4(x: f64) -> String {
+    if x.abs() >= 1e4 { format!("{x:.4e}") } else { format!("{x:.4}") }
+}
+
+/// A number for a sentence: three decimals, or three significant digits in scientific notation
+/// from 10⁴ on (a diverged loss or norm).
+pub fn num(x: f64) -> String {
+    if x.abs() >= 1e4 { format!("{x:.3e}") } else { format!("{x:.3}") }
+}
+
+/// At level 2, after the last epoch: each anchor's test loss, and its `param_dtype` variant's,
+/// beside the floor its readout puts under it (`qcreep_train::readout`) and its ‖ψ‖², with what
+/// that says: a loss under the floor of a normalised state is reachable only because the state's
+/// norm grew past 1; a loss above it is that far from the floor (`None` without readout records).
 pub fn floor_sentence(cells: &[CellRecord], ds: &str, level: u8) -> Option<String> {
     let mut parts = Vec::new();
-    for a in ["torch", "jax"] {
-        let rs: Vec<(&CellRecord, &ReadoutRecord)> = cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == a).filter_map(|c| Some((c, c.epochs.last()?.readout.as_ref()?))).collect();
+    for v in ["torch", "torch+param_dtype", "jax", "jax+param_dtype"] {
+        let rs: Vec<(&CellRecord, &ReadoutRecord)> = cells.iter().filter(|c| c.dataset == ds && c.level == level && c.variant == v).filter_map(|c| Some((c, c.epochs.last()?.readout.as_ref()?))).collect();
         if rs.is_empty() {
             continue;
         }
-        let m = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|(_, r)| f(r)).collect::<Vec<_>>()).0;
+        let ms = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|(_, r)| f(r)).collect::<Vec<_>>());
+        let m = |f: &dyn Fn(&ReadoutRecord) -> f64| ms(f).0;
         let epoch = rs[0].0.epochs.len();
         let dtype = rs[0].0.config["param_dtype"].as_str().unwrap_or("?").to_string();
+        let who = if v.contains('+') { format!("the {v} variant") } else { format!("the {v} anchor") };
+        let (loss, loss_sd) = ms(&|r| r.loss);
+        let unit = m(&|r| r.ce_floor_unit);
+        let reading = if loss < unit {
+            "below the floor of a normalised state, which only a state with ‖ψ‖² > 1 gets under".to_string()
+        } else if unit >= 0.05 * loss {
+            format!("{:.0}% of it is the floor of a normalised state", 100.0 * unit / loss)
+        } else {
+            format!("{} × the floor of a normalised state, far above any floor", num(loss / unit))
+        };
         parts.push(format!(
-            "the {a} anchor ({dtype} parameters) ends epoch {epoch} at test loss {:.3} against a floor of {:.3} for a normalised state and {:.3} for its own ‖ψ‖² (mean {:.3})",
-            m(&|r| r.loss),
-            m(&|r| r.ce_floor_unit),
-            m(&|r| r.ce_floor),
-            m(&|r| r.psi_norm_sq_mean)
+            "{who} ({dtype} parameters, n {}) ends epoch {epoch} at test loss {} ± {} against a floor of {unit:.3} for a normalised state and {} for its own ‖ψ‖² (mean {}): {reading}",
+            rs.len(),
+            num(loss),
+            num(loss_sd),
+            num(m(&|r| r.ce_floor)),
+            num(m(&|r| r.psi_norm_sq_mean))
         ));
     }
-    (!parts.is_empty()).then(|| format!("{ds}, level {level}, the readout: {} (means over seeds; the floor is derived in qcreep_train::readout).", parts.join("; ")))
+    (!parts.is_empty()).then(|| format!("{ds}, level {level}, the readout: {} (means ± std over seeds; the floor is derived in qcreep_train::readout).", parts.join("; ")))
 }
 
 /// Build `study.json` from the finished cells (any order; wall times dropped).
@@ -822,6 +859,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         let f = |m: &str| g.metrics.get(m).and_then(|s| Some(format!("{:.3e} ± {:.1e}", s.mean.last()?, s.std.last()?))).unwrap_or_else(|| "—".into());
         s.push_str(&format!("| {} | {} | {} | {} | {} | {} |\n", g.dataset, g.level, g.variant, f("unitarity"), f("hermiticity"), f("psi_norm")));
     }
+    s.push('\n');
     s.push_str(&readout_markdown(r));
     s.push_str("\n## Per epoch: anchors beside the authors' own runs\n\nMean ± std over seeds (ours) and the mean of the authors' published per-epoch logs (`fixtures/authors-*`, full datasets) at the same epoch.\n\n");
     for g in r.groups.iter().filter(|g| g.factor.is_none()) {
@@ -867,7 +905,7 @@ pub fn readout_markdown(r: &StudyReport) -> String {
     if with.is_empty() {
         return String::new();
     }
-    let mut s = String::from("## Level 2: the test loss, its floor and the readout\n\nThe head's logits are `z_k = p_k + b_k` with `p_k ≥ 0` and `Σ_k p_k ≤ ‖ψ‖²`, so an image of label `y` has loss at least `log(1 + Σ_{j≠y} e^{b_j − b_y − ‖ψ‖²})` (derived in `qcreep_train::readout`). **floor (‖ψ‖² = 1)**: that bound's mean over the test set with the trained biases, the floor of real parameters, which no training passes without moving the biases; **floor (own ‖ψ‖²)**: with each image's measured norm, a bound for any parameters. Logit range: mean over images of max − min logit; logit std: mean over classes of the std of a logit over the images. Means over seeds.\n\n| dataset | variant | parameters | epoch | test loss | floor (‖ψ‖² = 1) | floor (own ‖ψ‖²) | ‖ψ‖² mean [min, max] | logit range | logit std |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut s = String::from("## Level 2: the test loss, its floor and the readout\n\nThe head's logits are `z_k = p_k + b_k` with `p_k ≥ 0` and `Σ_k p_k ≤ ‖ψ‖²`, so an image of label `y` has loss at least `log(1 + Σ_{j≠y} e^{b_j − b_y − ‖ψ‖²})` (derived in `qcreep_train::readout`). **floor (‖ψ‖² = 1)**: that bound's mean over the test set with the trained biases, the floor of real parameters, which no training passes without moving the biases; **floor (own ‖ψ‖²)**: with each image's measured norm, a bound for any parameters. Logit range: mean over images of max − min logit; logit std: mean over classes of the std of a logit over the images. Means over the n seeds; the test loss and the floors ± their std over seeds.\n\n| dataset | variant | parameters | epoch | n | test loss | floor (‖ψ‖² = 1) | floor (own ‖ψ‖²) | ‖ψ‖² mean [min, max] | logit range | logit std |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (ds, v) in crate::first_seen(with.iter().copied(), |c| (c.dataset.clone(), c.variant.clone())) {
         let cs: Vec<&&CellRecord> = with.iter().filter(|c| c.dataset == ds && c.variant == v).collect();
         let epochs = cs.iter().map(|c| c.epochs.len()).min().unwrap_or(0);
@@ -877,20 +915,26 @@ pub fn readout_markdown(r: &StudyReport) -> String {
             if rs.len() != cs.len() {
                 continue;
             }
-            let m = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|r| f(r)).collect::<Vec<_>>()).0;
+            let ms = |f: &dyn Fn(&ReadoutRecord) -> f64| mean_std(&rs.iter().map(|r| f(r)).collect::<Vec<_>>());
+            let m = |f: &dyn Fn(&ReadoutRecord) -> f64| ms(f).0;
+            let pm = |f: &dyn Fn(&ReadoutRecord) -> f64| {
+                let (mean, std) = ms(f);
+                format!("{} ± {}", num4(mean), num4(std))
+            };
             let lo = rs.iter().map(|r| r.psi_norm_sq_min).fold(f64::INFINITY, f64::min);
             let hi = rs.iter().map(|r| r.psi_norm_sq_max).fold(f64::NEG_INFINITY, f64::max);
             s.push_str(&format!(
-                "| {ds} | {v} | {dtype} | {} | {:.4} | {:.4} | {:.4} | {:.4} [{:.4}, {:.4}] | {:.3} | {:.3} |\n",
+                "| {ds} | {v} | {dtype} | {} | {} | {} | {} | {} | {} [{}, {}] | {} | {} |\n",
                 e + 1,
-                m(&|r| r.loss),
-                m(&|r| r.ce_floor_unit),
-                m(&|r| r.ce_floor),
-                m(&|r| r.psi_norm_sq_mean),
-                lo,
-                hi,
-                m(&|r| r.logit_range),
-                m(&|r| r.logit_std)
+                rs.len(),
+                pm(&|r| r.loss),
+                pm(&|r| r.ce_floor_unit),
+                pm(&|r| r.ce_floor),
+                num4(m(&|r| r.psi_norm_sq_mean)),
+                num4(lo),
+                num4(hi),
+                num(m(&|r| r.logit_range)),
+                num(m(&|r| r.logit_std))
             ));
         }
     }

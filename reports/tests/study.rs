@@ -233,3 +233,74 @@ fn dataset_level_pairs_come_once_each_in_first_seen_order() {
     assert_eq!(keys, vec![("mnist".to_string(), 2), ("fashion-mnist".to_string(), 0), ("mnist".to_string(), 0)]);
     assert!(dataset_levels(&[] as &[(&str, u8)], |&(d, l)| (d, l)).is_empty());
 }
+
+/// The readout sentence reads each anchor and `param_dtype` variant against the floor of a
+/// normalised state: under it only with ‖ψ‖² > 1, else the share of the loss that is floor.
+#[test]
+fn the_readout_sentence_reads_the_loss_against_the_floor() {
+    use qcreep_reports::study::{ReadoutRecord, floor_sentence};
+    let readout = |loss: f64, unit: f64, own: f64, norm: f64| ReadoutRecord {
+        images: 100,
+        loss,
+        logit_range: 1.0,
+        logit_std: 0.1,
+        psi_norm_sq_min: norm,
+        psi_norm_sq_mean: norm,
+        psi_norm_sq_max: norm,
+        bias: vec![0.0; 10],
+        ce_floor_unit: unit,
+        ce_floor: own,
+    };
+    let mut cells = Vec::new();
+    for seed in 1..=3 {
+        // torch anchor: loss 0.46 under the unit floor 1.67 with ‖ψ‖² = 64; jax anchor: 1.9 over 1.52.
+        let mut t = cell(cells.len(), 2, "torch", seed, [0.5, 0.46], None);
+        t.epochs[1].readout = Some(readout(0.46, 1.67, 0.0, 64.0));
+        cells.push(t);
+        let mut j = cell(cells.len(), 2, "jax", seed, [2.1, 1.9], None);
+        j.epochs[1].readout = Some(readout(1.9, 1.52, 1.52, 1.0));
+        cells.push(j);
+    }
+    let s = floor_sentence(&cells, "fashion-mnist", 2).expect("a sentence from the readouts");
+    let mut failures = Vec::new();
+    for want in [
+        "the torch anchor (? parameters, n 3) ends epoch 2 at test loss 0.460 ± 0.000 against a floor of 1.670",
+        "below the floor of a normalised state, which only a state with ‖ψ‖² > 1 gets under",
+        "the jax anchor (? parameters, n 3) ends epoch 2 at test loss 1.900",
+        "80% of it is the floor of a normalised state",
+    ] {
+        if !s.contains(want) {
+            failures.push(format!("sentence lacks {want:?}"));
+        }
+    }
+    if s.contains("param_dtype variant") {
+        failures.push("a variant that was not run is named".into());
+    }
+    assert!(failures.is_empty(), "{}\n{s}", failures.join("\n"));
+    assert!(floor_sentence(&cells, "mnist", 2).is_none(), "no readout on mnist: no sentence");
+}
+
+/// A share of the gap is a percentage while it is one; an effect many times the gap is said to be
+/// a multiple, with its direction.
+#[test]
+fn an_effect_many_times_the_gap_is_no_share_of_it() {
+    use qcreep_reports::study::{num, share_of_gap};
+    let mut failures = Vec::new();
+    for (r, want) in [
+        (0.96, " (96% of the gap)"),
+        (-0.5, " (-50% of the gap)"),
+        (3.0, " (300% of the gap)"),
+        (-177516.0, " (1.775e5 × the gap, away from the other anchor: not a share of it)"),
+        (4.2, " (4.200 × the gap, past the other anchor: not a share of it)"),
+    ] {
+        if share_of_gap(r) != want {
+            failures.push(format!("share_of_gap({r}) = {:?}, expected {want:?}", share_of_gap(r)));
+        }
+    }
+    for (x, want) in [(1.5, "1.500"), (9999.0, "9999.000"), (112207620.9, "1.122e8")] {
+        if num(x) != want {
+            failures.push(format!("num({x}) = {:?}, expected {want:?}", num(x)));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -16,6 +16,14 @@
 //! without moving the biases: with `b = 0` it is `log(1 + 9/e) ≈ 1.4612` (SPEC §6's "≈1.46").
 //! With complex parameters `r` is unbounded and the same bound with each image's own `r_i` still
 //! holds, but it falls as `‖ψ‖²` grows: the loss can go as low as the norm lets it.
+//!
+//! # No bias lowers it on a balanced test set
+//! `f(b, y, 1)` is a log-sum-exp of affine functions of `b`, so convex in `b`, and its mean over a
+//! class-balanced label set is symmetric under permuting the classes. A convex symmetric function
+//! is least where all its arguments agree (average any minimiser over the permutations), and for
+//! `b = c·1` the mean is `log(1 + 9/e) ≈ 1.4612`: no training of real parameters, biases
+//! included, takes the test loss of a balanced set (Fashion-MNIST's, MNIST's, CIFAR-10's: 1,000
+//! images a class) under 1.4612 (`floor_over_biases` below).
 //! `readout_floor` in this module's tests checks the bound against random points of the set and
 //! its attainment at `p = r·e_y`; `cli/tests/study.rs` (`level2_readout_and_its_floor_on_trained_models`)
 //! checks it against trained models. The sums are taken during the test evaluation
@@ -158,6 +166,30 @@ mod tests {
         big[0] = 800.0;
         assert!((ce_floor(&big, 1, 1.0) - (800.0 - 1.0)).abs() < 1e-9);
         assert!(ce_floor(&big, 0, 1.0) < 1e-300);
+        assert!(failures.is_empty(), "{} failures, first: {}", failures.len(), failures[0]);
+    }
+
+    #[test]
+    fn floor_over_biases() {
+        // The mean floor over a balanced label set (one image a class) is at least log(1 + 9/e)
+        // for any biases, with equality for equal biases (module docs): random and structured
+        // biases, collected before asserting.
+        let least = (1.0 + 9.0 / std::f64::consts::E).ln();
+        let mean = |b: &[f64]| (0..10).map(|y| ce_floor(b, y, 1.0)).sum::<f64>() / 10.0;
+        let mut rng = SplitMix64(23);
+        let mut failures = Vec::new();
+        for case in 0..2000 {
+            let scale = [0.01, 0.3, 3.0, 30.0][case % 4];
+            let mut b: Vec<f64> = (0..10).map(|_| scale * (rng.uniform() - 0.5)).collect();
+            if case % 7 == 0 {
+                b = vec![1.234; 10];
+            }
+            let m = mean(&b);
+            let equal = b.iter().all(|&x| x == b[0]);
+            if m < least - 1e-12 || (equal && (m - least).abs() > 1e-12) {
+                failures.push(format!("case {case}: mean floor {m} against log(1 + 9/e) = {least} for biases {b:?}"));
+            }
+        }
         assert!(failures.is_empty(), "{} failures, first: {}", failures.len(), failures[0]);
     }
 }
