@@ -564,15 +564,14 @@ pub fn share_of_gap(r: f64) -> String {
     }
 }
 
-/// A number for a table: four decimals, or scientific notation from 10⁴ on.
-fn num4(x: f64) -> String {
-    if x.abs() >= 1e4 { format!("{x:.4e}") } else { format!("{x:.4}") }
+/// `x` with `d` decimals, in scientific notation from 10⁴ on (a diverged loss or norm).
+fn decimals_or_sci(x: f64, d: usize) -> String {
+    if x.abs() >= 1e4 { format!("{x:.d$e}") } else { format!("{x:.d$}") }
 }
 
-/// A number for a sentence: three decimals, or three significant digits in scientific notation
-/// from 10⁴ on (a diverged loss or norm).
+/// A number for a sentence: [`decimals_or_sci`] with three decimals (tables use four).
 pub fn num(x: f64) -> String {
-    if x.abs() >= 1e4 { format!("{x:.3e}") } else { format!("{x:.3}") }
+    decimals_or_sci(x, 3)
 }
 
 /// At level 2, after the last epoch: each anchor's test loss, and its `param_dtype` variant's,
@@ -919,7 +918,7 @@ pub fn readout_markdown(r: &StudyReport) -> String {
             let m = |f: &dyn Fn(&ReadoutRecord) -> f64| ms(f).0;
             let pm = |f: &dyn Fn(&ReadoutRecord) -> f64| {
                 let (mean, std) = ms(f);
-                format!("{} ± {}", num4(mean), num4(std))
+                format!("{} ± {}", decimals_or_sci(mean, 4), decimals_or_sci(std, 4))
             };
             let lo = rs.iter().map(|r| r.psi_norm_sq_min).fold(f64::INFINITY, f64::min);
             let hi = rs.iter().map(|r| r.psi_norm_sq_max).fold(f64::NEG_INFINITY, f64::max);
@@ -930,9 +929,9 @@ pub fn readout_markdown(r: &StudyReport) -> String {
                 pm(&|r| r.loss),
                 pm(&|r| r.ce_floor_unit),
                 pm(&|r| r.ce_floor),
-                num4(m(&|r| r.psi_norm_sq_mean)),
-                num4(lo),
-                num4(hi),
+                decimals_or_sci(m(&|r| r.psi_norm_sq_mean), 4),
+                decimals_or_sci(lo, 4),
+                decimals_or_sci(hi, 4),
                 num(m(&|r| r.logit_range)),
                 num(m(&|r| r.logit_std))
             ));
