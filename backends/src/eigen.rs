@@ -9,8 +9,9 @@
 //!   defective one (ill-conditioned `V`) from the Taylor fallback.
 //!
 //! # Where it runs
-//! The eigendecomposition runs on the host, in float64, with faer's self-adjoint solver (chosen
-//! by measurement: see `bench/README.md`), a block of samples a thread over the machine's cores;
+//! The eigendecomposition runs on the host, in float64, with [`eigh_real`] (chosen by
+//! measurement: see `bench/README.md`; the level-2 training step's host loop uses the batched
+//! solver of [`crate::eigen_batch`] instead), a sample a task over the machine's cores;
 //! the factors are written in the model's dtype on the host and go to the device without a
 //! conversion pass, and everything else (applying `W`, the
 //! backward) is ordinary Burn tensor arithmetic on the device. So float32 models get factors
@@ -66,10 +67,11 @@ fn evd<T: faer::traits::ComplexField>(a: faer::MatRef<'_, T>) -> (faer::Mat<T>, 
 }
 
 /// `(λ, V)` of a real symmetric `n × n` matrix (row-major, lower triangle read): eigenvalues
-/// ascending, `V` row-major with the eigenvectors as columns. The embedding's solver:
-/// [`eigh_real_ql`] (about 25% faster than [`eigh_real_faer`] for the 128×128 data
-/// Hamiltonians, bench/README.md; both are checked against each other and for their residuals
-/// in `backends/tests/eigen.rs`).
+/// ascending, `V` row-major with the eigenvectors as columns. The per-matrix solver:
+/// [`eigh_real_ql`] (about 20% faster than [`eigh_real_faer`] for the 128×128 data
+/// Hamiltonians, bench/README.md). Many matrices of one size at once go faster through
+/// [`crate::eigen_batch`] (several in the SIMD lanes); all three are checked against each other
+/// and for their residuals in `backends/tests/eigen.rs`.
 pub fn eigh_real(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
     eigh_real_ql(n, a)
 }

@@ -11,9 +11,10 @@
 //!
 //! # What runs where
 //! Burn computes the features, the unitaries `U_i` (tracked, from `ω`) and the readout. The host
-//! pass ([`HostReupload::forward`]), a rayon task a sample: the data Hamiltonian, its float64
-//! eigendecomposition ([`crate::eigen::eigh_real`]), `V` rounded once to the model's dtype, and
-//! the loop, keeping `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
+//! pass ([`HostReupload::forward`]), a rayon task a group of 8 samples: the data Hamiltonians,
+//! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
+//! rounded once to the model's dtype; then a task a sample: the loop, keeping
+//! `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
 //! meet zero-valued leaves, so the loss's backward leaves `ψ̄_L` in their gradients.
 //! [`HostReupload::backward`] then runs the adjoint per sample (`x̄` is the real pair
 //! `(∂L/∂Re x, ∂L/∂Im x)` as a complex number):
@@ -125,22 +126,30 @@ pub struct HostReupload<E> {
     u: [Vec<E>; 2],
 }
 
-/// One sample's eigendecomposition: the data Hamiltonian `(M + Mᵀ)/2` of its zero-padded
-/// features, `λ`, and `V`, `Vᵀ` rounded once to the model's dtype.
-fn decompose<E: Elem>(n: usize, features: usize, v: &[f64], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
+/// A group of samples' eigendecompositions ([`crate::eigen_batch`], up to
+/// [`crate::eigen_batch::Real::LANES`] float64 matrices in the SIMD lanes at once): the data
+/// Hamiltonians `(M + Mᵀ)/2` of their zero-padded features (`v`, `count·features`), `λ`, and `V`,
+/// `Vᵀ` rounded once to the model's dtype.
+fn decompose_group<E: Elem>(n: usize, features: usize, v: &[f64], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
     let nn = n * n;
-    let m = |i: usize, j: usize| {
+    let count = lam.len() / n;
+    let m = |g: usize, i: usize, j: usize| {
         let k = i * n + j;
-        if k < features { v[k] } else { 0.0 }
+        if k < features { v[g * features + k] } else { 0.0 }
     };
-    let h: Vec<f64> = (0..nn).map(|k| 0.5 * (m(k / n, k % n) + m(k % n, k / n))).collect();
-    let (l, cols) = crate::eigen::eigh_real_ql_cols(n, &h);
-    lam.copy_from_slice(&l);
+    let mut cols = vec![0.0f64; count * nn];
+    {
+        let mut out: Vec<crate::eigen_batch::GroupOut<'_>> =
+            lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen_batch::GroupOut { lam, v_cols }).collect();
+        crate::eigen_batch::eigh_group::<f64>(n, count, |g, i, j| 0.5 * (m(g, i, j) + m(g, j, i)), &mut out);
+    }
     // The solver's column-major V is Vᵀ row-major.
     for (o, x) in vt.iter_mut().zip(&cols) {
         *o = E::of(*x);
     }
-    crate::eigen::transpose_square(vt, vv, n);
+    for g in 0..count {
+        crate::eigen::transpose_square(&vt[g * nn..(g + 1) * nn], &mut vv[g * nn..(g + 1) * nn], n);
+    }
 }
 
 /// One sample's loop: the kept vectors and the final state into the given slices.
@@ -268,16 +277,16 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
             qm[k * l2 + layers + i] = -(hr[k] * ai[k] + hi[k] * ar[k]);
         }
     }
-    let mut xm = faer::Mat::<E>::zeros(n, n);
+    // Row-major destinations throughout: no element-wise copies out of faer matrices.
+    let mut x = vec![zero; n * n];
     faer::linalg::matmul::matmul(
-        xm.as_mut(),
+        faer::MatMut::from_row_major_slice_mut(&mut x, n, n),
         faer::Accum::Replace,
         faer::MatRef::from_row_major_slice(&pm, n, l2),
         faer::MatRef::from_row_major_slice(&qm, n, l2).transpose(),
         E::of(1.0),
         faer::Par::Seq,
     );
-    let mut x: Vec<E> = (0..n * n).map(|k| xm[(k / n, k % n)]).collect();
     // m̄ = s·S ∘ X, S_jk = sinc(α_j − α_k), α = sλ/2 (as in eigen::phases_and_divided_differences),
     // branch-free (`eigen::sinc_of_difference`), so the row loop vectorises.
     let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
@@ -294,14 +303,14 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
     }
     // H̄ = V m̄ Vᵀ
     let vm = faer::MatRef::from_row_major_slice(v, n, n);
-    let mut t = faer::Mat::<E>::zeros(n, n);
-    faer::linalg::matmul::matmul(t.as_mut(), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
-    let mut hb = faer::Mat::<E>::zeros(n, n);
-    faer::linalg::matmul::matmul(hb.as_mut(), faer::Accum::Replace, t.as_ref(), vm.transpose(), E::of(1.0), faer::Par::Seq);
-    // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major.
-    for (k, o) in vbar.iter_mut().enumerate().take(features) {
-        let (i, j) = (k / n, k % n);
-        *o = E::of(0.5) * (hb[(i, j)] + hb[(j, i)]);
+    let mut t = vec![zero; n * n];
+    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(&mut t, n, n), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
+    let hb = &mut x;
+    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(hb, n, n), faer::Accum::Replace, faer::MatRef::from_row_major_slice(&t, n, n), vm.transpose(), E::of(1.0), faer::Par::Seq);
+    // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major (H̄ᵀ by the tiled transpose, into t).
+    crate::eigen::transpose_square(hb, &mut t, n);
+    for ((o, a), b) in vbar.iter_mut().zip(hb.iter()).zip(&t).take(features) {
+        *o = E::of(0.5) * (*a + *b);
     }
 }
 
@@ -323,8 +332,9 @@ impl<E: Elem> HostReupload<E> {
         let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
         let (_, (u, extra)) = rayon::join(
             || {
-                let tasks: Vec<_> = chunks(&mut lam, n).into_iter().zip(chunks(&mut vv, nn)).zip(chunks(&mut vt, nn)).enumerate().collect();
-                tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| decompose(n, features, &v[g * features..(g + 1) * features], lam, vv, vt));
+                let w = <f64 as crate::eigen_batch::Real>::LANES;
+                let tasks: Vec<_> = chunks(&mut lam, w * n).into_iter().zip(chunks(&mut vv, w * nn)).zip(chunks(&mut vt, w * nn)).enumerate().collect();
+                tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| decompose_group(n, features, &v[g * w * features..((g + 1) * w * features).min(v.len())], lam, vv, vt));
             },
             unitaries,
         );
@@ -432,15 +442,15 @@ impl<E: Elem> HostReupload<E> {
                 }
                 let o = i * n;
                 let (p_r, p_i, w_r, w_i) = (view(&pbar[0], o, b, n, ln), view(&pbar[1], o, b, n, ln), view(&self.w[0], o, b, n, ln), view(&self.w[1], o, b, n, ln));
-                let mut re = faer::Mat::<E>::zeros(n, n);
-                let mut im = faer::Mat::<E>::zeros(n, n);
+                let (mut re, mut im) = (vec![E::of(0.0); nn], vec![E::of(0.0); nn]);
                 use faer::linalg::matmul::matmul;
-                matmul(re.as_mut(), faer::Accum::Replace, p_r.transpose(), w_r, E::of(1.0), faer::Par::Seq);
-                matmul(re.as_mut(), faer::Accum::Add, p_i.transpose(), w_i, E::of(1.0), faer::Par::Seq);
-                matmul(im.as_mut(), faer::Accum::Replace, p_i.transpose(), w_r, E::of(1.0), faer::Par::Seq);
-                matmul(im.as_mut(), faer::Accum::Add, p_r.transpose(), w_i, E::of(-1.0), faer::Par::Seq);
-                let flat = |m: &faer::Mat<E>| (0..nn).map(|k| m[(k / n, k % n)]).collect::<Vec<E>>();
-                [flat(&re), flat(&im)]
+                let mut rm = faer::MatMut::from_row_major_slice_mut(&mut re, n, n);
+                matmul(rm.as_mut(), faer::Accum::Replace, p_r.transpose(), w_r, E::of(1.0), faer::Par::Seq);
+                matmul(rm, faer::Accum::Add, p_i.transpose(), w_i, E::of(1.0), faer::Par::Seq);
+                let mut im_ = faer::MatMut::from_row_major_slice_mut(&mut im, n, n);
+                matmul(im_.as_mut(), faer::Accum::Replace, p_i.transpose(), w_r, E::of(1.0), faer::Par::Seq);
+                matmul(im_, faer::Accum::Add, p_r.transpose(), w_i, E::of(-1.0), faer::Par::Seq);
+                [re, im]
             })
             .collect();
         let mut out = [Vec::with_capacity(layers * nn), Vec::with_capacity(layers * nn)];

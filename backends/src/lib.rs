@@ -12,7 +12,8 @@
 //!   [`primitives::DataEmbedding`]) and the embedded operator they hand to the layers;
 //! - [`expm`]: their Taylor implementations;
 //! - [`eigen`]: their eigendecomposition implementations (Daleckii–Krein backward) and the two
-//!   host eigensolvers; [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
+//!   per-matrix host eigensolvers; [`eigen_batch`]: the batched one (several matrices in the
+//!   SIMD lanes); [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
 //! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
@@ -24,6 +25,7 @@
 pub mod complex;
 pub mod device;
 pub mod eigen;
+pub mod eigen_batch;
 pub mod error;
 pub mod expm;
 pub mod factored;

@@ -1,6 +1,7 @@
 //! The eigendecomposition primitives' own invariants: residuals of the host solvers
 //! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`) and the divided differences against their definition.
 use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
+use qcreep_backends::eigen_batch::{eigh_real_batch_cols, eigh_real_batched, Real};
 use qcreep_params::rng::SplitMix64;
 
 /// `(‖AV − VΛ‖_F/‖A‖_F, ‖VᵀV − I‖_F/√n)` (the residual absolute where `A = 0`).
@@ -57,13 +58,13 @@ fn catalogue() -> Vec<(String, usize, Vec<f64>)> {
 }
 
 #[test]
-fn both_real_eigensolvers_have_small_residuals_and_agree_on_every_case() {
+fn the_real_eigensolvers_have_small_residuals_and_agree_on_every_case() {
     let u = f64::EPSILON / 2.0;
     let mut failures = Vec::new();
     for (name, n, a) in catalogue() {
         let tol = 8.0 * n.max(2) as f64 * u;
         let mut spectra = Vec::new();
-        for (solver, f) in [("ql", eigh_real_ql as fn(usize, &[f64]) -> (Vec<f64>, Vec<f64>)), ("faer", eigh_real_faer)] {
+        for (solver, f) in [("ql", eigh_real_ql as fn(usize, &[f64]) -> (Vec<f64>, Vec<f64>)), ("faer", eigh_real_faer), ("batched", eigh_real_batched)] {
             let (lam, v) = f(n, &a);
             let (res, orth) = residuals(n, &a, &lam, &v);
             if !(res <= tol && orth <= tol) {
@@ -74,13 +75,73 @@ fn both_real_eigensolvers_have_small_residuals_and_agree_on_every_case() {
             }
             spectra.push(lam);
         }
-        // Eigenvalues are perfectly conditioned: |λ_ql − λ_faer| ≤ tol·‖A‖_F.
+        // Eigenvalues are perfectly conditioned: |λ_ql − λ_other| ≤ tol·‖A‖_F.
         let norm = a.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let d = spectra[0].iter().zip(&spectra[1]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-        if d > tol * norm.max(1.0) {
-            failures.push(format!("{name}: max |λ_ql − λ_faer| = {d:.1e} > {:.1e}", tol * norm.max(1.0)));
+        for (k, other) in [(1, "faer"), (2, "batched")] {
+            let d = spectra[0].iter().zip(&spectra[k]).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            if d > tol * norm.max(1.0) {
+                failures.push(format!("{name}: max |λ_ql − λ_{other}| = {d:.1e} > {:.1e}", tol * norm.max(1.0)));
+            }
         }
     }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+}
+
+/// Groups of `T::LANES` matrices of one size: every hard case of the catalogue beside random
+/// matrices and a non-finite one in the same group, and a partial group of three.
+/// Each lane must meet the residual bounds in `T`'s precision and equal, bit for bit, the same
+/// matrix solved alone (the lanes are independent: a masked lane is never rotated); a lane with
+/// non-finite input is all NaN. Every failure is collected before the assertion.
+fn batched_groups<T: Real>(u: f64) -> Vec<String> {
+    let mut failures = Vec::new();
+    let mut r = SplitMix64(41);
+    let w = T::LANES;
+    for (name, n, a) in catalogue() {
+        let nn = n * n;
+        // Lane 0: the case; lane 1: non-finite (when the group has room); the rest random.
+        let mut mats: Vec<Vec<f64>> = vec![a.clone()];
+        let mut bad = a.clone();
+        bad[nn - 1] = f64::NAN;
+        mats.push(bad);
+        while mats.len() < w {
+            let m: Vec<f64> = (0..nn).map(|_| r.normal()).collect();
+            mats.push((0..nn).map(|k| 0.5 * (m[k] + m[(k % n) * n + k / n])).collect());
+        }
+        for count in [w, 3.min(w)] {
+            let flat: Vec<f64> = mats[..count].concat();
+            let (lam, cols) = eigh_real_batch_cols::<T>(n, &flat);
+            for (lane, m) in mats[..count].iter().enumerate() {
+                let (l, c) = (&lam[lane * n..(lane + 1) * n], &cols[lane * nn..(lane + 1) * nn]);
+                if lane == 1 {
+                    if !l.iter().chain(c).all(|x| x.is_nan()) {
+                        failures.push(format!("{name}, group of {count}: the non-finite lane is not all NaN"));
+                    }
+                    continue;
+                }
+                let (alone_l, alone_c) = eigh_real_batch_cols::<T>(n, m);
+                if l.iter().zip(&alone_l).chain(c.iter().zip(&alone_c)).any(|(x, y)| x.to_bits() != y.to_bits()) {
+                    failures.push(format!("{name}, group of {count}, lane {lane}: factors differ from the matrix solved alone"));
+                }
+                let mut v = vec![0.0; nn];
+                qcreep_backends::eigen::transpose_square(c, &mut v, n);
+                let tol = 8.0 * n.max(2) as f64 * u;
+                let (res, orth) = residuals(n, m, l, &v);
+                if !(res <= tol && orth <= tol) {
+                    failures.push(format!("{name}, group of {count}, lane {lane}: ‖AV − VΛ‖_F/‖A‖_F = {res:.1e}, ‖VᵀV − I‖_F/√n = {orth:.1e} (tolerance 8·n·u = {tol:.1e})"));
+                }
+                if !l.windows(2).all(|p| p[0] <= p[1]) {
+                    failures.push(format!("{name}, group of {count}, lane {lane}: eigenvalues not ascending"));
+                }
+            }
+        }
+    }
+    failures
+}
+
+#[test]
+fn batched_eigensolver_lanes_are_independent_and_accurate_in_float64_and_float32() {
+    let mut failures: Vec<String> = batched_groups::<f64>(f64::EPSILON / 2.0).into_iter().map(|f| format!("f64: {f}")).collect();
+    failures.extend(batched_groups::<f32>(f32::EPSILON as f64 / 2.0).into_iter().map(|f| format!("f32: {f}")));
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }
 

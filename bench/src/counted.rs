@@ -77,6 +77,7 @@ pub const WORKLOADS: &[Workload] = &[
     Workload { name: "expm.su4", what: "SU(4) exp(iG), 64 generators (eigh), forward + backward", kind: Kind::InProcess(su4) },
     Workload { name: "expm.su128", what: "SU(128) exp(iG), 2 generators (eigh), forward + backward", kind: Kind::InProcess(su128) },
     Workload { name: "eigh.ql", what: "QL eigendecomposition of 8 data-shaped 128×128 symmetric matrices (host, f64)", kind: Kind::InProcess(eigh_batch) },
+    Workload { name: "eigh.batched", what: "the same 8 matrices as one group of the batched (SIMD-lane) eigensolver (host, f64)", kind: Kind::InProcess(eigh_group) },
     Workload { name: "hostdru", what: "the level-2 re-upload loop on the host and its adjoint, batch 2", kind: Kind::InProcess(hostdru) },
     Workload { name: "collapsed.level0", what: "the collapsed level-0 map (one affine map), forward, batch 8", kind: Kind::InProcess(collapsed0) },
     Workload { name: "collapsed.level1", what: "the collapsed level-1 map (one affine map), forward, batch 8", kind: Kind::InProcess(collapsed1) },
@@ -199,6 +200,22 @@ fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
             acc += eigh_real_ql(h, &block).0[h - 1];
         }
         acc
+    }))
+}
+
+/// The matrices of [`eigh_batch`] as one group of `eigen_batch` (8 float64 lanes), the level-2
+/// step's solver.
+fn eigh_group(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
+    let n = 128;
+    let flat: Vec<f64> = (0..8u64)
+        .flat_map(|s| {
+            let m = values(n * n, 100 + s, 3.0);
+            (0..n * n).map(move |k| if k / n < 98 && k % n < 98 { 0.5 * (m[k] + m[(k % n) * n + k / n]) + 0.3 } else { 0.0 })
+        })
+        .collect();
+    Ok(Box::new(move || {
+        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols::<f64>(n, &flat);
+        (0..8).map(|g| lam[g * n + n - 1]).sum()
     }))
 }
 

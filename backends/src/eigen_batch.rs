@@ -1,0 +1,544 @@
+//! The batched real symmetric eigensolver: `W` matrices of one size in the SIMD lanes at once.
+//!
+//! The level-2 step eigendecomposes 200 independent 128×128 data Hamiltonians. One matrix at a
+//! time ([`crate::eigen::eigh_real_ql`]) the implicit QL algorithm is bound by the scalar
+//! recurrence of its rotations (a square root and divisions in one dependent chain per
+//! rotation) and by streaming the eigenvector matrix through L2 once per sweep. Here:
+//!
+//! 1. **Interleaved tridiagonalisation.** `W` matrices (8 in float64, 16 in float32) are stored
+//!    element by element with the samples in the innermost index (`a[i·n + j][lane]`), so the
+//!    Householder reduction `A ← H A H`, `H = I − τ v vᵀ` (LAPACK `dsytd2`, lower, the full
+//!    square kept) is plain lane-wise arithmetic: no horizontal reductions, every operation a
+//!    full vector, the lanes' different norms and signs by selects.
+//! 2. **Interleaved QL recurrence.** EISPACK `tql2` with Wilkinson shifts on the `W` tridiagonal
+//!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
+//!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
+//!    rotations are the identity and its `d`, `e` are kept), so one vector square root and one
+//!    vector reciprocal serve `W` rotations. Only the rotations are recorded here.
+//! 3. **Per-lane replay of the rotations, a block of rows at a time.** A rotation mixes two
+//!    columns of `Z` and leaves its rows independent, so each block of 32 rows (32 KB in
+//!    float64: L1) takes every rotation of every sweep before the next block is touched,
+//!    instead of every sweep streaming all of `Z`. Eigenvalues sorted ascending, the columns
+//!    permuted with them.
+//! 4. **Back-transformation** `V = Q Z` by faer's blocked Householder application (the
+//!    reflectors written in faer's convention, `H = I − v vᵀ/τ_faer`, `τ_faer = ‖v‖²/2`).
+//!
+//! Inputs are scaled per lane to `max |a| = 1` (no overflow or underflow in the square roots);
+//! a lane with non-finite input, or whose QL iteration does not converge in `30·n` sweeps per
+//! eigenvalue, gives NaN factors (as [`crate::eigen::eigh_real_ql`] does); the other lanes are
+//! unaffected. Checked against the two per-matrix solvers, for residuals and orthogonality, on
+//! the hard-case catalogue of `backends/tests/eigen.rs`, in float64 and float32.
+use faer::dyn_stack::{MemBuffer, MemStack};
+
+/// The scalar types the solver runs in.
+pub trait Real:
+    Copy
+    + Default
+    + Send
+    + Sync
+    + PartialOrd
+    + std::fmt::Debug
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+    + faer::traits::RealField
+    + 'static
+{
+    /// Unit roundoff times two (the machine epsilon).
+    const EPS: Self;
+    /// `0`.
+    const ZERO: Self;
+    /// `1`.
+    const ONE: Self;
+    /// `∞`.
+    const INF: Self;
+    /// Lanes a group holds (a 512-bit vector's worth, twice under AVX2).
+    const LANES: usize;
+    /// Rounded from float64.
+    fn of(x: f64) -> Self;
+    /// Widened to float64.
+    fn f64(self) -> f64;
+    /// `√x`.
+    fn sqrt_(self) -> Self;
+    /// `|x|`.
+    fn abs_(self) -> Self;
+    /// `self·b + c`, fused where the CPU has FMA (the dispatch enables it).
+    fn fma(self, b: Self, c: Self) -> Self;
+}
+
+impl Real for f64 {
+    const EPS: Self = f64::EPSILON;
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const INF: Self = f64::INFINITY;
+    const LANES: usize = 8;
+    #[inline(always)]
+    fn of(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.sqrt()
+    }
+    #[inline(always)]
+    fn abs_(self) -> Self {
+        self.abs()
+    }
+    #[inline(always)]
+    fn fma(self, b: Self, c: Self) -> Self {
+        self.mul_add(b, c)
+    }
+}
+
+impl Real for f32 {
+    const EPS: Self = f32::EPSILON;
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const INF: Self = f32::INFINITY;
+    const LANES: usize = 16;
+    #[inline(always)]
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+    #[inline(always)]
+    fn f64(self) -> f64 {
+        self as f64
+    }
+    #[inline(always)]
+    fn sqrt_(self) -> Self {
+        self.sqrt()
+    }
+    #[inline(always)]
+    fn abs_(self) -> Self {
+        self.abs()
+    }
+    #[inline(always)]
+    fn fma(self, b: Self, c: Self) -> Self {
+        self.mul_add(b, c)
+    }
+}
+
+/// One lane vector.
+type V<T, const W: usize> = [T; W];
+
+/// A lane vector on its own cache line (`[f64; 8]` alone is 8-byte aligned: every vector load
+/// of an unaligned one straddles two lines).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Al<T, const W: usize>(V<T, W>);
+
+#[inline(always)]
+fn splat<T: Copy, const W: usize>(x: T) -> V<T, W> {
+    [x; W]
+}
+
+#[inline(always)]
+fn zip2<T: Copy, const W: usize>(a: V<T, W>, b: V<T, W>, f: impl Fn(T, T) -> T) -> V<T, W> {
+    std::array::from_fn(|k| f(a[k], b[k]))
+}
+
+#[inline(always)]
+fn sel<T: Copy, const W: usize>(m: [bool; W], a: V<T, W>, b: V<T, W>) -> V<T, W> {
+    std::array::from_fn(|k| if m[k] { a[k] } else { b[k] })
+}
+
+/// Rows of `Z` a replay block holds (32 KB in float64).
+const ROWS: usize = 32;
+
+/// What the QL recurrence recorded for one lane: its sweeps `(l, m)` and their rotations
+/// `(c, s)` in application order (`i = m−1` down to `l`).
+#[derive(Default)]
+struct Rotations<T> {
+    sweeps: Vec<(u32, u32)>,
+    cs: Vec<(T, T)>,
+}
+
+/// The factors of a group: per lane `λ` ascending (`n`, float64) and `Z = V` column-major
+/// (`n·n`: column `j`, the eigenvector of `λ_j`, at `j·n..(j+1)·n`).
+pub struct GroupOut<'a> {
+    /// `λ`, `n`.
+    pub lam: &'a mut [f64],
+    /// `V` column-major (= `Vᵀ` row-major), `n·n`.
+    pub v_cols: &'a mut [f64],
+}
+
+/// Eigendecompose up to `T::LANES` real symmetric `n × n` matrices given by `entry(lane, i, j)`
+/// (read for `j ≤ i`) at once, in `T`'s precision; `out[lane]` gets the factors.
+pub fn eigh_group<T: Real>(n: usize, count: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+    assert!(count <= T::LANES && out.len() == count, "a group holds at most {} matrices", T::LANES);
+    match T::LANES {
+        8 => solve::<T, 8>(n, count, &entry, out),
+        16 => solve::<T, 16>(n, count, &entry, out),
+        w => unreachable!("no {w}-lane instantiation"),
+    }
+}
+
+/// `(λ, V column-major)` of every `n × n` matrix of `mats` (row-major, lower triangle read,
+/// concatenated): the layout of [`crate::eigen::eigh_real_ql_cols`] per matrix, in groups of
+/// `T::LANES` on the calling thread.
+pub fn eigh_real_batch_cols<T: Real>(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let nn = n * n;
+    let b = mats.len().checked_div(nn).unwrap_or(0);
+    let (mut lam, mut v) = (vec![0.0; b * n], vec![0.0; b * nn]);
+    let w = T::LANES;
+    for (g, (lg, vg)) in lam.chunks_mut((w * n).max(1)).zip(v.chunks_mut((w * nn).max(1))).enumerate() {
+        let count = lg.len().checked_div(n).unwrap_or(0);
+        let mut out: Vec<GroupOut<'_>> = lg.chunks_mut(n).zip(vg.chunks_mut(nn)).map(|(lam, v_cols)| GroupOut { lam, v_cols }).collect();
+        let base = g * w;
+        eigh_group::<T>(n, count, |lane, i, j| mats[(base + lane) * nn + i * n + j], &mut out);
+    }
+    (lam, v)
+}
+
+/// `(λ, V)` of one real symmetric matrix (row-major, lower triangle read) by this solver, laid
+/// out as [`crate::eigen::eigh_real`] (`V` row-major, eigenvectors as columns): a group of one,
+/// for comparisons with the per-matrix solvers.
+pub fn eigh_real_batched(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let (lam, cols) = eigh_real_batch_cols::<f64>(n, a);
+    let mut v = vec![0.0; n * n];
+    crate::eigen::transpose_square(&cols, &mut v, n);
+    (lam, v)
+}
+
+fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+    if n == 0 || count == 0 {
+        return;
+    }
+    struct Op<'a, 'b, T, const W: usize> {
+        n: usize,
+        count: usize,
+        entry: &'a dyn Fn(usize, usize, usize) -> f64,
+        out: &'a mut [GroupOut<'b>],
+        _t: std::marker::PhantomData<T>,
+    }
+    impl<T: Real, const W: usize> pulp::WithSimd for Op<'_, '_, T, W> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _: S) {
+            // Everything below is inlined into pulp's `#[target_feature]` entry point, so the
+            // lane arrays become the CPU's widest vectors.
+            solve_body::<T, W>(self.n, self.count, self.entry, self.out)
+        }
+    }
+    pulp::Arch::new().dispatch(Op::<T, W> { n, count, entry, out, _t: std::marker::PhantomData });
+}
+
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is true for NaN, on purpose
+fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+    // 1. Load (each entry read once), then scale each lane to max |a| = 1 in one vector pass.
+    let mut scale = [1.0f64; W];
+    let mut bad = [false; W];
+    let zero = splat::<T, W>(T::ZERO);
+    let mut a: Vec<Al<T, W>> = vec![Al(zero); n * n];
+    for lane in 0..count {
+        let (mut m, mut finite) = (0.0f64, true);
+        for i in 0..n {
+            for j in 0..=i {
+                let x = entry(lane, i, j);
+                finite &= x.is_finite();
+                m = m.max(x.abs());
+                a[i * n + j].0[lane] = T::of(x);
+                a[j * n + i].0[lane] = T::of(x);
+            }
+        }
+        bad[lane] = !finite;
+        if finite && m > 0.0 {
+            scale[lane] = m;
+        }
+    }
+    let inv: V<T, W> = std::array::from_fn(|q| if bad[q] { T::ZERO } else { T::of(1.0 / scale[q]) });
+    for x in a.iter_mut() {
+        // A zero times a non-finite entry of a bad lane is NaN: select, do not multiply.
+        x.0 = std::array::from_fn(|q| if bad[q] { T::ZERO } else { x.0[q] * inv[q] });
+    }
+    // 2. Householder tridiagonalisation, all lanes at once.
+    let mut d: Vec<V<T, W>> = vec![zero; n];
+    let mut e: Vec<V<T, W>> = vec![zero; n];
+    // Reflector k acts on rows k+1..n: v at ys[k·n + i], i ≥ k+1 (v[k+1] = 1); faer's τ.
+    let mut ys: Vec<Al<T, W>> = vec![Al(zero); n * n];
+    let mut tau: Vec<V<T, W>> = vec![splat(T::INF); n.saturating_sub(1)];
+    let mut p: Vec<V<T, W>> = vec![zero; n];
+    for k in 0..n.saturating_sub(2) {
+        d[k] = a[k * n + k].0;
+        let head = a[(k + 1) * n + k].0;
+        let mut tail2 = zero;
+        for i in k + 2..n {
+            let x = a[i * n + k].0;
+            tail2 = std::array::from_fn(|q| x[q].fma(x[q], tail2[q]));
+        }
+        let ident: [bool; W] = std::array::from_fn(|q| !(tail2[q] > T::ZERO));
+        let norm: V<T, W> = std::array::from_fn(|q| (head[q] * head[q] + tail2[q]).sqrt_());
+        let sign: V<T, W> = std::array::from_fn(|q| if head[q] < T::ZERO { -T::ONE } else { T::ONE });
+        let hwb: V<T, W> = std::array::from_fn(|q| head[q] + sign[q] * norm[q]);
+        let inv: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / hwb[q] });
+        e[k] = std::array::from_fn(|q| if ident[q] { head[q] } else { -sign[q] * norm[q] });
+        // τ_faer = ‖v‖²/2 = (1 + ‖tail‖²/hwb²)/2; the LAPACK τ = 1/τ_faer (0 for the identity).
+        let tf: V<T, W> = std::array::from_fn(|q| (T::ONE + tail2[q] * inv[q] * inv[q]) * T::of(0.5));
+        tau[k] = sel(ident, splat(T::INF), tf);
+        let tl: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / tf[q] });
+        let col = &mut ys[k * n..(k + 1) * n];
+        col[k + 1] = Al(splat(T::ONE));
+        for i in k + 2..n {
+            col[i] = Al(zip2(a[i * n + k].0, inv, |x, s| x * s));
+        }
+        let v = &ys[k * n..(k + 1) * n];
+        // p = τ A₂₂ v (rows k+1..n), four rows at a time for independent accumulators.
+        let lo = k + 1;
+        let mut i = lo;
+        while i + 4 <= n {
+            let mut acc = [zero; 4];
+            for j in lo..n {
+                let vj = v[j].0;
+                for (r, ac) in acc.iter_mut().enumerate() {
+                    let x = a[(i + r) * n + j].0;
+                    *ac = std::array::from_fn(|q| x[q].fma(vj[q], ac[q]));
+                }
+            }
+            for (r, ac) in acc.iter().enumerate() {
+                p[i + r] = zip2(*ac, tl, |x, t| x * t);
+            }
+            i += 4;
+        }
+        while i < n {
+            let mut ac = zero;
+            for j in lo..n {
+                let (x, vj) = (a[i * n + j].0, v[j].0);
+                ac = std::array::from_fn(|q| x[q].fma(vj[q], ac[q]));
+            }
+            p[i] = zip2(ac, tl, |x, t| x * t);
+            i += 1;
+        }
+        // w = p − (τ/2)(pᵀv) v, in place of p.
+        let mut pv = zero;
+        for j in lo..n {
+            pv = std::array::from_fn(|q| p[j][q].fma(v[j].0[q], pv[q]));
+        }
+        let kap: V<T, W> = std::array::from_fn(|q| T::of(0.5) * tl[q] * pv[q]);
+        for j in lo..n {
+            p[j] = std::array::from_fn(|q| (-kap[q]).fma(v[j].0[q], p[j][q]));
+        }
+        // A₂₂ −= v wᵀ + w vᵀ.
+        for i in lo..n {
+            let (vi, wi) = (v[i].0, p[i]);
+            let row = &mut a[i * n + lo..(i + 1) * n];
+            for (x, (vj, wj)) in row.iter_mut().zip(v[lo..n].iter().zip(&p[lo..n])) {
+                x.0 = std::array::from_fn(|q| (-wi[q]).fma(vj.0[q], (-vi[q]).fma(wj[q], x.0[q])));
+            }
+        }
+    }
+    if n >= 2 {
+        d[n - 2] = a[(n - 2) * n + n - 2].0;
+        e[n - 2] = a[(n - 1) * n + n - 2].0;
+    }
+    d[n - 1] = a[(n - 1) * n + n - 1].0;
+    drop(a);
+    // 3. The QL recurrence in lockstep, recording each lane's rotations.
+    let mut rots: Vec<Rotations<T>> = (0..count).map(|_| Rotations::default()).collect();
+    let mut failed = bad;
+    ql_lanes::<T, W>(n, count, &mut d, &mut e, &mut rots, &mut failed);
+    // 4. Per lane: replay, sort, back-transform.
+    let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<T>(n, n).max(1);
+    let req = faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<T>(n.saturating_sub(1), bs, n);
+    let mut mem = MemBuffer::new(req);
+    let mut z = vec![T::ZERO; n * n];
+    for (lane, o) in out.iter_mut().enumerate() {
+        if failed[lane] {
+            o.lam.fill(f64::NAN);
+            o.v_cols.fill(f64::NAN);
+            continue;
+        }
+        let lam: Vec<f64> = d.iter().map(|x| x[lane].f64() * scale[lane]).collect();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&x, &y| lam[x].total_cmp(&lam[y]));
+        for (j, &k) in order.iter().enumerate() {
+            o.lam[j] = lam[k];
+        }
+            replay::<T>(n, &rots[lane], &order, &mut z);
+            if n > 2 {
+            back_transform::<T, W>(n, lane, &ys, &tau, bs, &mut z, MemStack::new(&mut mem));
+        }
+        for (o, x) in o.v_cols.iter_mut().zip(&z) {
+            *o = x.f64();
+        }
+    }
+}
+
+/// EISPACK `tql2` on `W` tridiagonal matrices `(d, e)` (`e[i] = T[i+1, i]`, `e[n−1] = 0`) in
+/// lockstep; eigenvalues left unsorted in `d`, the rotations in `rots`. A lane that takes more
+/// than `30·n` sweeps for one eigenvalue is marked in `failed` and stops rotating.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > tol)`: NaN counts as converged (and fails later)
+fn ql_lanes<T: Real, const W: usize>(n: usize, count: usize, d: &mut [V<T, W>], e: &mut [V<T, W>], rots: &mut [Rotations<T>], failed: &mut [bool; W]) {
+    let zero = splat::<T, W>(T::ZERO);
+    let one = splat::<T, W>(T::ONE);
+    let mut f = zero;
+    let mut tst1 = zero;
+    let (mut rc, mut rs) = (vec![one; n], vec![zero; n]);
+    for l in 0..n {
+        tst1 = std::array::from_fn(|q| {
+            let t = d[l][q].abs_() + e[l][q].abs_();
+            if t > tst1[q] { t } else { tst1[q] }
+        });
+        // Each lane's split point m ≥ l; m = l: converged (or a lane that is not in use).
+        let mut m = [l; W];
+        for (q, mq) in m.iter_mut().enumerate().take(count) {
+            if failed[q] {
+                continue;
+            }
+            while *mq < n - 1 && e[*mq][q].abs_() > T::EPS * tst1[q] {
+                *mq += 1;
+            }
+        }
+        let mut sweeps = [0usize; W];
+        loop {
+            let active: [bool; W] = std::array::from_fn(|q| m[q] > l);
+            if !active.iter().any(|&x| x) {
+                break;
+            }
+            for q in 0..W {
+                if active[q] {
+                    sweeps[q] += 1;
+                    if sweeps[q] > 30 * n {
+                        failed[q] = true;
+                        m[q] = l;
+                    }
+                }
+            }
+            let active: [bool; W] = std::array::from_fn(|q| m[q] > l);
+            if !active.iter().any(|&x| x) {
+                break;
+            }
+            // The implicit shift.
+            let g = d[l];
+            let el = e[l];
+            let pp: V<T, W> = std::array::from_fn(|q| (d[l + 1][q] - g[q]) / (T::of(2.0) * el[q]));
+            let r: V<T, W> = std::array::from_fn(|q| {
+                let r = (pp[q] * pp[q] + T::ONE).sqrt_();
+                if pp[q] < T::ZERO { -r } else { r }
+            });
+            let dl: V<T, W> = std::array::from_fn(|q| el[q] / (pp[q] + r[q]));
+            let dl1: V<T, W> = std::array::from_fn(|q| el[q] * (pp[q] + r[q]));
+            let h: V<T, W> = std::array::from_fn(|q| if active[q] { g[q] - dl[q] } else { T::ZERO });
+            d[l] = sel(active, dl, d[l]);
+            d[l + 1] = sel(active, dl1, d[l + 1]);
+            for x in d[l + 2..n].iter_mut() {
+                *x = zip2(*x, h, |x, h| x - h);
+            }
+            f = zip2(f, h, |f, h| f + h);
+            // The sweep i = m−1 … l, masked per lane.
+            let mut p: V<T, W> = std::array::from_fn(|q| d[m[q]][q]);
+            let (mut c, mut c2, mut c3) = (one, one, one);
+            let (mut s, mut s2) = (zero, zero);
+            let el1 = e[l + 1];
+            let mmax = *m.iter().max().expect("W ≥ 1");
+            for i in (l..mmax).rev() {
+                let act: [bool; W] = std::array::from_fn(|q| i < m[q]);
+                let ei = e[i];
+                let di = d[i];
+                let gg: V<T, W> = std::array::from_fn(|q| c[q] * ei[q]);
+                let hh: V<T, W> = std::array::from_fn(|q| c[q] * p[q]);
+                let rr: V<T, W> = std::array::from_fn(|q| (p[q] * p[q] + ei[q] * ei[q]).sqrt_());
+                let inv: V<T, W> = std::array::from_fn(|q| T::ONE / rr[q]);
+                let e1: V<T, W> = std::array::from_fn(|q| s[q] * rr[q]);
+                let sn: V<T, W> = std::array::from_fn(|q| ei[q] * inv[q]);
+                let cn: V<T, W> = std::array::from_fn(|q| p[q] * inv[q]);
+                let pn: V<T, W> = std::array::from_fn(|q| cn[q] * di[q] - sn[q] * gg[q]);
+                let d1: V<T, W> = std::array::from_fn(|q| hh[q] + sn[q] * (cn[q] * gg[q] + sn[q] * di[q]));
+                c3 = sel(act, c2, c3);
+                c2 = sel(act, c, c2);
+                s2 = sel(act, s, s2);
+                e[i + 1] = sel(act, e1, e[i + 1]);
+                d[i + 1] = sel(act, d1, d[i + 1]);
+                c = sel(act, cn, c);
+                s = sel(act, sn, s);
+                p = sel(act, pn, p);
+                rc[i] = c;
+                rs[i] = s;
+            }
+            let pe: V<T, W> = std::array::from_fn(|q| -s[q] * s2[q] * c3[q] * el1[q] * e[l][q] / dl1[q]);
+            e[l] = sel(active, zip2(s, pe, |s, p| s * p), e[l]);
+            d[l] = sel(active, zip2(c, pe, |c, p| c * p), d[l]);
+            for (q, rot) in rots.iter_mut().enumerate() {
+                if !active[q] {
+                    continue;
+                }
+                rot.sweeps.push((l as u32, m[q] as u32));
+                for i in (l..m[q]).rev() {
+                    rot.cs.push((rc[i][q], rs[i][q]));
+                }
+                if !(e[l][q].abs_() > T::EPS * tst1[q]) {
+                    m[q] = l;
+                }
+            }
+        }
+        d[l] = zip2(d[l], f, |x, f| x + f);
+        e[l] = zero;
+    }
+    for (q, fl) in failed.iter_mut().enumerate().take(count) {
+        if d.iter().any(|x| !x[q].f64().is_finite()) {
+            *fl = true;
+        }
+    }
+}
+
+/// `Z = G₁G₂⋯` (every recorded rotation, from the identity) with its columns in `order`,
+/// column-major, a block of [`ROWS`] rows at a time (the block stays in L1 for all rotations).
+#[inline(always)]
+fn replay<T: Real>(n: usize, rot: &Rotations<T>, order: &[usize], z: &mut [T]) {
+    let mut buf: Vec<[T; ROWS]> = vec![[T::ZERO; ROWS]; n];
+    for k0 in (0..n).step_by(ROWS) {
+        for (j, col) in buf.iter_mut().enumerate() {
+            *col = std::array::from_fn(|r| if k0 + r == j { T::ONE } else { T::ZERO });
+        }
+        let mut at = 0;
+        for &(l, m) in &rot.sweeps {
+            let (l, m) = (l as usize, m as usize);
+            let mut carry = buf[m];
+            for (i, &(c, s)) in (l..m).rev().zip(&rot.cs[at..at + (m - l)]) {
+                let zi = buf[i];
+                buf[i + 1] = std::array::from_fn(|r| s.fma(zi[r], c * carry[r]));
+                carry = std::array::from_fn(|r| c.fma(zi[r], -(s * carry[r])));
+            }
+            buf[l] = carry;
+            at += m - l;
+        }
+        let rows = ROWS.min(n - k0);
+        for (j, &k) in order.iter().enumerate() {
+            z[j * n + k0..j * n + k0 + rows].copy_from_slice(&buf[k][..rows]);
+        }
+    }
+}
+
+/// `Z ← Q Z`, `Q = H₀H₁⋯H_{n−3}` the lane's reflectors, by faer's blocked Householder
+/// application (essentials and block factors written as `faer::linalg::evd::tridiag` leaves
+/// them).
+fn back_transform<T: Real, const W: usize>(n: usize, lane: usize, ys: &[Al<T, W>], tau: &[V<T, W>], bs: usize, z: &mut [T], stack: &mut MemStack) {
+    let m = n - 1;
+    // Column k of the essentials (rows of the (n−1)-row submatrix): v_k[r + 1] for r > k.
+    let ess = faer::Mat::<T>::from_fn(m, m, |r, k| if r > k { ys[k * n + r + 1].0[lane] } else { T::ZERO });
+    let mut hh = faer::Mat::<T>::zeros(bs, m);
+    let mut j = 0;
+    while j < m {
+        let b = bs.min(m - j);
+        for k in 0..b {
+            hh[(k, j + k)] = tau[j + k][lane];
+        }
+        faer::linalg::householder::upgrade_householder_factor(hh.as_mut().submatrix_mut(0, j, b, b), ess.as_ref().submatrix(j, j, m - j, b), b, 1, faer::Par::Seq);
+        j += b;
+    }
+    faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
+        ess.as_ref(),
+        hh.as_ref(),
+        faer::Conj::No,
+        faer::MatMut::from_column_major_slice_mut(z, n, n).subrows_mut(1, m),
+        faer::Par::Seq,
+        stack,
+    );
+}
