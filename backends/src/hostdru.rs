@@ -86,26 +86,6 @@ fn rows_weighted<E: Elem>(m: &[E], x: [&[E]; 2], out: [&mut [E]; 2]) {
     }
 }
 
-/// `out = Σ_k x_k · M[k, :]` for a complex row-major `n × n` `m` (re, im) and complex `x`, or with
-/// the rows conjugated (`conj`: `Σ_k x_k · conj M[k, :] = Mᴴx`).
-#[inline(always)]
-fn rows_weighted_complex<E: Elem>(m: [&[E]; 2], x: [&[E]; 2], out: [&mut [E]; 2], conj: bool) {
-    let n = out[0].len();
-    let [or, oi] = out;
-    or.fill(E::of(0.0));
-    oi.fill(E::of(0.0));
-    for k in 0..n {
-        let (rr, ri) = (&m[0][k * n..(k + 1) * n], &m[1][k * n..(k + 1) * n]);
-        let (xr, xi) = (x[0][k], x[1][k]);
-        // (xr + i xi)(rr ± i ri)
-        let (s_ri, s_im) = if conj { (xi, -xr) } else { (-xi, xr) };
-        axpy(or, xr, rr);
-        axpy(or, s_ri, ri);
-        axpy(oi, xi, rr);
-        axpy(oi, s_im, ri);
-    }
-}
-
 /// What the forward pass keeps for the backward, per sample `b` (row-major, `N = 2^n`).
 #[derive(Debug)]
 pub struct HostReupload<E> {
@@ -130,12 +110,12 @@ pub struct HostReupload<E> {
 /// [`crate::eigen_batch::Real::LANES`] float64 matrices in the SIMD lanes at once): the data
 /// Hamiltonians `(M + Mᵀ)/2` of their zero-padded features (`v`, `count·features`), `λ`, and `V`,
 /// `Vᵀ` rounded once to the model's dtype.
-fn decompose_group<E: Elem>(n: usize, features: usize, v: &[f64], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
+fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &[F], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
     let nn = n * n;
     let count = lam.len() / n;
     let m = |g: usize, i: usize, j: usize| {
         let k = i * n + j;
-        if k < features { v[g * features + k] } else { 0.0 }
+        if k < features { v[g * features + k].into() } else { 0.0 }
     };
     let mut cols = vec![0.0f64; count * nn];
     {
@@ -152,7 +132,8 @@ fn decompose_group<E: Elem>(n: usize, features: usize, v: &[f64], lam: &mut [f64
     }
 }
 
-/// One sample's loop: the kept vectors and the final state into the given slices.
+/// A group of samples' loop (slices of `count` samples each, sample-major): the kept vectors and
+/// the final states into the given slices.
 struct SampleForward<'a, E> {
     n: usize,
     layers: usize,
@@ -171,36 +152,57 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let SampleForward { n, layers, s, lam, v, vt, ut, a, w, psi } = self;
+        let nn = n * n;
+        let count = lam.len() / n;
+        let ln = layers * n;
         let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| ((s * x).cos(), (s * x).sin())).map(|(c, si)| (E::of(c), E::of(si))).unzip();
         let [ar, ai] = a;
         let [wr, wi] = w;
         let [psr, psi_] = psi;
-        let mut yr = vec![E::of(1.0 / (n as f64).sqrt()); n];
-        let mut yi = vec![E::of(0.0); n];
+        let mut yr = vec![E::of(1.0 / (n as f64).sqrt()); count * n];
+        let mut yi = vec![E::of(0.0); count * n];
         let (mut zr, mut zi) = (vec![E::of(0.0); n], vec![E::of(0.0); n]);
         let (ur, ui) = (&ut[0], &ut[1]);
         for i in 0..layers {
-            let (xr, xi) = (&mut ar[i * n..(i + 1) * n], &mut ai[i * n..(i + 1) * n]);
-            // a = Vᵀ y
-            rows_weighted(v, [&yr, &yi], [&mut *xr, &mut *xi]);
-            // z = e^{isΛ} ∘ a
-            for k in 0..n {
-                zr[k] = pr[k] * xr[k] - pi[k] * xi[k];
-                zi[k] = pr[k] * xi[k] + pi[k] * xr[k];
+            for g in 0..count {
+                let (vg, vtg) = (&v[g * nn..(g + 1) * nn], &vt[g * nn..(g + 1) * nn]);
+                let (pg, qg) = (&pr[g * n..(g + 1) * n], &pi[g * n..(g + 1) * n]);
+                let o = g * ln + i * n;
+                let (xr, xi) = (&mut ar[o..o + n], &mut ai[o..o + n]);
+                // a = Vᵀ y
+                rows_weighted(vg, [&yr[g * n..(g + 1) * n], &yi[g * n..(g + 1) * n]], [&mut *xr, &mut *xi]);
+                // z = e^{isΛ} ∘ a
+                for k in 0..n {
+                    zr[k] = pg[k] * xr[k] - qg[k] * xi[k];
+                    zi[k] = pg[k] * xi[k] + qg[k] * xr[k];
+                }
+                // w = V z (the rows of Vᵀ)
+                rows_weighted(vtg, [&zr, &zi], [&mut wr[o..o + n], &mut wi[o..o + n]]);
             }
-            // w = V z (the rows of Vᵀ)
-            let (gr, gi) = (&mut wr[i * n..(i + 1) * n], &mut wi[i * n..(i + 1) * n]);
-            rows_weighted(vt, [&zr, &zi], [&mut *gr, &mut *gi]);
-            // y = U_i w (the rows of U_iᵀ)
-            let o = i * n * n;
-            rows_weighted_complex([&ur[o..o + n * n], &ui[o..o + n * n]], [&*gr, &*gi], [&mut yr, &mut yi], false);
+            // y = U_i w for the whole group: each row of U_iᵀ read once for all its samples.
+            let o = i * nn;
+            let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
+            yr.fill(E::of(0.0));
+            yi.fill(E::of(0.0));
+            for k in 0..n {
+                let (rr, ri) = (&uir[k * n..(k + 1) * n], &uii[k * n..(k + 1) * n]);
+                for g in 0..count {
+                    let (xr, xi) = (wr[g * ln + i * n + k], wi[g * ln + i * n + k]);
+                    let (or, oi) = (&mut yr[g * n..(g + 1) * n], &mut yi[g * n..(g + 1) * n]);
+                    axpy(or, xr, rr);
+                    axpy(or, -xi, ri);
+                    axpy(oi, xi, rr);
+                    axpy(oi, xr, ri);
+                }
+            }
         }
         psr.copy_from_slice(&yr);
         psi_.copy_from_slice(&yi);
     }
 }
 
-/// One sample's backward pass: the loop's adjoint from `ψ̄_L`, then `∂L/∂v`.
+/// A group of samples' backward pass (slices as [`SampleForward`]): the loop's adjoint from
+/// `ψ̄_L`, or `∂L/∂v` from it.
 struct SampleBackward<'a, E> {
     n: usize,
     layers: usize,
@@ -227,31 +229,61 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
     fn with_simd<S: pulp::Simd>(self, _: S) {
         let SampleBackward { n, layers, s, features, lam, v, vt, a, u, gbar, pbar, zbar, vbar, adjoint } = self;
         let zero = E::of(0.0);
+        let nn = n * n;
+        let ln = layers * n;
+        let count = lam.len() / n;
         let [zbr, zbi] = zbar;
         if adjoint {
-            return dk_adjoint(n, layers, s, features, lam, v, a, zbr, zbi, vbar);
+            for g in 0..count {
+                let (l, vg) = (&lam[g * n..(g + 1) * n], &v[g * nn..(g + 1) * nn]);
+                let ag = [&a[0][g * ln..(g + 1) * ln], &a[1][g * ln..(g + 1) * ln]];
+                dk_adjoint(n, layers, s, features, l, vg, ag, &zbr[g * ln..(g + 1) * ln], &zbi[g * ln..(g + 1) * ln], &mut vbar[g * features..(g + 1) * features]);
+            }
+            return;
         }
         let (pr, pi): (Vec<E>, Vec<E>) = lam.iter().map(|x| (E::of((s * x).cos()), E::of((s * x).sin()))).unzip();
         let (mut yr, mut yi) = (gbar[0].to_vec(), gbar[1].to_vec());
-        let (mut wr, mut wi) = (vec![zero; n], vec![zero; n]);
+        let (mut wr, mut wi) = (vec![zero; count * n], vec![zero; count * n]);
         let (mut br, mut bi) = (vec![zero; n], vec![zero; n]);
         let [pbr, pbi] = pbar;
         let (ur, ui) = (&u[0], &u[1]);
         for i in (0..layers).rev() {
-            pbr[i * n..(i + 1) * n].copy_from_slice(&yr);
-            pbi[i * n..(i + 1) * n].copy_from_slice(&yi);
-            // w̄ = U_iᴴ ψ̄ (the rows of U_i, conjugated)
-            let o = i * n * n;
-            rows_weighted_complex([&ur[o..o + n * n], &ui[o..o + n * n]], [&yr, &yi], [&mut wr, &mut wi], true);
-            // z̄ = Vᵀ w̄
-            let (zr, zi) = (&mut zbr[i * n..(i + 1) * n], &mut zbi[i * n..(i + 1) * n]);
-            rows_weighted(v, [&wr, &wi], [&mut *zr, &mut *zi]);
-            // ψ̄ = V (conj(e^{isΛ}) ∘ z̄) (the rows of Vᵀ)
-            for j in 0..n {
-                br[j] = pr[j] * zr[j] + pi[j] * zi[j];
-                bi[j] = pr[j] * zi[j] - pi[j] * zr[j];
+            for g in 0..count {
+                let o = g * ln + i * n;
+                pbr[o..o + n].copy_from_slice(&yr[g * n..(g + 1) * n]);
+                pbi[o..o + n].copy_from_slice(&yi[g * n..(g + 1) * n]);
             }
-            rows_weighted(vt, [&br, &bi], [&mut yr, &mut yi]);
+            // w̄ = U_iᴴ ψ̄ for the whole group (the rows of U_i, conjugated, each read once).
+            let o = i * nn;
+            let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
+            wr.fill(zero);
+            wi.fill(zero);
+            for k in 0..n {
+                let (rr, ri) = (&uir[k * n..(k + 1) * n], &uii[k * n..(k + 1) * n]);
+                for g in 0..count {
+                    let (xr, xi) = (yr[g * n + k], yi[g * n + k]);
+                    let (or, oi) = (&mut wr[g * n..(g + 1) * n], &mut wi[g * n..(g + 1) * n]);
+                    // (xr + i xi)(rr − i ri)
+                    axpy(or, xr, rr);
+                    axpy(or, xi, ri);
+                    axpy(oi, xi, rr);
+                    axpy(oi, -xr, ri);
+                }
+            }
+            for g in 0..count {
+                let (vg, vtg) = (&v[g * nn..(g + 1) * nn], &vt[g * nn..(g + 1) * nn]);
+                let (pg, qg) = (&pr[g * n..(g + 1) * n], &pi[g * n..(g + 1) * n]);
+                // z̄ = Vᵀ w̄
+                let o = g * ln + i * n;
+                let (zr, zi) = (&mut zbr[o..o + n], &mut zbi[o..o + n]);
+                rows_weighted(vg, [&wr[g * n..(g + 1) * n], &wi[g * n..(g + 1) * n]], [&mut *zr, &mut *zi]);
+                // ψ̄ = V (conj(e^{isΛ}) ∘ z̄) (the rows of Vᵀ)
+                for j in 0..n {
+                    br[j] = pg[j] * zr[j] + qg[j] * zi[j];
+                    bi[j] = pg[j] * zi[j] - qg[j] * zr[j];
+                }
+                rows_weighted(vtg, [&br, &bi], [&mut yr[g * n..(g + 1) * n], &mut yi[g * n..(g + 1) * n]]);
+            }
         }
     }
 }
@@ -314,6 +346,11 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
     }
 }
 
+/// Samples a task of the re-upload loop and its adjoint: each `U_i` (128 KB a part in float32)
+/// is read once for the group instead of once a sample (the loop streamed all `L` unitaries,
+/// 1.3 MB, from memory for every sample).
+const LOOP_GROUP: usize = 8;
+
 /// Split `buf` into `count` consecutive slices of `per` elements.
 fn chunks<E>(buf: &mut [E], per: usize) -> Vec<&mut [E]> {
     buf.chunks_mut(per.max(1)).collect()
@@ -326,7 +363,7 @@ impl<E: Elem> HostReupload<E> {
     /// the data, and their device operations leave cores idle), `s` the embedding scale. Returns
     /// the final states `(re, im)`, `B·N`, the state for the backward, and what `unitaries`
     /// returned besides the values.
-    pub fn forward<R: Send>(v: &[f64], b: usize, features: usize, qubits: usize, layers: usize, unitaries: impl FnOnce() -> ([Vec<E>; 2], R) + Send, s: f64) -> ([Vec<E>; 2], Self, R) {
+    pub fn forward<R: Send, F: Copy + Into<f64> + Sync>(v: &[F], b: usize, features: usize, qubits: usize, layers: usize, unitaries: impl FnOnce() -> ([Vec<E>; 2], R) + Send, s: f64) -> ([Vec<E>; 2], Self, R) {
         let n = 1usize << qubits;
         let nn = n * n;
         let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
@@ -365,22 +402,24 @@ impl<E: Elem> HostReupload<E> {
             let [ar, ai] = &mut st.a;
             let [wr, wi] = &mut st.w;
             let [pr, pi] = &mut psi;
-            let tasks: Vec<_> = chunks(ar, layers * n)
+            let tasks: Vec<_> = chunks(ar, LOOP_GROUP * layers * n)
                 .into_iter()
-                .zip(chunks(ai, layers * n))
-                .zip(chunks(wr, layers * n).into_iter().zip(chunks(wi, layers * n)))
-                .zip(chunks(pr, n).into_iter().zip(chunks(pi, n)))
+                .zip(chunks(ai, LOOP_GROUP * layers * n))
+                .zip(chunks(wr, LOOP_GROUP * layers * n).into_iter().zip(chunks(wi, LOOP_GROUP * layers * n)))
+                .zip(chunks(pr, LOOP_GROUP * n).into_iter().zip(chunks(pi, LOOP_GROUP * n)))
                 .enumerate()
                 .collect();
             let (ut, lam, vv, vt) = (&ut, &st.lam, &st.v, &st.vt);
-            tasks.into_par_iter().for_each(|(g, (((ar, ai), (wr, wi)), (pr, pi)))| {
+            tasks.into_par_iter().for_each(|(t, (((ar, ai), (wr, wi)), (pr, pi)))| {
+                let c = pr.len() / n;
+                let g = t * LOOP_GROUP;
                 pulp::Arch::new().dispatch(SampleForward {
                     n,
                     layers,
                     s,
-                    lam: &lam[g * n..(g + 1) * n],
-                    v: &vv[g * nn..(g + 1) * nn],
-                    vt: &vt[g * nn..(g + 1) * nn],
+                    lam: &lam[g * n..(g + c) * n],
+                    v: &vv[g * nn..(g + c) * nn],
+                    vt: &vt[g * nn..(g + c) * nn],
                     ut,
                     a: [ar, ai],
                     w: [wr, wi],
@@ -405,25 +444,30 @@ impl<E: Elem> HostReupload<E> {
         let pass = |adjoint: bool, pbar: &mut [Vec<E>; 2], zbar: &mut [Vec<E>; 2], vbar: &mut [E]| {
             let [pr, pi] = pbar;
             let [zr, zi] = zbar;
-            let tasks: Vec<_> = chunks(pr, ln)
+            // The loop's adjoint a group of samples a task (each U_i read once a group); the
+            // Daleckii–Krein adjoint a sample a task (its GEMMs are per sample).
+            let group = if adjoint { 1 } else { LOOP_GROUP };
+            let tasks: Vec<_> = chunks(pr, group * ln)
                 .into_iter()
-                .zip(chunks(pi, ln))
-                .zip(chunks(zr, ln).into_iter().zip(chunks(zi, ln)))
-                .zip(chunks(vbar, features))
+                .zip(chunks(pi, group * ln))
+                .zip(chunks(zr, group * ln).into_iter().zip(chunks(zi, group * ln)))
+                .zip(chunks(vbar, group * features))
                 .enumerate()
                 .collect();
-            tasks.into_par_iter().for_each(|(g, (((pr, pi), (zr, zi)), vb))| {
+            tasks.into_par_iter().for_each(|(t, (((pr, pi), (zr, zi)), vb))| {
+                let c = pr.len() / ln;
+                let g = t * group;
                 pulp::Arch::new().dispatch(SampleBackward {
                     n,
                     layers,
                     s: self.s,
                     features,
-                    lam: &self.lam[g * n..(g + 1) * n],
-                    v: &self.v[g * nn..(g + 1) * nn],
-                    vt: &self.vt[g * nn..(g + 1) * nn],
-                    a: [&self.a[0][g * ln..(g + 1) * ln], &self.a[1][g * ln..(g + 1) * ln]],
+                    lam: &self.lam[g * n..(g + c) * n],
+                    v: &self.v[g * nn..(g + c) * nn],
+                    vt: &self.vt[g * nn..(g + c) * nn],
+                    a: [&self.a[0][g * ln..(g + c) * ln], &self.a[1][g * ln..(g + c) * ln]],
                     u: &self.u,
-                    gbar: [&gbar[0][g * n..(g + 1) * n], &gbar[1][g * n..(g + 1) * n]],
+                    gbar: [&gbar[0][g * n..(g + c) * n], &gbar[1][g * n..(g + c) * n]],
                     pbar: [pr, pi],
                     zbar: [zr, zi],
                     vbar: vb,
@@ -481,6 +525,13 @@ fn host_vec<E: Elem, const D: usize>(t: &Tensor<D>) -> Vec<E> {
     }
 }
 
+/// A batch's features as stored.
+#[derive(Clone, Copy)]
+enum Feats<'a> {
+    F32(&'a [f32]),
+    F64(&'a [f64]),
+}
+
 fn upload<E: Elem, const D: usize>(v: Vec<E>, shape: [usize; D], like: &Tensor<2>) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
 }
@@ -493,14 +544,28 @@ impl HostRun {
     pub fn forward(features: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
         let [b, f] = features.dims();
         let n = 1usize << qubits;
-        let v: Vec<f64> = host_vec::<f64, 2>(features);
+        // The features read in their stored dtype (a float64 copy of the batch's 2.5 M entries
+        // cost ~10 ms, most of it page faults).
+        let data = features.to_data();
+        let widened: Vec<f64>;
+        let v: Feats<'_> = match (data.as_slice::<f32>(), data.as_slice::<f64>()) {
+            (Ok(x), _) => Feats::F32(x),
+            (_, Ok(x)) => Feats::F64(x),
+            _ => {
+                widened = data.iter::<f64>().collect();
+                Feats::F64(&widened)
+            }
+        };
         macro_rules! go {
             ($e:ty, $variant:ident) => {{
                 let make = || {
                     let us = unitaries();
                     ([host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)], us)
                 };
-                let ([pr, pi], st, us) = HostReupload::<$e>::forward(&v, b, f, qubits, layers, make, s);
+                let ([pr, pi], st, us) = match v {
+                    Feats::F32(x) => HostReupload::<$e>::forward(x, b, f, qubits, layers, make, s),
+                    Feats::F64(x) => HostReupload::<$e>::forward(x, b, f, qubits, layers, make, s),
+                };
                 let psi = CTensor::new(upload(pr, [b, n], features), upload(pi, [b, n], features));
                 (psi, HostRun::$variant(st), us)
             }};
