@@ -71,18 +71,62 @@ fn axpy<E: Elem>(out: &mut [E], c: E, row: &[E]) {
     }
 }
 
+/// `out += Σ_r c_r · rows_r`: four rows per pass over `out` (one load and one store of `out` per
+/// four multiply–adds instead of per one).
+#[inline(always)]
+fn acc_rows<E: Elem>(out: &mut [E], rows: [&[E]; 4], c: [E; 4]) {
+    let [r0, r1, r2, r3] = rows;
+    for ((((o, a), b), d), e) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+        *o += c[0] * *a + c[1] * *b + c[2] * *d + c[3] * *e;
+    }
+}
+
 /// `out = Σ_k x_k · M[k, :]` (`= Mᵀx`) for a real row-major `n × n` `m` and a complex `x`
-/// (re, im): the rows scaled and added, so every product is a run of contiguous `axpy`s.
+/// (re, im): the rows scaled and added four at a time ([`acc_rows`]), contiguous throughout.
 #[inline(always)]
 fn rows_weighted<E: Elem>(m: &[E], x: [&[E]; 2], out: [&mut [E]; 2]) {
     let n = out[0].len();
     let [or, oi] = out;
     or.fill(E::of(0.0));
     oi.fill(E::of(0.0));
-    for k in 0..n {
+    let mut k = 0;
+    while k + 4 <= n {
+        let rows = [&m[k * n..(k + 1) * n], &m[(k + 1) * n..(k + 2) * n], &m[(k + 2) * n..(k + 3) * n], &m[(k + 3) * n..(k + 4) * n]];
+        acc_rows(or, rows, [x[0][k], x[0][k + 1], x[0][k + 2], x[0][k + 3]]);
+        acc_rows(oi, rows, [x[1][k], x[1][k + 1], x[1][k + 2], x[1][k + 3]]);
+        k += 4;
+    }
+    for k in k..n {
         let row = &m[k * n..(k + 1) * n];
         axpy(or, x[0][k], row);
         axpy(oi, x[1][k], row);
+    }
+}
+
+/// `out += Σ_k x_k · M[k, :]` for a complex row-major `n × n` `m` (re, im) and complex `x`, or
+/// with the rows conjugated (`conj`: `Mᴴx`), two rows at a time.
+#[inline(always)]
+fn rows_weighted_complex_acc<E: Elem>(m: [&[E]; 2], x: [&[E]; 2], out: [&mut [E]; 2], conj: bool) {
+    let n = out[0].len();
+    let [or, oi] = out;
+    let row = |p: usize, k: usize| &m[p][k * n..(k + 1) * n];
+    let mut k = 0;
+    while k + 2 <= n {
+        let rows = [row(0, k), row(1, k), row(0, k + 1), row(1, k + 1)];
+        let (a, b, c, d) = (x[0][k], x[1][k], x[0][k + 1], x[1][k + 1]);
+        // (xr + i xi)(rr ± i ri): re = xr rr ∓ xi ri, im = xi rr ± xr ri.
+        let sg = if conj { E::of(-1.0) } else { E::of(1.0) };
+        acc_rows(or, rows, [a, -(sg * b), c, -(sg * d)]);
+        acc_rows(oi, rows, [b, sg * a, d, sg * c]);
+        k += 2;
+    }
+    for k in k..n {
+        let (xr, xi) = (x[0][k], x[1][k]);
+        let (s_ri, s_im) = if conj { (xi, -xr) } else { (-xi, xr) };
+        axpy(or, xr, row(0, k));
+        axpy(or, s_ri, row(1, k));
+        axpy(oi, xi, row(0, k));
+        axpy(oi, s_im, row(1, k));
     }
 }
 
@@ -184,16 +228,9 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             yr.fill(E::of(0.0));
             yi.fill(E::of(0.0));
-            for k in 0..n {
-                let (rr, ri) = (&uir[k * n..(k + 1) * n], &uii[k * n..(k + 1) * n]);
-                for g in 0..count {
-                    let (xr, xi) = (wr[g * ln + i * n + k], wi[g * ln + i * n + k]);
-                    let (or, oi) = (&mut yr[g * n..(g + 1) * n], &mut yi[g * n..(g + 1) * n]);
-                    axpy(or, xr, rr);
-                    axpy(or, -xi, ri);
-                    axpy(oi, xi, rr);
-                    axpy(oi, xr, ri);
-                }
+            for g in 0..count {
+                let o = g * ln + i * n;
+                rows_weighted_complex_acc([uir, uii], [&wr[o..o + n], &wi[o..o + n]], [&mut yr[g * n..(g + 1) * n], &mut yi[g * n..(g + 1) * n]], false);
             }
         }
         psr.copy_from_slice(&yr);
@@ -258,17 +295,8 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             wr.fill(zero);
             wi.fill(zero);
-            for k in 0..n {
-                let (rr, ri) = (&uir[k * n..(k + 1) * n], &uii[k * n..(k + 1) * n]);
-                for g in 0..count {
-                    let (xr, xi) = (yr[g * n + k], yi[g * n + k]);
-                    let (or, oi) = (&mut wr[g * n..(g + 1) * n], &mut wi[g * n..(g + 1) * n]);
-                    // (xr + i xi)(rr − i ri)
-                    axpy(or, xr, rr);
-                    axpy(or, xi, ri);
-                    axpy(oi, xi, rr);
-                    axpy(oi, -xr, ri);
-                }
+            for g in 0..count {
+                rows_weighted_complex_acc([uir, uii], [&yr[g * n..(g + 1) * n], &yi[g * n..(g + 1) * n]], [&mut wr[g * n..(g + 1) * n], &mut wi[g * n..(g + 1) * n]], true);
             }
             for g in 0..count {
                 let (vg, vtg) = (&v[g * nn..(g + 1) * nn], &vt[g * nn..(g + 1) * nn]);
