@@ -150,6 +150,12 @@ pub struct HostReupload<E> {
     u: [Vec<E>; 2],
 }
 
+/// The smallest group the batched solver takes; smaller ones (a batch's last few samples, the
+/// small batches of tests and of the counted suite) go one at a time. A group of `c` costs
+/// ~3.8 ms of lockstep work (tridiagonalisation, QL recurrence: the same for 1 or 8 lanes) plus
+/// ~0.6 ms a lane, one at a time ~1.4 ms a matrix (bench/README.md): the lanes pay from 5.
+const BATCHED_FROM: usize = 5;
+
 /// A group of samples' eigendecompositions ([`crate::eigen_batch`], up to
 /// [`crate::eigen_batch::Real::LANES`] float64 matrices in the SIMD lanes at once): the data
 /// Hamiltonians `(M + Mᵀ)/2` of their zero-padded features (`v`, `count·features`), `λ`, and `V`,
@@ -162,7 +168,15 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
         if k < features { v[g * features + k].into() } else { 0.0 }
     };
     let mut cols = vec![0.0f64; count * nn];
-    {
+    if count < BATCHED_FROM {
+        // Too few for the lanes to pay: the one-at-a-time solver.
+        for (g, (lg, cg)) in lam.chunks_mut(n).zip(cols.chunks_mut(nn)).enumerate() {
+            let h: Vec<f64> = (0..nn).map(|k| 0.5 * (m(g, k / n, k % n) + m(g, k % n, k / n))).collect();
+            let (l, c) = crate::eigen::eigh_real_ql_cols(n, &h);
+            lg.copy_from_slice(&l);
+            cg.copy_from_slice(&c);
+        }
+    } else {
         let mut out: Vec<crate::eigen_batch::GroupOut<'_>> =
             lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen_batch::GroupOut { lam, v_cols }).collect();
         crate::eigen_batch::eigh_group::<f64>(n, count, |g, i, j| 0.5 * (m(g, i, j) + m(g, j, i)), &mut out);

@@ -4,7 +4,8 @@
 //! backward through `HybridNet::forward` (the zero-valued term differentiated by autodiff), on
 //! the same parameters and images: loss, logits and every parameter's gradient, float64, relative
 //! 2-norm error. All are also compared to the float64 reference by the conformance rows
-//! `grad.level2*`.
+//! `grad.level2*`. The host loop's factors come from the batched eigensolver (a full group) and
+//! the one-at-a-time one (the rest), `forward`'s from the one-at-a-time one: two solvers agree.
 use qcreep_backends::PrecisionExt;
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::Precision;
@@ -29,7 +30,9 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
     for (embedding, (c, dtype, conv)) in ["eigh", "eigh-tensor"].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
         let sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
         let mut r = SplitMix64(13);
-        let b = 3;
+        // 11 samples: a full group of 8 (the batched eigensolver, the grouped loop) and a
+        // partial one of 3 (decomposed one at a time).
+        let b = 11;
         let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
         let labels: Vec<usize> = (0..b).map(|i| (i * 7 + 1) % 10).collect();
         let mut prims = Primitives::named(embedding, "eigh", "collapsed").unwrap();

@@ -629,6 +629,9 @@ struct ModelCase {
     /// towards (issue 8), generators far from anti-Hermitian and SU(128) "unitaries" that grow
     /// states by ~e^{19} a layer (logits ~1e189).
     drift: Option<f64>,
+    /// Samples a case: 2, or 8 (a full group of the batched eigensolver in the level-2 host
+    /// loop; smaller groups are decomposed one at a time).
+    batch: usize,
 }
 
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
@@ -644,7 +647,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
     let what = if grads {
         "gradients of the mean cross-entropy, Burn autodiff vs the reference's hand-written adjoints; per parameter max and 2/2, worst parameter"
     } else {
-        "logits (B = 2), vs the reference; max and 2/2"
+        "logits, vs the reference; max and 2/2"
     };
     let mut acc = Acc::new(what);
     for case in 0..ctx.cases.min(2) {
@@ -661,8 +664,9 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
             }
         }
         bridge::round_params(&mut params, p);
-        let x = Array4::from_shape_fn((2, c, 32, 32), |_| bridge::round(2.0 * r.uniform() - 1.0, p));
-        let labels = [(r.uniform() * 10.0) as usize, (r.uniform() * 10.0) as usize];
+        let b = mc.batch;
+        let x = Array4::from_shape_fn((b, c, 32, 32), |_| bridge::round(2.0 * r.uniform() - 1.0, p));
+        let labels: Vec<usize> = (0..b).map(|_| (r.uniform() * 10.0) as usize).collect();
         let conv = if mc.paper { reference::Convention::Paper } else { reference::Convention::Code };
         let net = reference::model::HybridNet { level: mc.level, convention: conv, params: params.clone() };
         let opts = ModelOptions {
@@ -672,7 +676,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
         let sd = bridge::to_state(&params);
         let device = if grads { ctx.device.clone().autodiff() } else { ctx.device.clone() };
         let model = HybridNet::from_state(mc.level, &sd, &device, p, &opts)?;
-        let xt = tensor(x.iter().copied().collect(), [2, c, 32, 32], &device, p);
+        let xt = tensor(x.iter().copied().collect(), [b, c, 32, 32], &device, p);
         if grads {
             let (_, _, want) = net.loss_and_grads(&x, &labels)?;
             let got = if mc.single_pass {
@@ -761,42 +765,44 @@ pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
 pub use qcreep_backends::loss::{backward_cross_entropy, cross_entropy_host};
 
 macro_rules! model_checks {
-    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr;)*) => {
+    ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr, $batch:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, layered: $layered, single_pass: $single, drift: $drift }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, layered: $layered, single_pass: $single, drift: $drift, batch: $batch }, $grads)
         })*
     };
 }
 
-// name, level, complex, paper convention, embedding, layered, single pass, drift, gradients
+// name, level, complex, paper convention, embedding, layered, single pass, drift, gradients, batch
 model_checks! {
-    fwd_l0, 0, false, false, "eigh", false, false, None, false;
-    fwd_l0s, 0, false, false, "eigh", true, false, None, false;
-    fwd_l1, 1, false, false, "eigh", false, false, None, false;
-    fwd_l1s, 1, false, false, "eigh", true, false, None, false;
-    fwd_l1c, 1, true, false, "eigh", false, false, None, false;
-    fwd_l2, 2, false, false, "eigh", false, false, None, false;
-    fwd_l2s, 2, false, false, "eigh", true, false, None, false;
-    fwd_l2c, 2, true, false, "eigh", false, false, None, false;
-    fwd_l2p, 2, false, true, "eigh", false, false, None, false;
-    fwd_l2t, 2, false, false, "taylor", false, false, None, false;
-    fwd_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, false;
-    grad_l0, 0, false, false, "eigh", false, false, None, true;
-    grad_l0s, 0, false, false, "eigh", true, false, None, true;
-    grad_l1, 1, false, false, "eigh", false, false, None, true;
-    grad_l1s, 1, false, false, "eigh", true, false, None, true;
-    grad_l1c, 1, true, false, "eigh", false, false, None, true;
-    grad_l2, 2, false, false, "eigh", false, false, None, true;
-    grad_l2s, 2, false, false, "eigh", true, false, None, true;
-    grad_l2_single, 2, false, false, "eigh", false, true, None, true;
-    grad_l2c, 2, true, false, "eigh", false, false, None, true;
-    grad_l2p, 2, false, true, "eigh", false, false, None, true;
-    grad_l2t, 2, false, false, "taylor", false, false, None, true;
-    grad_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, true;
-    grad_l2c_tensor, 2, true, false, "eigh-tensor", false, false, None, true;
-    nonnormal_fwd, 2, true, false, "eigh", false, false, Some(0.3), false;
-    nonnormal_grad, 2, true, false, "eigh", false, false, Some(0.3), true;
-    nonnormal_grad_taylor, 2, true, false, "taylor", false, false, Some(0.3), true;
+    fwd_l0, 0, false, false, "eigh", false, false, None, false, 2;
+    fwd_l0s, 0, false, false, "eigh", true, false, None, false, 2;
+    fwd_l1, 1, false, false, "eigh", false, false, None, false, 2;
+    fwd_l1s, 1, false, false, "eigh", true, false, None, false, 2;
+    fwd_l1c, 1, true, false, "eigh", false, false, None, false, 2;
+    fwd_l2, 2, false, false, "eigh", false, false, None, false, 2;
+    fwd_l2s, 2, false, false, "eigh", true, false, None, false, 2;
+    fwd_l2c, 2, true, false, "eigh", false, false, None, false, 2;
+    fwd_l2p, 2, false, true, "eigh", false, false, None, false, 2;
+    fwd_l2t, 2, false, false, "taylor", false, false, None, false, 2;
+    fwd_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, false, 2;
+    grad_l0, 0, false, false, "eigh", false, false, None, true, 2;
+    grad_l0s, 0, false, false, "eigh", true, false, None, true, 2;
+    grad_l1, 1, false, false, "eigh", false, false, None, true, 2;
+    grad_l1s, 1, false, false, "eigh", true, false, None, true, 2;
+    grad_l1c, 1, true, false, "eigh", false, false, None, true, 2;
+    grad_l2, 2, false, false, "eigh", false, false, None, true, 2;
+    grad_l2s, 2, false, false, "eigh", true, false, None, true, 2;
+    grad_l2_single, 2, false, false, "eigh", false, true, None, true, 2;
+    grad_l2c, 2, true, false, "eigh", false, false, None, true, 2;
+    grad_l2p, 2, false, true, "eigh", false, false, None, true, 2;
+    grad_l2t, 2, false, false, "taylor", false, false, None, true, 2;
+    grad_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, true, 2;
+    grad_l2c_tensor, 2, true, false, "eigh-tensor", false, false, None, true, 2;
+    nonnormal_fwd, 2, true, false, "eigh", false, false, Some(0.3), false, 2;
+    nonnormal_grad, 2, true, false, "eigh", false, false, Some(0.3), true, 2;
+    nonnormal_grad_taylor, 2, true, false, "taylor", false, false, Some(0.3), true, 2;
+    grad_l2_batch8, 2, false, false, "eigh", false, false, None, true, 8;
+    nonnormal_grad_batch8, 2, true, false, "eigh", false, false, Some(0.3), true, 8;
 }
 
 /// Every check, in report order.
@@ -844,6 +850,7 @@ pub fn catalogue() -> Vec<Check> {
         c("grad.level2", "grad", grad_l2),
         c("grad.level2.layered", "grad", grad_l2s),
         c("grad.level2.single_pass", "grad", grad_l2_single),
+        c("grad.level2.batch8", "grad", grad_l2_batch8),
         c("grad.level2.complex", "grad", grad_l2c),
         c("grad.level2.paper", "grad", grad_l2p),
         c("grad.level2.taylor", "grad", grad_l2t),
@@ -852,5 +859,6 @@ pub fn catalogue() -> Vec<Check> {
         c("nonnormal.forward.level2", "nonnormal", nonnormal_fwd),
         c("nonnormal.grad.level2", "nonnormal", nonnormal_grad),
         c("nonnormal.grad.level2.taylor", "nonnormal", nonnormal_grad_taylor),
+        c("nonnormal.grad.level2.batch8", "nonnormal", nonnormal_grad_batch8),
     ]
 }
