@@ -196,6 +196,13 @@ pub fn eigh_real_batch_cols<T: Real>(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f
     (lam, v)
 }
 
+/// [`eigh_real_batch_cols`] in float64, compiled here: callers in crates built at a lower
+/// opt-level (the dev profile's 1 for `qcreep-bench`) would otherwise monomorphise the solver
+/// with their own settings (the counted `eigh.batched` ran 3× slower that way).
+pub fn eigh_real_batch_cols_f64(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    eigh_real_batch_cols::<f64>(n, mats)
+}
+
 /// `(λ, V)` of one real symmetric matrix (row-major, lower triangle read) by this solver, laid
 /// out as [`crate::eigen::eigh_real`] (`V` row-major, eigenvectors as columns): a group of one,
 /// for comparisons with the per-matrix solvers.

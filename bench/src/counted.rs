@@ -214,7 +214,7 @@ fn eigh_group(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
         })
         .collect();
     Ok(Box::new(move || {
-        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols::<f64>(n, &flat);
+        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
         (0..8).map(|g| lam[g * n + n - 1]).sum()
     }))
 }
