@@ -68,61 +68,41 @@ pub trait Real:
     fn fma(self, b: Self, c: Self) -> Self;
 }
 
-impl Real for f64 {
-    const EPS: Self = f64::EPSILON;
-    const ZERO: Self = 0.0;
-    const ONE: Self = 1.0;
-    const INF: Self = f64::INFINITY;
-    const LANES: usize = 8;
-    #[inline(always)]
-    fn of(x: f64) -> Self {
-        x
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self
-    }
-    #[inline(always)]
-    fn sqrt_(self) -> Self {
-        self.sqrt()
-    }
-    #[inline(always)]
-    fn abs_(self) -> Self {
-        self.abs()
-    }
-    #[inline(always)]
-    fn fma(self, b: Self, c: Self) -> Self {
-        self.mul_add(b, c)
-    }
+macro_rules! real {
+    ($t:ty, $lanes:expr) => {
+        impl Real for $t {
+            const EPS: Self = <$t>::EPSILON;
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            const INF: Self = <$t>::INFINITY;
+            const LANES: usize = $lanes;
+            #[inline(always)]
+            fn of(x: f64) -> Self {
+                x as $t
+            }
+            #[inline(always)]
+            fn f64(self) -> f64 {
+                self as f64
+            }
+            #[inline(always)]
+            fn sqrt_(self) -> Self {
+                self.sqrt()
+            }
+            #[inline(always)]
+            fn abs_(self) -> Self {
+                self.abs()
+            }
+            #[inline(always)]
+            fn fma(self, b: Self, c: Self) -> Self {
+                self.mul_add(b, c)
+            }
+        }
+    };
 }
 
-impl Real for f32 {
-    const EPS: Self = f32::EPSILON;
-    const ZERO: Self = 0.0;
-    const ONE: Self = 1.0;
-    const INF: Self = f32::INFINITY;
-    const LANES: usize = 16;
-    #[inline(always)]
-    fn of(x: f64) -> Self {
-        x as f32
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self as f64
-    }
-    #[inline(always)]
-    fn sqrt_(self) -> Self {
-        self.sqrt()
-    }
-    #[inline(always)]
-    fn abs_(self) -> Self {
-        self.abs()
-    }
-    #[inline(always)]
-    fn fma(self, b: Self, c: Self) -> Self {
-        self.mul_add(b, c)
-    }
-}
+// 8 × f64 and 16 × f32: one 512-bit vector (two 256-bit ones under AVX2).
+real!(f64, 8);
+real!(f32, 16);
 
 /// One lane vector.
 type V<T, const W: usize> = [T; W];
