@@ -148,10 +148,12 @@ pub struct GroupOut<'a> {
     pub v_cols: &'a mut [f64],
 }
 
-/// Eigendecompose up to `T::LANES` real symmetric `n × n` matrices given by `entry(lane, i, j)`
-/// (read for `j ≤ i`) at once, in `T`'s precision; `out[lane]` gets the factors.
-pub fn eigh_group<T: Real>(n: usize, count: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
-    assert!(count <= T::LANES && out.len() == count, "a group holds at most {} matrices", T::LANES);
+/// Eigendecompose `out.len()` (at most `T::LANES`) real symmetric `n × n` matrices given by
+/// `entry(lane, i, j)` (read for `j ≤ i`) at once, in `T`'s precision; `out[lane]` gets the
+/// factors.
+pub fn eigh_group<T: Real>(n: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+    let count = out.len();
+    assert!(count <= T::LANES, "a group holds at most {} matrices, not {count}", T::LANES);
     match T::LANES {
         8 => solve::<T, 8>(n, count, &entry, out),
         16 => solve::<T, 16>(n, count, &entry, out),
@@ -168,10 +170,9 @@ pub fn eigh_real_batch_cols<T: Real>(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f
     let (mut lam, mut v) = (vec![0.0; b * n], vec![0.0; b * nn]);
     let w = T::LANES;
     for (g, (lg, vg)) in lam.chunks_mut((w * n).max(1)).zip(v.chunks_mut((w * nn).max(1))).enumerate() {
-        let count = lg.len().checked_div(n).unwrap_or(0);
         let mut out: Vec<GroupOut<'_>> = lg.chunks_mut(n).zip(vg.chunks_mut(nn)).map(|(lam, v_cols)| GroupOut { lam, v_cols }).collect();
         let base = g * w;
-        eigh_group::<T>(n, count, |lane, i, j| mats[(base + lane) * nn + i * n + j], &mut out);
+        eigh_group::<T>(n, |lane, i, j| mats[(base + lane) * nn + i * n + j], &mut out);
     }
     (lam, v)
 }
@@ -187,7 +188,7 @@ pub fn eigh_real_batch_cols_f64(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f64>) 
 /// out as [`crate::eigen::eigh_real`] (`V` row-major, eigenvectors as columns): a group of one,
 /// for comparisons with the per-matrix solvers.
 pub fn eigh_real_batched(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let (lam, cols) = eigh_real_batch_cols::<f64>(n, a);
+    let (lam, cols) = eigh_real_batch_cols_f64(n, a);
     let mut v = vec![0.0; n * n];
     crate::eigen::transpose_square(&cols, &mut v, n);
     (lam, v)
@@ -385,12 +386,9 @@ fn ql_lanes<T: Real, const W: usize>(n: usize, count: usize, d: &mut [V<T, W>], 
         }
         let mut sweeps = [0usize; W];
         loop {
-            let active: [bool; W] = std::array::from_fn(|q| m[q] > l);
-            if !active.iter().any(|&x| x) {
-                break;
-            }
+            // Count the sweep of every lane still working at l; one past the limit fails it.
             for q in 0..W {
-                if active[q] {
+                if m[q] > l {
                     sweeps[q] += 1;
                     if sweeps[q] > 30 * n {
                         failed[q] = true;

@@ -13,7 +13,7 @@
 //! Burn computes the features, the unitaries `U_i` (tracked, from `ω`) and the readout. The host
 //! pass ([`HostReupload::forward`]), a rayon task a group of 8 samples: the data Hamiltonians,
 //! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
-//! rounded once to the model's dtype; then a task a sample: the loop, keeping
+//! rounded once to the model's dtype; then the loop, a task a group of 8 samples too, keeping
 //! `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
 //! meet zero-valued leaves, so the loss's backward leaves `ψ̄_L` in their gradients.
 //! [`HostReupload::backward`] then runs the adjoint per sample (`x̄` is the real pair
@@ -110,23 +110,22 @@ fn rows_weighted_complex_acc<E: Elem>(m: [&[E]; 2], x: [&[E]; 2], out: [&mut [E]
     let n = out[0].len();
     let [or, oi] = out;
     let row = |p: usize, k: usize| &m[p][k * n..(k + 1) * n];
+    // (xr + i xi)(rr ± i ri): re = xr rr ∓ xi ri, im = xi rr ± xr ri.
+    let sg = if conj { E::of(-1.0) } else { E::of(1.0) };
     let mut k = 0;
     while k + 2 <= n {
         let rows = [row(0, k), row(1, k), row(0, k + 1), row(1, k + 1)];
         let (a, b, c, d) = (x[0][k], x[1][k], x[0][k + 1], x[1][k + 1]);
-        // (xr + i xi)(rr ± i ri): re = xr rr ∓ xi ri, im = xi rr ± xr ri.
-        let sg = if conj { E::of(-1.0) } else { E::of(1.0) };
         acc_rows(or, rows, [a, -(sg * b), c, -(sg * d)]);
         acc_rows(oi, rows, [b, sg * a, d, sg * c]);
         k += 2;
     }
     for k in k..n {
         let (xr, xi) = (x[0][k], x[1][k]);
-        let (s_ri, s_im) = if conj { (xi, -xr) } else { (-xi, xr) };
         axpy(or, xr, row(0, k));
-        axpy(or, s_ri, row(1, k));
+        axpy(or, -(sg * xi), row(1, k));
         axpy(oi, xi, row(0, k));
-        axpy(oi, s_im, row(1, k));
+        axpy(oi, sg * xr, row(1, k));
     }
 }
 
@@ -179,7 +178,7 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
     } else {
         let mut out: Vec<crate::eigen_batch::GroupOut<'_>> =
             lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen_batch::GroupOut { lam, v_cols }).collect();
-        crate::eigen_batch::eigh_group::<f64>(n, count, |g, i, j| 0.5 * (m(g, i, j) + m(g, j, i)), &mut out);
+        crate::eigen_batch::eigh_group::<f64>(n, |g, i, j| 0.5 * (m(g, i, j) + m(g, j, i)), &mut out);
     }
     // The solver's column-major V is Vᵀ row-major.
     for (o, x) in vt.iter_mut().zip(&cols) {
@@ -237,7 +236,8 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
                 // w = V z (the rows of Vᵀ)
                 rows_weighted(vtg, [&zr, &zi], [&mut wr[o..o + n], &mut wi[o..o + n]]);
             }
-            // y = U_i w for the whole group: each row of U_iᵀ read once for all its samples.
+            // y = U_i w for each sample of the group, one after the other: U_i stays in cache
+            // for the group instead of streaming from memory once a sample.
             let o = i * nn;
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             yr.fill(E::of(0.0));
@@ -304,7 +304,8 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
                 pbr[o..o + n].copy_from_slice(&yr[g * n..(g + 1) * n]);
                 pbi[o..o + n].copy_from_slice(&yi[g * n..(g + 1) * n]);
             }
-            // w̄ = U_iᴴ ψ̄ for the whole group (the rows of U_i, conjugated, each read once).
+            // w̄ = U_iᴴ ψ̄ for each sample of the group (the rows of U_i, conjugated; U_i stays in
+            // cache for the group).
             let o = i * nn;
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             wr.fill(zero);

@@ -177,18 +177,23 @@ fn su128(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     su(7, 2)
 }
 
-/// 8 symmetric matrices shaped like the data Hamiltonians (98 of 128 rows filled, the rest the
-/// zero padding); with `extra_pass` the leading 58 × 58 block of the first is decomposed as
-/// well, about +2% of the work (measured: `cli/tests/counted.rs` prints it), the deliberate
-/// slowdown the gate's test must flag.
-fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
-    let n = 128;
-    let mats: Vec<Vec<f64>> = (0..8u64)
+/// The eigen workloads' 8 symmetric `n × n` matrices (row-major): a 98 × 98 block of the fixed
+/// values, symmetrised and offset by 0.3, the rest zero.
+fn eigh_matrices(n: usize) -> Vec<Vec<f64>> {
+    (0..8u64)
         .map(|s| {
             let m = values(n * n, 100 + s, 3.0);
             (0..n * n).map(|k| if k / n < 98 && k % n < 98 { 0.5 * (m[k] + m[(k % n) * n + k / n]) + 0.3 } else { 0.0 }).collect()
         })
-        .collect();
+        .collect()
+}
+
+/// 8 symmetric matrices shaped like the data Hamiltonians ([`eigh_matrices`]); with `extra_pass` the leading 58 × 58 block of the first is decomposed as
+/// well, about +2% of the work (measured: `cli/tests/counted.rs` prints it), the deliberate
+/// slowdown the gate's test must flag.
+fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
+    let n = 128;
+    let mats = eigh_matrices(n);
     let h = 58;
     let block: Vec<f64> = (0..h * h).map(|k| mats[0][(k / h) * n + k % h]).collect();
     Ok(Box::new(move || {
@@ -207,12 +212,7 @@ fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
 /// step's solver.
 fn eigh_group(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let n = 128;
-    let flat: Vec<f64> = (0..8u64)
-        .flat_map(|s| {
-            let m = values(n * n, 100 + s, 3.0);
-            (0..n * n).map(move |k| if k / n < 98 && k % n < 98 { 0.5 * (m[k] + m[(k % n) * n + k / n]) + 0.3 } else { 0.0 })
-        })
-        .collect();
+    let flat: Vec<f64> = eigh_matrices(n).concat();
     Ok(Box::new(move || {
         let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
         (0..8).map(|g| lam[g * n + n - 1]).sum()
