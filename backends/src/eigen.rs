@@ -391,7 +391,13 @@ pub fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec
 #[inline(always)]
 pub fn sinc_of_difference(x: f64, sj: f64, cj: f64, sk: f64, ck: f64) -> f64 {
     let x2 = x * x;
-    let series = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)));
+    // Products by the reciprocals (a division by a constant stays a division: five of them an
+    // element made this the dk adjoint's costliest loop).
+    const R6: f64 = 1.0 / 6.0;
+    const R20: f64 = 1.0 / 20.0;
+    const R42: f64 = 1.0 / 42.0;
+    const R72: f64 = 1.0 / 72.0;
+    let series = 1.0 - x2 * R6 * (1.0 - x2 * R20 * (1.0 - x2 * R42 * (1.0 - x2 * R72)));
     let exact = (sj * ck - cj * sk) / if x.abs() >= 0.125 { x } else { 1.0 };
     if x.abs() >= 0.125 { exact } else { series }
 }

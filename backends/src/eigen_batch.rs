@@ -7,28 +7,30 @@
 //!
 //! 1. **Interleaved tridiagonalisation.** `W` matrices (8 in float64, 16 in float32) are stored
 //!    element by element with the samples in the innermost index (`a[i·n + j][lane]`), so the
-//!    Householder reduction `A ← H A H`, `H = I − τ v vᵀ` (LAPACK `dsytd2`, lower, the full
-//!    square kept) is plain lane-wise arithmetic: no horizontal reductions, every operation a
+//!    Householder reduction `A ← H A H`, `H = I − τ v vᵀ` (LAPACK `dsytd2`, lower triangle only)
+//!    is plain lane-wise arithmetic: no horizontal reductions, every operation a
 //!    full vector, the lanes' different norms and signs by selects.
 //! 2. **Interleaved QL recurrence.** EISPACK `tql2` with Wilkinson shifts on the `W` tridiagonal
 //!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
 //!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
 //!    rotations are the identity and its `d`, `e` are kept), so one vector square root and one
 //!    vector reciprocal serve `W` rotations. Only the rotations are recorded here.
-//! 3. **Per-lane replay of the rotations, a block of rows at a time.** A rotation mixes two
-//!    columns of `Z` and leaves its rows independent, so each block of 32 rows (32 KB in
-//!    float64: L1) takes every rotation of every sweep before the next block is touched,
-//!    instead of every sweep streaming all of `Z`. Eigenvalues sorted ascending, the columns
+//! 3. **Explicit `Q`, interleaved.** `Q = H₀H₁⋯H_{n−3}` for all lanes at once, a block of four
+//!    columns at a time (in L1 while the reflectors stream past; column `j` meets only the
+//!    reflectors `k < j`): `4n³/3` flops a lane, all full-vector FMAs. (faer's blocked
+//!    back-transformation `V = Q Z` afterwards cost `2n³` a lane, one lane at a time, and took
+//!    twice as long.)
+//! 4. **Per-lane replay of the rotations onto `Q`'s rows, a block of rows at a time.** A rotation
+//!    mixes two columns and leaves the rows independent, so each block of 32 rows of `Q` (32 KB
+//!    in float64: L1, on whole cache lines) takes every rotation of every sweep before the next
+//!    block is touched: `V = Q·G₁G₂⋯` directly. Eigenvalues sorted ascending, the columns
 //!    permuted with them.
-//! 4. **Back-transformation** `V = Q Z` by faer's blocked Householder application (the
-//!    reflectors written in faer's convention, `H = I − v vᵀ/τ_faer`, `τ_faer = ‖v‖²/2`).
 //!
 //! Inputs are scaled per lane to `max |a| = 1` (no overflow or underflow in the square roots);
 //! a lane with non-finite input, or whose QL iteration does not converge in `30·n` sweeps per
 //! eigenvalue, gives NaN factors (as [`crate::eigen::eigh_real_ql`] does); the other lanes are
 //! unaffected. Checked against the two per-matrix solvers, for residuals and orthogonality, on
 //! the hard-case catalogue of `backends/tests/eigen.rs`, in float64 and float32.
-use faer::dyn_stack::{MemBuffer, MemStack};
 
 /// The scalar types the solver runs in.
 pub trait Real:
@@ -66,6 +68,17 @@ pub trait Real:
     fn abs_(self) -> Self;
     /// `self·b + c`, fused where the CPU has FMA (the dispatch enables it).
     fn fma(self, b: Self, c: Self) -> Self;
+    /// [`Real::fma`] where `F`, else `self·b + c` unfused: pulp's scalar fallback (no AVX2, or
+    /// under valgrind, whose CPUID fails pulp's checks) runs outside any `#[target_feature]`,
+    /// where `mul_add` is a libm call (a third of the counted `eigh.batched` instructions).
+    #[inline(always)]
+    fn fma_or<const F: bool>(self, b: Self, c: Self) -> Self {
+        if F {
+            self.fma(b, c)
+        } else {
+            self * b + c
+        }
+    }
 }
 
 macro_rules! real {
@@ -130,6 +143,12 @@ fn sel<T: Copy, const W: usize>(m: [bool; W], a: V<T, W>, b: V<T, W>) -> V<T, W>
 
 /// Rows of `Z` a replay block holds (32 KB in float64).
 const ROWS: usize = 32;
+
+/// A column's [`ROWS`] rows on whole cache lines (unaligned, every vector store of the replay
+/// straddles two lines: half the store throughput).
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Rows<T>([T; ROWS]);
 
 /// What the QL recurrence recorded for one lane: its sweeps `(l, m)` and their rotations
 /// `(c, s)` in application order (`i = m−1` down to `l`).
@@ -211,7 +230,11 @@ fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, 
         fn with_simd<S: pulp::Simd>(self, _: S) {
             // Everything below is inlined into pulp's `#[target_feature]` entry point, so the
             // lane arrays become the CPU's widest vectors.
-            solve_body::<T, W>(self.n, self.count, self.entry, self.out)
+            if S::IS_SCALAR {
+                solve_body::<T, W, false>(self.n, self.count, self.entry, self.out)
+            } else {
+                solve_body::<T, W, true>(self.n, self.count, self.entry, self.out)
+            }
         }
     }
     pulp::Arch::new().dispatch(Op::<T, W> { n, count, entry, out, _t: std::marker::PhantomData });
@@ -219,8 +242,9 @@ fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, 
 
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is true for NaN, on purpose
-fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
-    // 1. Load (each entry read once), then scale each lane to max |a| = 1 in one vector pass.
+fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+    // 1. Load the lower triangle (each entry read once), then scale each lane to max |a| = 1 in
+    // one vector pass.
     let mut scale = [1.0f64; W];
     let mut bad = [false; W];
     let zero = splat::<T, W>(T::ZERO);
@@ -233,7 +257,6 @@ fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(us
                 finite &= x.is_finite();
                 m = m.max(x.abs());
                 a[i * n + j].0[lane] = T::of(x);
-                a[j * n + i].0[lane] = T::of(x);
             }
         }
         bad[lane] = !finite;
@@ -259,7 +282,7 @@ fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(us
         let mut tail2 = zero;
         for i in k + 2..n {
             let x = a[i * n + k].0;
-            tail2 = std::array::from_fn(|q| x[q].fma(x[q], tail2[q]));
+            tail2 = std::array::from_fn(|q| x[q].fma_or::<F>(x[q], tail2[q]));
         }
         let ident: [bool; W] = std::array::from_fn(|q| !(tail2[q] > T::ZERO));
         let norm: V<T, W> = std::array::from_fn(|q| (head[q] * head[q] + tail2[q]).sqrt_());
@@ -277,47 +300,73 @@ fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(us
             col[i] = Al(zip2(a[i * n + k].0, inv, |x, s| x * s));
         }
         let v = &ys[k * n..(k + 1) * n];
-        // p = τ A₂₂ v (rows k+1..n), four rows at a time for independent accumulators.
+        // p = τ A₂₂ v from the lower triangle only (A₂₂ is symmetric; the upper one is never
+        // read or updated): row i's a_ij, j < i, adds a_ij v_j to p_i and a_ij v_i to p_j, four
+        // rows at a time (independent accumulators, one load and store of p_j per four).
         let lo = k + 1;
+        for x in p[lo..n].iter_mut() {
+            *x = zero;
+        }
         let mut i = lo;
         while i + 4 <= n {
+            let vi = [v[i].0, v[i + 1].0, v[i + 2].0, v[i + 3].0];
             let mut acc = [zero; 4];
-            for j in lo..n {
+            for j in lo..i {
                 let vj = v[j].0;
+                let mut pj = p[j];
                 for (r, ac) in acc.iter_mut().enumerate() {
                     let x = a[(i + r) * n + j].0;
-                    *ac = std::array::from_fn(|q| x[q].fma(vj[q], ac[q]));
+                    *ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+                    pj = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], pj[q]));
+                }
+                p[j] = pj;
+            }
+            // The 4 × 4 diagonal block, its lower triangle.
+            for r in 0..4 {
+                for c in 0..=r {
+                    let x = a[(i + r) * n + i + c].0;
+                    acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
+                    if c < r {
+                        acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
+                    }
                 }
             }
             for (r, ac) in acc.iter().enumerate() {
-                p[i + r] = zip2(*ac, tl, |x, t| x * t);
+                p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
             }
             i += 4;
         }
         while i < n {
+            let vi = v[i].0;
             let mut ac = zero;
-            for j in lo..n {
+            for j in lo..i {
                 let (x, vj) = (a[i * n + j].0, v[j].0);
-                ac = std::array::from_fn(|q| x[q].fma(vj[q], ac[q]));
+                ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+                p[j] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], p[j][q]));
             }
-            p[i] = zip2(ac, tl, |x, t| x * t);
+            let x = a[i * n + i].0;
+            ac = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], ac[q]));
+            p[i] = zip2(p[i], ac, |x, y| x + y);
             i += 1;
+        }
+        for x in p[lo..n].iter_mut() {
+            *x = zip2(*x, tl, |x, t| x * t);
         }
         // w = p − (τ/2)(pᵀv) v, in place of p.
         let mut pv = zero;
         for j in lo..n {
-            pv = std::array::from_fn(|q| p[j][q].fma(v[j].0[q], pv[q]));
+            pv = std::array::from_fn(|q| p[j][q].fma_or::<F>(v[j].0[q], pv[q]));
         }
         let kap: V<T, W> = std::array::from_fn(|q| T::of(0.5) * tl[q] * pv[q]);
         for j in lo..n {
-            p[j] = std::array::from_fn(|q| (-kap[q]).fma(v[j].0[q], p[j][q]));
+            p[j] = std::array::from_fn(|q| (-kap[q]).fma_or::<F>(v[j].0[q], p[j][q]));
         }
-        // A₂₂ −= v wᵀ + w vᵀ.
+        // A₂₂ −= v wᵀ + w vᵀ, its lower triangle.
         for i in lo..n {
             let (vi, wi) = (v[i].0, p[i]);
-            let row = &mut a[i * n + lo..(i + 1) * n];
+            let row = &mut a[i * n + lo..i * n + i + 1];
             for (x, (vj, wj)) in row.iter_mut().zip(v[lo..n].iter().zip(&p[lo..n])) {
-                x.0 = std::array::from_fn(|q| (-wi[q]).fma(vj.0[q], (-vi[q]).fma(wj[q], x.0[q])));
+                x.0 = std::array::from_fn(|q| (-wi[q]).fma_or::<F>(vj.0[q], (-vi[q]).fma_or::<F>(wj[q], x.0[q])));
             }
         }
     }
@@ -331,10 +380,10 @@ fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(us
     let mut rots: Vec<Rotations<T>> = (0..count).map(|_| Rotations::default()).collect();
     let mut failed = bad;
     ql_lanes::<T, W>(n, count, &mut d, &mut e, &mut rots, &mut failed);
-    // 4. Per lane: replay, sort, back-transform.
-    let bs = faer::linalg::qr::no_pivoting::factor::recommended_block_size::<T>(n, n).max(1);
-    let req = faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<T>(n.saturating_sub(1), bs, n);
-    let mut mem = MemBuffer::new(req);
+    // 4. Q explicitly, all lanes at once; then per lane: sort, replay the rotations onto Q's rows.
+    let mut q: Vec<Al<T, W>> = vec![Al(zero); n * n];
+    form_q::<T, W, F>(n, &ys, &tau, &mut q);
+    drop(ys);
     let mut z = vec![T::ZERO; n * n];
     for (lane, o) in out.iter_mut().enumerate() {
         if failed[lane] {
@@ -348,12 +397,67 @@ fn solve_body<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(us
         for (j, &k) in order.iter().enumerate() {
             o.lam[j] = lam[k];
         }
-            replay::<T>(n, &rots[lane], &order, &mut z);
-            if n > 2 {
-            back_transform::<T, W>(n, lane, &ys, &tau, bs, &mut z, MemStack::new(&mut mem));
-        }
+        replay::<T, W, F>(n, &rots[lane], &order, &q, lane, &mut z);
         for (o, x) in o.v_cols.iter_mut().zip(&z) {
             *o = x.f64();
+        }
+    }
+}
+
+/// Columns of `Q` a block of [`form_q`] holds (32 KB of lane vectors: L1).
+const QCOLS: usize = 4;
+
+/// `Q = H₀H₁⋯H_{n−3}` (`H_k = I − τ_k v_k v_kᵀ`, `v_k` on rows `k+1..n` with `v_k[k+1] = 1`,
+/// `tau` faer's `1/τ_k`, `∞` for the identity) explicitly for all lanes at once, column-major
+/// (`q[j·n + i]` = `Q_ij`), a block of [`QCOLS`] columns at a time: the block stays in L1 while
+/// the reflectors stream past it, and column `j` meets only the reflectors `k < j`
+/// (`H_k e_j = e_j` for `k ≥ j`): `4n³/3` flops a lane, every one a full-vector FMA.
+#[inline(always)]
+fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], q: &mut [Al<T, W>]) {
+    let zero = splat::<T, W>(T::ZERO);
+    let one = splat::<T, W>(T::ONE);
+    let tl: Vec<V<T, W>> = tau.iter().map(|t| std::array::from_fn(|l| T::ONE / t[l])).collect();
+    for j0 in (0..n).step_by(QCOLS) {
+        let c = QCOLS.min(n - j0);
+        let blk = &mut q[j0 * n..(j0 + c) * n];
+        for (jj, col) in blk.chunks_mut(n).enumerate() {
+            for (i, x) in col.iter_mut().enumerate() {
+                x.0 = if i == j0 + jj { one } else { zero };
+            }
+        }
+        // Reflectors k ≤ j0 + c − 2 (the block's last column) and k ≤ n − 3, last first.
+        let kend = (j0 + c).saturating_sub(1).min(n.saturating_sub(2));
+        for k in (0..kend).rev() {
+            let v = &ys[k * n + k + 1..(k + 1) * n];
+            let mut cols: Vec<&mut [Al<T, W>]> = blk.chunks_mut(n).map(|col| &mut col[k + 1..]).collect();
+            // t_c = τ_k Σ_i v_i Q_ic, two accumulators a column (eight independent chains).
+            let mut acc = [[zero; 2]; QCOLS];
+            let m = v.len();
+            let mut i = 0;
+            while i + 2 <= m {
+                let (v0, v1) = (v[i].0, v[i + 1].0);
+                for (cc, col) in cols.iter().enumerate() {
+                    let (x0, x1) = (col[i].0, col[i + 1].0);
+                    acc[cc][0] = std::array::from_fn(|l| v0[l].fma_or::<F>(x0[l], acc[cc][0][l]));
+                    acc[cc][1] = std::array::from_fn(|l| v1[l].fma_or::<F>(x1[l], acc[cc][1][l]));
+                }
+                i += 2;
+            }
+            if i < m {
+                let v0 = v[i].0;
+                for (cc, col) in cols.iter().enumerate() {
+                    let x0 = col[i].0;
+                    acc[cc][0] = std::array::from_fn(|l| v0[l].fma_or::<F>(x0[l], acc[cc][0][l]));
+                }
+            }
+            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -((acc[cc][0][l] + acc[cc][1][l]) * tl[k][l])));
+            // Q_ic −= t_c v_i
+            for (cc, col) in cols.iter_mut().enumerate() {
+                let tc = t[cc];
+                for (x, vi) in col.iter_mut().zip(v) {
+                    x.0 = std::array::from_fn(|l| tc[l].fma_or::<F>(vi.0[l], x.0[l]));
+                }
+            }
         }
     }
 }
@@ -473,57 +577,41 @@ fn ql_lanes<T: Real, const W: usize>(n: usize, count: usize, d: &mut [V<T, W>], 
     }
 }
 
-/// `Z = G₁G₂⋯` (every recorded rotation, from the identity) with its columns in `order`,
-/// column-major, a block of [`ROWS`] rows at a time (the block stays in L1 for all rotations).
+/// `V = Q·G₁G₂⋯` (every recorded rotation applied to the rows of the lane's `Q`) with its
+/// columns in `order`, column-major, a block of [`ROWS`] rows at a time (the block stays in L1
+/// for all rotations).
 #[inline(always)]
-fn replay<T: Real>(n: usize, rot: &Rotations<T>, order: &[usize], z: &mut [T]) {
-    let mut buf: Vec<[T; ROWS]> = vec![[T::ZERO; ROWS]; n];
+fn replay<T: Real, const W: usize, const F: bool>(n: usize, rot: &Rotations<T>, order: &[usize], q: &[Al<T, W>], lane: usize, z: &mut [T]) {
+    let mut buf: Vec<Rows<T>> = vec![Rows([T::ZERO; ROWS]); n];
     for k0 in (0..n).step_by(ROWS) {
-        for (j, col) in buf.iter_mut().enumerate() {
-            *col = std::array::from_fn(|r| if k0 + r == j { T::ONE } else { T::ZERO });
+        for (j, Rows(col)) in buf.iter_mut().enumerate() {
+            *col = [T::ZERO; ROWS];
+            for (x, y) in col.iter_mut().zip(&q[j * n + k0..(j + 1) * n]) {
+                *x = y.0[lane];
+            }
         }
         let mut at = 0;
         for &(l, m) in &rot.sweeps {
             let (l, m) = (l as usize, m as usize);
-            let mut carry = buf[m];
+            let mut carry = buf[m].0;
             for (i, &(c, s)) in (l..m).rev().zip(&rot.cs[at..at + (m - l)]) {
-                let zi = buf[i];
-                buf[i + 1] = std::array::from_fn(|r| s.fma(zi[r], c * carry[r]));
-                carry = std::array::from_fn(|r| c.fma(zi[r], -(s * carry[r])));
+                let zi = buf[i].0;
+                let next = &mut buf[i + 1].0;
+                // Plain loops (`array::from_fn` of 32 is not always inlined into the SIMD entry
+                // point, and outside it `mul_add` is a libm call). The carried column's chain is
+                // one FMA a rotation (`c·z_i` first, off the chain).
+                for r in 0..ROWS {
+                    let (x, y) = (zi[r], carry[r]);
+                    next[r] = c.fma_or::<F>(y, s * x);
+                    carry[r] = (-s).fma_or::<F>(y, c * x);
+                }
             }
-            buf[l] = carry;
+            buf[l] = Rows(carry);
             at += m - l;
         }
         let rows = ROWS.min(n - k0);
         for (j, &k) in order.iter().enumerate() {
-            z[j * n + k0..j * n + k0 + rows].copy_from_slice(&buf[k][..rows]);
+            z[j * n + k0..j * n + k0 + rows].copy_from_slice(&buf[k].0[..rows]);
         }
     }
-}
-
-/// `Z ← Q Z`, `Q = H₀H₁⋯H_{n−3}` the lane's reflectors, by faer's blocked Householder
-/// application (essentials and block factors written as `faer::linalg::evd::tridiag` leaves
-/// them).
-fn back_transform<T: Real, const W: usize>(n: usize, lane: usize, ys: &[Al<T, W>], tau: &[V<T, W>], bs: usize, z: &mut [T], stack: &mut MemStack) {
-    let m = n - 1;
-    // Column k of the essentials (rows of the (n−1)-row submatrix): v_k[r + 1] for r > k.
-    let ess = faer::Mat::<T>::from_fn(m, m, |r, k| if r > k { ys[k * n + r + 1].0[lane] } else { T::ZERO });
-    let mut hh = faer::Mat::<T>::zeros(bs, m);
-    let mut j = 0;
-    while j < m {
-        let b = bs.min(m - j);
-        for k in 0..b {
-            hh[(k, j + k)] = tau[j + k][lane];
-        }
-        faer::linalg::householder::upgrade_householder_factor(hh.as_mut().submatrix_mut(0, j, b, b), ess.as_ref().submatrix(j, j, m - j, b), b, 1, faer::Par::Seq);
-        j += b;
-    }
-    faer::linalg::householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
-        ess.as_ref(),
-        hh.as_ref(),
-        faer::Conj::No,
-        faer::MatMut::from_column_major_slice_mut(z, n, n).subrows_mut(1, m),
-        faer::Par::Seq,
-        stack,
-    );
 }
