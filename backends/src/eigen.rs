@@ -178,8 +178,13 @@ fn tql2(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
         #[inline(always)]
         fn with_simd<S: pulp::Simd>(self, _: S) -> bool {
             // Inlined into pulp's `#[target_feature]` entry point: the rotation loop is
-            // vectorised for the CPU's widest instruction set.
-            tql2_body(self.0, self.1, self.2, self.3)
+            // vectorised for the CPU's widest instruction set. Pulp's scalar fallback (valgrind's
+            // path) has no FMA enabled, where `mul_add` is a libm call: products and sums there.
+            if S::IS_SCALAR {
+                tql2_body::<false>(self.0, self.1, self.2, self.3)
+            } else {
+                tql2_body::<true>(self.0, self.1, self.2, self.3)
+            }
         }
     }
     pulp::Arch::new().dispatch(Op(n, d, e, z))
@@ -191,7 +196,7 @@ fn tql2(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
 /// rotation reads kept in registers, so each rotation costs one load and one store per row
 /// instead of two of each.
 #[inline(always)]
-fn apply_rotations(n: usize, l: usize, m: usize, rc: &[f64], rs: &[f64], z: &mut [f64]) {
+fn apply_rotations<const F: bool>(n: usize, l: usize, m: usize, rc: &[f64], rs: &[f64], z: &mut [f64]) {
     const W: usize = 32;
     let full = n / W * W;
     for k0 in (0..full).step_by(W) {
@@ -199,10 +204,12 @@ fn apply_rotations(n: usize, l: usize, m: usize, rc: &[f64], rs: &[f64], z: &mut
         for i in (l..m).rev() {
             let (c, s) = (rc[i], rs[i]);
             let zi: [f64; W] = z[i * n + k0..i * n + k0 + W].try_into().expect("W rows");
-            // Fused multiply–adds (the dispatch enables FMA wherever the CPU has it).
-            let up: [f64; W] = std::array::from_fn(|j| s.mul_add(zi[j], c * carry[j]));
+            // Fused multiply–adds (the dispatch enables FMA wherever the CPU has it; `F` false
+            // on pulp's scalar path).
+            let fma = |a: f64, b: f64, c: f64| if F { a.mul_add(b, c) } else { a * b + c };
+            let up: [f64; W] = std::array::from_fn(|j| fma(s, zi[j], c * carry[j]));
             z[(i + 1) * n + k0..(i + 1) * n + k0 + W].copy_from_slice(&up);
-            carry = std::array::from_fn(|j| c.mul_add(zi[j], -(s * carry[j])));
+            carry = std::array::from_fn(|j| fma(c, zi[j], -(s * carry[j])));
         }
         z[l * n + k0..l * n + k0 + W].copy_from_slice(&carry);
     }
@@ -219,7 +226,7 @@ fn apply_rotations(n: usize, l: usize, m: usize, rc: &[f64], rs: &[f64], z: &mut
 }
 
 #[inline(always)]
-fn tql2_body(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
+fn tql2_body<const F: bool>(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
     let eps = f64::EPSILON;
     let (mut f, mut tst1) = (0.0f64, 0.0f64);
     let (mut rc, mut rs) = (vec![0.0f64; n], vec![0.0f64; n]);
@@ -272,7 +279,7 @@ fn tql2_body(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
                     rc[i] = c;
                     rs[i] = s;
                 }
-                apply_rotations(n, l, m, &rc, &rs, z);
+                apply_rotations::<F>(n, l, m, &rc, &rs, z);
                 p = -s * s2 * c3 * el1 * e[l] / dl1;
                 e[l] = s * p;
                 d[l] = c * p;
