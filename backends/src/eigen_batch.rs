@@ -411,7 +411,8 @@ const QCOLS: usize = 4;
 /// `tau` faer's `1/τ_k`, `∞` for the identity) explicitly for all lanes at once, column-major
 /// (`q[j·n + i]` = `Q_ij`), a block of [`QCOLS`] columns at a time: the block stays in L1 while
 /// the reflectors stream past it, and column `j` meets only the reflectors `k < j`
-/// (`H_k e_j = e_j` for `k ≥ j`): `4n³/3` flops a lane, every one a full-vector FMA.
+/// (`H_k e_j = e_j` for `k ≥ j`): `4n³/3` flops a lane, every one a full-vector FMA. Each
+/// reflector's update of the block and the block's product with the next reflector are one pass.
 #[inline(always)]
 fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], q: &mut [Al<T, W>]) {
     let zero = splat::<T, W>(T::ZERO);
@@ -427,35 +428,47 @@ fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau
         }
         // Reflectors k ≤ j0 + c − 2 (the block's last column) and k ≤ n − 3, last first.
         let kend = (j0 + c).saturating_sub(1).min(n.saturating_sub(2));
+        if kend == 0 {
+            continue;
+        }
+        let mut cols: Vec<&mut [Al<T, W>]> = blk.chunks_mut(n).collect();
+        // acc_c = Σ_i v_k[i] Q_ic for the next reflector k; the first one's by itself, each later
+        // one's in the same pass as the update by the reflector before it (rows ≥ k + 1 are
+        // read once a reflector instead of twice; row k is not touched by reflector k).
+        let mut acc = [zero; QCOLS];
+        let k = kend - 1;
+        for i in k + 1..n {
+            let vi = ys[k * n + i].0;
+            for (ac, col) in acc.iter_mut().zip(cols.iter()) {
+                let x = col[i].0;
+                *ac = std::array::from_fn(|l| vi[l].fma_or::<F>(x[l], ac[l]));
+            }
+        }
         for k in (0..kend).rev() {
-            let v = &ys[k * n + k + 1..(k + 1) * n];
-            let mut cols: Vec<&mut [Al<T, W>]> = blk.chunks_mut(n).map(|col| &mut col[k + 1..]).collect();
-            // t_c = τ_k Σ_i v_i Q_ic, two accumulators a column (eight independent chains).
-            let mut acc = [[zero; 2]; QCOLS];
-            let m = v.len();
-            let mut i = 0;
-            while i + 2 <= m {
-                let (v0, v1) = (v[i].0, v[i + 1].0);
-                for (cc, col) in cols.iter().enumerate() {
-                    let (x0, x1) = (col[i].0, col[i + 1].0);
-                    acc[cc][0] = std::array::from_fn(|l| v0[l].fma_or::<F>(x0[l], acc[cc][0][l]));
-                    acc[cc][1] = std::array::from_fn(|l| v1[l].fma_or::<F>(x1[l], acc[cc][1][l]));
+            // Q_ic −= τ_k acc_c v_k[i]
+            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -(acc[cc][l] * tl[k][l])));
+            let v = &ys[k * n..(k + 1) * n];
+            if k == 0 {
+                for (cc, col) in cols.iter_mut().enumerate() {
+                    let tc = t[cc];
+                    for (x, vi) in col[k + 1..].iter_mut().zip(&v[k + 1..]) {
+                        x.0 = std::array::from_fn(|l| tc[l].fma_or::<F>(vi.0[l], x.0[l]));
+                    }
                 }
-                i += 2;
+                break;
             }
-            if i < m {
-                let v0 = v[i].0;
-                for (cc, col) in cols.iter().enumerate() {
-                    let x0 = col[i].0;
-                    acc[cc][0] = std::array::from_fn(|l| v0[l].fma_or::<F>(x0[l], acc[cc][0][l]));
-                }
+            let u = &ys[(k - 1) * n..k * n];
+            let uk = u[k].0;
+            for (ac, col) in acc.iter_mut().zip(cols.iter()) {
+                let x = col[k].0;
+                *ac = std::array::from_fn(|l| uk[l] * x[l]);
             }
-            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -((acc[cc][0][l] + acc[cc][1][l]) * tl[k][l])));
-            // Q_ic −= t_c v_i
-            for (cc, col) in cols.iter_mut().enumerate() {
-                let tc = t[cc];
-                for (x, vi) in col.iter_mut().zip(v) {
-                    x.0 = std::array::from_fn(|l| tc[l].fma_or::<F>(vi.0[l], x.0[l]));
+            for i in k + 1..n {
+                let (vi, ui) = (v[i].0, u[i].0);
+                for ((ac, col), tc) in acc.iter_mut().zip(cols.iter_mut()).zip(&t) {
+                    let x: V<T, W> = std::array::from_fn(|l| tc[l].fma_or::<F>(vi[l], col[i].0[l]));
+                    col[i].0 = x;
+                    *ac = std::array::from_fn(|l| ui[l].fma_or::<F>(x[l], ac[l]));
                 }
             }
         }
