@@ -14,7 +14,7 @@ use std::time::Instant;
 /// The gate's threshold in percent. Three identical runs of the whole suite here
 /// (`qcreep bench count --repeat 3`, bench/README.md) repeated every count to within 0.002%,
 /// except `step.level2` at 0.113% ([`MEASURED_SPREAD_PCT`]); 0.5% stays 4× above the worst spread
-/// and flags the ~2% extra pass of `cli/tests/counted.rs` (measured +1.94%) four times over.
+/// and flags the ~2% extra pass of `cli/tests/counted.rs` (measured +1.93%) nearly four times over.
 pub const COUNT_THRESHOLD_PCT: f64 = 0.5;
 
 /// The largest run-to-run spread of any workload's count over identical runs here, in percent of
