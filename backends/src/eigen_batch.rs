@@ -45,7 +45,6 @@ pub trait Real:
     + std::ops::Mul<Output = Self>
     + std::ops::Div<Output = Self>
     + std::ops::Neg<Output = Self>
-    + faer::traits::RealField
     + 'static
 {
     /// Unit roundoff times two (the machine epsilon).
@@ -54,8 +53,6 @@ pub trait Real:
     const ZERO: Self;
     /// `1`.
     const ONE: Self;
-    /// `∞`.
-    const INF: Self;
     /// Lanes a group holds (a 512-bit vector's worth, twice under AVX2).
     const LANES: usize;
     /// Rounded from float64.
@@ -87,7 +84,6 @@ macro_rules! real {
             const EPS: Self = <$t>::EPSILON;
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
-            const INF: Self = <$t>::INFINITY;
             const LANES: usize = $lanes;
             #[inline(always)]
             fn of(x: f64) -> Self {
@@ -141,7 +137,7 @@ fn sel<T: Copy, const W: usize>(m: [bool; W], a: V<T, W>, b: V<T, W>) -> V<T, W>
     std::array::from_fn(|k| if m[k] { a[k] } else { b[k] })
 }
 
-/// Rows of `Z` a replay block holds (32 KB in float64).
+/// Rows of `V` a replay block holds (32 KB in float64).
 const ROWS: usize = 32;
 
 /// A column's [`ROWS`] rows on whole cache lines (unaligned, every vector store of the replay
@@ -272,9 +268,9 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
     // 2. Householder tridiagonalisation, all lanes at once.
     let mut d: Vec<V<T, W>> = vec![zero; n];
     let mut e: Vec<V<T, W>> = vec![zero; n];
-    // Reflector k acts on rows k+1..n: v at ys[k·n + i], i ≥ k+1 (v[k+1] = 1); faer's τ.
+    // Reflector k acts on rows k+1..n: v at ys[k·n + i], i ≥ k+1 (v[k+1] = 1); τ at tau[k].
     let mut ys: Vec<Al<T, W>> = vec![Al(zero); n * n];
-    let mut tau: Vec<V<T, W>> = vec![splat(T::INF); n.saturating_sub(1)];
+    let mut tau: Vec<V<T, W>> = vec![zero; n.saturating_sub(2)];
     let mut p: Vec<V<T, W>> = vec![zero; n];
     for k in 0..n.saturating_sub(2) {
         d[k] = a[k * n + k].0;
@@ -292,8 +288,8 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
         e[k] = std::array::from_fn(|q| if ident[q] { head[q] } else { -sign[q] * norm[q] });
         // τ_faer = ‖v‖²/2 = (1 + ‖tail‖²/hwb²)/2; the LAPACK τ = 1/τ_faer (0 for the identity).
         let tf: V<T, W> = std::array::from_fn(|q| (T::ONE + tail2[q] * inv[q] * inv[q]) * T::of(0.5));
-        tau[k] = sel(ident, splat(T::INF), tf);
         let tl: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / tf[q] });
+        tau[k] = tl;
         let col = &mut ys[k * n..(k + 1) * n];
         col[k + 1] = Al(splat(T::ONE));
         for i in k + 2..n {
@@ -408,7 +404,7 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
 const QCOLS: usize = 4;
 
 /// `Q = H₀H₁⋯H_{n−3}` (`H_k = I − τ_k v_k v_kᵀ`, `v_k` on rows `k+1..n` with `v_k[k+1] = 1`,
-/// `tau` faer's `1/τ_k`, `∞` for the identity) explicitly for all lanes at once, column-major
+/// `τ_k = tau[k]`, 0 for the identity) explicitly for all lanes at once, column-major
 /// (`q[j·n + i]` = `Q_ij`), a block of [`QCOLS`] columns at a time: the block stays in L1 while
 /// the reflectors stream past it, and column `j` meets only the reflectors `k < j`
 /// (`H_k e_j = e_j` for `k ≥ j`): `4n³/3` flops a lane, every one a full-vector FMA. Each
@@ -417,7 +413,6 @@ const QCOLS: usize = 4;
 fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], q: &mut [Al<T, W>]) {
     let zero = splat::<T, W>(T::ZERO);
     let one = splat::<T, W>(T::ONE);
-    let tl: Vec<V<T, W>> = tau.iter().map(|t| std::array::from_fn(|l| T::ONE / t[l])).collect();
     for j0 in (0..n).step_by(QCOLS) {
         let c = QCOLS.min(n - j0);
         let blk = &mut q[j0 * n..(j0 + c) * n];
@@ -446,7 +441,7 @@ fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau
         }
         for k in (0..kend).rev() {
             // Q_ic −= τ_k acc_c v_k[i]
-            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -(acc[cc][l] * tl[k][l])));
+            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -(acc[cc][l] * tau[k][l])));
             let v = &ys[k * n..(k + 1) * n];
             if k == 0 {
                 for (cc, col) in cols.iter_mut().enumerate() {

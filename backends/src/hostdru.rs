@@ -367,21 +367,20 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
     let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
     let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
     // S is symmetric, and exactly so in floating point (swapping j and k negates the numerator
-    // and the denominator exactly): the lower triangle, then its mirror.
-    let mut sm = vec![0.0f64; n * n];
+    // and the denominator exactly): row j's entries k ≤ j once, applied to X's row j and, as
+    // S_kj, to its column j above the diagonal.
+    let mut srow = vec![0.0f64; n];
     for j in 0..n {
         let (aj, sj, cj) = (al[j], sa[j], ca[j]);
-        for (k, o) in sm[j * n..j * n + j + 1].iter_mut().enumerate() {
+        for (k, o) in srow[..=j].iter_mut().enumerate() {
             *o = s * crate::eigen::sinc_of_difference(aj - al[k], sj, cj, sa[k], ca[k]);
         }
-    }
-    for j in 0..n {
-        for k in j + 1..n {
-            sm[j * n + k] = sm[k * n + j];
+        for (xk, sk) in x[j * n..=j * n + j].iter_mut().zip(&srow) {
+            *xk = E::of(*sk) * *xk;
         }
-    }
-    for (xk, sk) in x.iter_mut().zip(&sm) {
-        *xk = E::of(*sk) * *xk;
+        for (k, sk) in srow[..j].iter().enumerate() {
+            x[k * n + j] = E::of(*sk) * x[k * n + j];
+        }
     }
     // H̄ = V m̄ Vᵀ
     let vm = faer::MatRef::from_row_major_slice(v, n, n);

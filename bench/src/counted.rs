@@ -188,9 +188,10 @@ fn eigh_matrices(n: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// 8 symmetric matrices shaped like the data Hamiltonians ([`eigh_matrices`]); with `extra_pass` the leading 48 × 48 block of the first is decomposed as
-/// well, about +2% of the work (measured: `cli/tests/counted.rs` prints it), the deliberate
-/// slowdown the gate's test must flag.
+/// 8 symmetric matrices shaped like the data Hamiltonians ([`eigh_matrices`]); with
+/// `extra_pass` the leading 48 × 48 block of the first is decomposed as well, about +2% of the
+/// work (measured: `cli/tests/counted.rs` prints it), the deliberate slowdown the gate's test
+/// must flag.
 fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let n = 128;
     let mats = eigh_matrices(n);
