@@ -10,7 +10,11 @@
 //! makes `V` is already there.
 //!
 //! # What runs where
-//! Burn computes the features, the unitaries `U_i` (tracked, from `ω`) and the readout. The host
+//! Burn computes the unitaries `U_i` (tracked, from `ω`) and the readout, and the features when
+//! they are given as a tensor ([`HostRun::forward`]); in a training step with the feature stack
+//! composed (`--conv collapsed`, the default) the host computes them itself from the images and
+//! the composed kernel ([`HostRun::forward_conv`], [`crate::hostconv`]), a group of samples at a
+//! time, and the backward returns the kernel's and bias's cotangents instead of `v̄`. The host
 //! pass ([`HostReupload::forward`]), a rayon task a group of 8 samples: the data Hamiltonians,
 //! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
 //! rounded once to the model's dtype; then the loop, a task a group of 8 samples too, keeping
@@ -24,11 +28,13 @@
 //!   `h = e^{isλ/2}`, `S_jk = sinc(s(λ_j − λ_k)/2)` (the Daleckii–Krein adjoint of
 //!   [`crate::factored::Deferred`]), then `∂L/∂v` by the adjoint of the zero-padded symmetrisation.
 //!
-//! `HybridNet::loss_and_grads` seeds a second backward with `Σ ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩`, which carries
+//! `HybridNet::loss_and_grads` seeds a second backward with `Σ ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩` (or
+//! `⟨K, K̄⟩ + ⟨β, β̄⟩` for the composed kernel in place of the features' term), which carries
 //! the gradients to `ω` and to the feature layers. Same values and gradients as the tensor loop
 //! up to rounding: `backends/tests/deferred.rs` against one autodiff backward, and the
 //! conformance rows `forward/grad.level2*` against the float64 reference.
 use crate::complex::CTensor;
+use crate::hostconv::ImageConv;
 use crate::primitives::DataEmbedding;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
@@ -49,17 +55,25 @@ pub trait Elem:
 {
     /// Rounded from f64.
     fn of(x: f64) -> Self;
+    /// Widened to f64.
+    fn wide(self) -> f64;
 }
 
 impl Elem for f32 {
     fn of(x: f64) -> Self {
         x as f32
     }
+    fn wide(self) -> f64 {
+        self as f64
+    }
 }
 
 impl Elem for f64 {
     fn of(x: f64) -> Self {
         x
+    }
+    fn wide(self) -> f64 {
+        self
     }
 }
 
@@ -147,6 +161,26 @@ pub struct HostReupload<E> {
     w: [Vec<E>; 2],
     /// `U_i`, `L·N·N` each part.
     u: [Vec<E>; 2],
+    /// The images and kernel the features were computed from, where they were
+    /// ([`Source::Conv`]): the backward then returns `K̄, β̄` instead of `v̄`.
+    conv: Option<ImageConv>,
+}
+
+/// Where a batch's features come from.
+pub enum Source<'a, F> {
+    /// Given, `B·F` row-major.
+    Features(&'a [F]),
+    /// Computed a group of samples at a time from the images ([`crate::hostconv`]).
+    Conv(ImageConv),
+}
+
+/// What the host backward hands back for the features.
+#[derive(Debug)]
+pub enum Cotangent<E> {
+    /// `v̄ (B·F)`, for [`Source::Features`].
+    Features(Vec<E>),
+    /// `K̄ (C_out·C·k·k)` then `β̄ (C_out)`, float64, for [`Source::Conv`], with `[C_out, C, k]`.
+    Conv(Vec<f64>, [usize; 3]),
 }
 
 /// The smallest group the batched solver takes; smaller ones (a batch's last few samples, the
@@ -412,7 +446,7 @@ impl<E: Elem> HostReupload<E> {
     /// the data, and their device operations leave cores idle), `s` the embedding scale. Returns
     /// the final states `(re, im)`, `B·N`, the state for the backward, and what `unitaries`
     /// returned besides the values.
-    pub fn forward<R: Send, F: Copy + Into<f64> + Sync>(v: &[F], b: usize, features: usize, qubits: usize, layers: usize, unitaries: impl FnOnce() -> ([Vec<E>; 2], R) + Send, s: f64) -> ([Vec<E>; 2], Self, R) {
+    pub fn forward<R: Send, F: Copy + Into<f64> + Sync>(src: Source<'_, F>, b: usize, features: usize, qubits: usize, layers: usize, unitaries: impl FnOnce() -> ([Vec<E>; 2], R) + Send, s: f64) -> ([Vec<E>; 2], Self, R) {
         let n = 1usize << qubits;
         let nn = n * n;
         let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
@@ -420,10 +454,24 @@ impl<E: Elem> HostReupload<E> {
             || {
                 let w = <f64 as crate::eigen_batch::Real>::LANES;
                 let tasks: Vec<_> = chunks(&mut lam, w * n).into_iter().zip(chunks(&mut vv, w * nn)).zip(chunks(&mut vt, w * nn)).enumerate().collect();
-                tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| decompose_group(n, features, &v[g * w * features..((g + 1) * w * features).min(v.len())], lam, vv, vt));
+                tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| match &src {
+                    Source::Features(v) => decompose_group(n, features, &v[g * w * features..((g + 1) * w * features).min(v.len())], lam, vv, vt),
+                    Source::Conv(cv) => {
+                        // The group's features, computed here and used once.
+                        let mut f = vec![0.0f64; lam.len() / n * features];
+                        for (j, o) in f.chunks_exact_mut(features).enumerate() {
+                            cv.forward_of(g * w + j, o);
+                        }
+                        decompose_group(n, features, &f, lam, vv, vt)
+                    }
+                });
             },
             unitaries,
         );
+        let conv = match src {
+            Source::Conv(cv) => Some(cv),
+            Source::Features(_) => None,
+        };
         // U_iᵀ for the forward products (rows of Uᵀ are columns of U).
         let transpose = |m: &Vec<E>| {
             let mut t = vec![E::of(0.0); m.len()];
@@ -445,6 +493,7 @@ impl<E: Elem> HostReupload<E> {
             a: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
             w: [vec![E::of(0.0); b * layers * n], vec![E::of(0.0); b * layers * n]],
             u,
+            conv,
         };
         let mut psi = [vec![E::of(0.0); b * n], vec![E::of(0.0); b * n]];
         {
@@ -482,8 +531,9 @@ impl<E: Elem> HostReupload<E> {
     /// The backward pass from `ψ̄_L` (`B·N`, re and im): `Ū (L·N·N re, im)` first (the loop's
     /// adjoint and four products over the batch a layer), handed to `with_ubar`, which runs on
     /// the calling side of a `rayon::join` while the pool forms every sample's `∂L/∂H` (the
-    /// caller's backward through the unitaries needs only `Ū`); then `v̄ (B·F)`.
-    pub fn backward<R: Send>(&self, gbar: [&[E]; 2], with_ubar: impl FnOnce([Vec<E>; 2]) -> R + Send) -> (Vec<E>, R) {
+    /// caller's backward through the unitaries needs only `Ū`); then `v̄ (B·F)`, or, for features
+    /// computed from images, `K̄, β̄` (each sample's `v̄` is used as it is made).
+    pub fn backward<R: Send>(&self, gbar: [&[E]; 2], with_ubar: impl FnOnce([Vec<E>; 2]) -> R + Send) -> (Cotangent<E>, R) {
         let (n, layers, b, features) = (self.n, self.layers, self.b, self.features);
         let nn = n * n;
         let ln = layers * n;
@@ -503,7 +553,9 @@ impl<E: Elem> HostReupload<E> {
                 .zip(chunks(vbar, group * features))
                 .enumerate()
                 .collect();
-            tasks.into_par_iter().for_each(|(t, (((pr, pi), (zr, zi)), vb))| {
+            tasks
+                .into_par_iter()
+                .map(|(t, (((pr, pi), (zr, zi)), vb))| {
                 let c = pr.len() / ln;
                 let g = t * group;
                 pulp::Arch::new().dispatch(SampleBackward {
@@ -519,12 +571,22 @@ impl<E: Elem> HostReupload<E> {
                     gbar: [&gbar[0][g * n..(g + c) * n], &gbar[1][g * n..(g + c) * n]],
                     pbar: [pr, pi],
                     zbar: [zr, zi],
-                    vbar: vb,
+                    vbar: &mut *vb,
                     adjoint,
                 });
-            });
+                // Sample g's K̄, β̄ while its v̄ is in cache.
+                match (&self.conv, adjoint) {
+                    (Some(cv), true) => {
+                        let mut acc = vec![0.0f64; cv.grad_len()];
+                        cv.grad_of(g, vb, E::wide, &mut acc);
+                        Some(acc)
+                    }
+                    _ => None,
+                }
+            })
+                .collect::<Vec<_>>()
         };
-        pass(false, &mut pbar, &mut zbar, &mut vbar);
+        let _ = pass(false, &mut pbar, &mut zbar, &mut vbar);
         // Ū_i = Σ_b ψ̄_{b,i} w_{b,i}ᴴ: re = P_r W_rᵀ + P_i W_iᵀ, im = P_i W_rᵀ − P_r W_iᵀ, with
         // P, W the (B × N) matrices of layer i (row stride L·N in the per-sample layout).
         let ub: Vec<[Vec<E>; 2]> = (0..layers)
@@ -551,8 +613,21 @@ impl<E: Elem> HostReupload<E> {
             out[0].extend(re);
             out[1].extend(im);
         }
-        let (_, r) = rayon::join(|| pass(true, &mut pbar, &mut zbar, &mut vbar), || with_ubar(out));
-        (vbar, r)
+        let (partial, r) = rayon::join(|| pass(true, &mut pbar, &mut zbar, &mut vbar), || with_ubar(out));
+        let cot = match &self.conv {
+            // The samples' sums added in sample order: the same result on any thread count.
+            Some(cv) => Cotangent::Conv(
+                partial.into_iter().flatten().fold(vec![0.0; cv.grad_len()], |mut acc, p| {
+                    for (a, x) in acc.iter_mut().zip(&p) {
+                        *a += x;
+                    }
+                    acc
+                }),
+                [cv.co, cv.c, cv.k],
+            ),
+            None => Cotangent::Features(vbar),
+        };
+        (cot, r)
     }
 }
 
@@ -585,6 +660,30 @@ fn upload<E: Elem, const D: usize>(v: Vec<E>, shape: [usize; D], like: &Tensor<2
     Tensor::from_data(TensorData::new(v, shape), (&like.device(), like.dtype()))
 }
 
+/// What [`HostRun::backward`] hands back for the features, on the device, untracked.
+#[derive(Debug)]
+pub enum HostGrad {
+    /// `v̄ (B, F)`, after [`HostRun::forward`].
+    Features(Tensor<2>),
+    /// `K̄ (C_out, C, k, k)` and `β̄ (C_out)`, after [`HostRun::forward_conv`].
+    Conv {
+        /// `K̄`.
+        kernel: Tensor<4>,
+        /// `β̄`.
+        bias: Tensor<1>,
+    },
+}
+
+impl HostGrad {
+    /// `v̄`, for features given as a tensor.
+    pub fn into_features(self) -> Option<Tensor<2>> {
+        match self {
+            HostGrad::Features(t) => Some(t),
+            HostGrad::Conv { .. } => None,
+        }
+    }
+}
+
 impl HostRun {
     /// The forward pass of `features (B, F)` with the unitaries `(L, N, N)` that `unitaries`
     /// makes (concurrently with the samples' eigendecompositions, see
@@ -592,7 +691,6 @@ impl HostRun {
     /// tracked), what the backward needs, and the unitaries as made (tracked where they are).
     pub fn forward(features: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
         let [b, f] = features.dims();
-        let n = 1usize << qubits;
         // The features read in their stored dtype (a float64 copy of the batch's 2.5 M entries
         // cost ~10 ms, most of it page faults).
         let data = features.to_data();
@@ -605,39 +703,73 @@ impl HostRun {
                 Feats::F64(&widened)
             }
         };
+        match v {
+            Feats::F32(x) => Self::run(Source::Features(x), b, f, features, unitaries, qubits, layers, s),
+            Feats::F64(x) => Self::run(Source::Features(x), b, f, features, unitaries, qubits, layers, s),
+        }
+    }
+
+    /// [`Self::forward`] with the features `(B, C_out·Ho·Wo)` of `images (B, C, H, W)` under the
+    /// square kernel `(C_out, C, k, k)` and `bias (C_out)` (the level-2 feature stack composed,
+    /// [`crate::model::HybridNet::features_composed`]), computed on the host a group of samples
+    /// at a time ([`crate::hostconv`]) in float64; the model's dtype is the kernel's.
+    pub fn forward_conv(images: &Tensor<4>, kernel: &Tensor<4>, bias: &Tensor<1>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
+        let [b, c, h, w] = images.dims();
+        let [co, _, k, _] = kernel.dims();
+        let wide = |d: TensorData| -> Vec<f64> {
+            match (d.as_slice::<f32>(), d.as_slice::<f64>()) {
+                (Ok(x), _) => x.iter().map(|&y| y as f64).collect(),
+                (_, Ok(x)) => x.to_vec(),
+                _ => d.iter::<f64>().collect(),
+            }
+        };
+        let cv = ImageConv::new([b, c, h, w, co, k], wide(images.to_data()), wide(kernel.to_data()), wide(bias.to_data()));
+        let f = cv.features();
+        Self::run::<f64>(Source::Conv(cv), b, f, &kernel.clone().reshape([co, c * k * k]), unitaries, qubits, layers, s)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run<F: Copy + Into<f64> + Sync>(src: Source<'_, F>, b: usize, f: usize, like: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
+        let n = 1usize << qubits;
         macro_rules! go {
             ($e:ty, $variant:ident) => {{
                 let make = || {
                     let us = unitaries();
                     ([host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)], us)
                 };
-                let ([pr, pi], st, us) = match v {
-                    Feats::F32(x) => HostReupload::<$e>::forward(x, b, f, qubits, layers, make, s),
-                    Feats::F64(x) => HostReupload::<$e>::forward(x, b, f, qubits, layers, make, s),
-                };
-                let psi = CTensor::new(upload(pr, [b, n], features), upload(pi, [b, n], features));
+                let ([pr, pi], st, us) = HostReupload::<$e>::forward(src, b, f, qubits, layers, make, s);
+                let psi = CTensor::new(upload(pr, [b, n], like), upload(pi, [b, n], like));
                 (psi, HostRun::$variant(st), us)
             }};
         }
-        match features.dtype() {
+        match like.dtype() {
             DType::F32 => go!(f32, F32),
             _ => go!(f64, F64),
         }
     }
 
     /// From `ψ̄_L (B, N)` (re, im): `Ū (L, N, N)` handed to `with_ubar` (run concurrently with
-    /// the rest, see [`HostReupload::backward`]), and `v̄ (B, F)`, on `like`'s device, without
-    /// autodiff.
-    pub fn backward<R: Send>(&self, gbar: &CTensor<2>, like: &Tensor<2>, with_ubar: impl FnOnce(CTensor<3>) -> R + Send) -> (Tensor<2>, R) {
+    /// the rest, see [`HostReupload::backward`]), and the features' cotangent, on `like`'s
+    /// device in its dtype, without autodiff.
+    pub fn backward<R: Send>(&self, gbar: &CTensor<2>, like: &Tensor<2>, with_ubar: impl FnOnce(CTensor<3>) -> R + Send) -> (HostGrad, R) {
         macro_rules! go {
             ($st:expr, $e:ty) => {{
                 let st = $st;
                 let (gr, gi) = (host_vec::<$e, 2>(&gbar.re), host_vec::<$e, 2>(&gbar.im));
                 let (l, n) = (st.layers, st.n);
-                let (vb, r) = st.backward([&gr, &gi], |[ur, ui]| {
+                let (cot, r) = st.backward([&gr, &gi], |[ur, ui]| {
                     with_ubar(CTensor::new(upload(ur, [l, n, n], like).inner(), upload(ui, [l, n, n], like).inner()))
                 });
-                (upload(vb, [st.b, st.features], like).inner(), r)
+                let g = match cot {
+                    Cotangent::Conv(g, [co, c, k]) => {
+                        let kl = g.len() - co;
+                        let kernel = upload(g[..kl].iter().map(|&x| <$e>::of(x)).collect(), [co, c, k, k], like).inner();
+                        let bias = upload(g[kl..].iter().map(|&x| <$e>::of(x)).collect(), [co], like).inner();
+                        HostGrad::Conv { kernel, bias }
+                    }
+                    Cotangent::Features(vb) => HostGrad::Features(upload(vb, [st.b, st.features], like).inner()),
+                };
+                (g, r)
             }};
         }
         match self {

@@ -15,6 +15,7 @@
 //!   per-matrix host eigensolvers; [`eigen_batch`]: the batched one (several matrices in the
 //!   SIMD lanes); [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
+//!   [`hostconv`]: the composed feature convolution per sample inside it;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
 //! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
 //! - [`loss`]: the cross-entropy on the host and the seed gradient of the backward;
@@ -29,6 +30,7 @@ pub mod eigen_batch;
 pub mod error;
 pub mod expm;
 pub mod factored;
+pub mod hostconv;
 pub mod hostdru;
 pub mod layers;
 pub mod loss;

@@ -48,6 +48,15 @@ impl Feature {
     }
 }
 
+/// Where the host re-upload loop's features come from in a training step.
+enum HostFeatures {
+    /// Made by the feature layers, `(B, F)`, tracked.
+    Tensor(Tensor<2>),
+    /// To be made on the host: the images (untracked) and the composed kernel and bias
+    /// ([`HybridNet::composed_affine`], tracked).
+    Conv { images: Tensor<4>, kernel: Tensor<4>, bias: Tensor<1> },
+}
+
 /// The head: Linear (levels 0, 1) or DataReUploadingLinear (level 2).
 #[derive(Module, Debug)]
 pub enum Head {
@@ -239,9 +248,15 @@ impl HybridNet {
         let device = x.device();
         let logits = match &self.head {
             Head::Dru(d) => {
+                if d.prims.embed.host_loop() && self.layer0.conv_path() == ConvPath::Collapsed && !x.is_tracked() {
+                    let (k, beta) = self.composed_affine();
+                    if k.is_tracked() {
+                        return self.loss_and_grads_host(d, HostFeatures::Conv { images: x, kernel: k, bias: beta }, labels, p);
+                    }
+                }
                 let feats: Tensor<2> = self.features(x).flatten(1, 3);
                 if feats.is_tracked() && d.prims.embed.host_loop() {
-                    return self.loss_and_grads_host(d, feats, labels, p);
+                    return self.loss_and_grads_host(d, HostFeatures::Tensor(feats), labels, p);
                 }
                 if feats.is_tracked() {
                     let [_, f] = feats.dims();
@@ -264,11 +279,20 @@ impl HybridNet {
     /// [`Self::loss_and_grads`] with the re-upload loop on the host ([`crate::hostdru`]): the
     /// head's loop and its adjoint by hand, the readout's backward by autodiff (zero-valued leaves
     /// on the final states collect `ψ̄_L`), then one backward of `Σ⟨U_i, Ū_i⟩ + ⟨v, v̄⟩` for `ω`
-    /// and the feature layers.
-    fn loss_and_grads_host(&self, d: &DataReUploadingLinear, feats: Tensor<2>, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
-        let device = feats.device();
+    /// and the feature layers. With the feature stack composed (`--conv collapsed`, the
+    /// default) the host computes the features from the images itself ([`crate::hostconv`]),
+    /// and the seed's feature term is `⟨K, K̄⟩ + ⟨β, β̄⟩` of the composed kernel and bias.
+    fn loss_and_grads_host(&self, d: &DataReUploadingLinear, src: HostFeatures, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
         let [layers, _] = d.omega_re.dims();
-        let (psi, run, us) = crate::hostdru::HostRun::forward(&feats, || d.unitaries(), d.qubits, layers, d.convention.embedding_scale(layers));
+        let scale = d.convention.embedding_scale(layers);
+        let (like, (psi, run, us)) = match &src {
+            HostFeatures::Tensor(feats) => (feats.clone(), crate::hostdru::HostRun::forward(feats, || d.unitaries(), d.qubits, layers, scale)),
+            HostFeatures::Conv { images, kernel, bias } => {
+                let [co, c, k, _] = kernel.dims();
+                (kernel.clone().reshape([co, c * k * k]), crate::hostdru::HostRun::forward_conv(images, kernel, bias, || d.unitaries(), d.qubits, layers, scale))
+            }
+        };
+        let device = like.device();
         let leaf = || psi.re.zeros_like().require_grad();
         let (er, ei) = (leaf(), leaf());
         let logits = d.readout(crate::complex::CTensor::new(psi.re.clone() + er.clone(), psi.im.clone() + ei.clone()));
@@ -276,11 +300,15 @@ impl HybridNet {
         let grad = |t: &Tensor<2>| t.grad(&g1).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
         let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
         // The backward through the unitaries needs only Ū: it runs while the host forms ∂L/∂H.
-        let (vbar, gu) = run.backward(&gbar, &feats, |ubar| {
+        let (fbar, gu) = run.backward(&gbar, &like, |ubar| {
             let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
             parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())
         });
-        let gf = (feats * vbar).sum().backward();
+        let gf = match (src, fbar) {
+            (HostFeatures::Conv { kernel, bias, .. }, crate::hostdru::HostGrad::Conv { kernel: kb, bias: bb }) => ((kernel * kb).sum() + (bias * bb).sum()).backward(),
+            (HostFeatures::Tensor(feats), crate::hostdru::HostGrad::Features(vbar)) => (feats * vbar).sum().backward(),
+            _ => unreachable!("HostRun::backward answers in the form of its forward"),
+        };
         let passes: Vec<&burn::tensor::Gradients> = [Some(&g1), gu.as_ref(), Some(&gf)].into_iter().flatten().collect();
         (loss, h, self.grads_state_sum(&passes))
     }
@@ -301,6 +329,12 @@ impl HybridNet {
     /// # Shapes
     /// `(B, C, H, W)` → `(B, C_1, H−4, W−4)`.
     pub fn features_composed(&self, x: Tensor<4>) -> Tensor<4> {
+        let (k, beta) = self.composed_affine();
+        crate::layers::conv_square(self.layer0.conv_path(), x, k, beta)
+    }
+
+    /// The composed kernel `K (C_1, C, 5, 5)` and bias `β (C_1)` of [`Self::features_composed`].
+    pub fn composed_affine(&self) -> (Tensor<4>, Tensor<1>) {
         let (k0, b0) = self.layer0.affine();
         let (k1, b1) = self.layer1.affine();
         let [c0, _, _, _] = k0.dims();
@@ -310,7 +344,7 @@ impl HybridNet {
         // w = K_1 as (C_0, C_1, 3, 3).
         let k = conv_transpose2d(k0.swap_dims(0, 1), k1.clone().swap_dims(0, 1), None, opts).swap_dims(0, 1);
         let beta = b1 + k1.sum_dim(3).sum_dim(2).reshape([c1, c0]).matmul(b0.reshape([c0, 1])).reshape([c1]);
-        crate::layers::conv_square(self.layer0.conv_path(), x, k, beta)
+        (k, beta)
     }
 
     /// Forward pass keeping every layer's output, flattened to `(B, ·)`:

@@ -50,7 +50,7 @@ fn dru(c: &mut Criterion) {
                         bn.iter(|| {
                             let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(v, || la.unitaries(), 7, 10, 0.1);
                             let (vbar, ubar) = run.backward(&psi, v, |u| sync(u.re));
-                            ubar + sync(vbar)
+                            ubar + sync(vbar.into_features().expect("features given as a tensor"))
                         })
                     });
                 }
