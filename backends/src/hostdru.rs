@@ -400,33 +400,35 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
     // branch-free (`eigen::sinc_of_difference`), so the row loop vectorises.
     let al: Vec<f64> = lam.iter().map(|l| 0.5 * s * l).collect();
     let (sa, ca): (Vec<f64>, Vec<f64>) = al.iter().map(|t| t.sin_cos()).unzip();
-    // S is symmetric, and exactly so in floating point (swapping j and k negates the numerator
-    // and the denominator exactly): row j's entries k ≤ j once, applied to X's row j and, as
-    // S_kj, to its column j above the diagonal.
+    // Only the symmetric part of H̄ is needed (v̄ is (H̄ + H̄ᵀ)/2 on the features), and
+    // sym(V m̄ Vᵀ) = V sym(m̄) Vᵀ; with S symmetric (exactly so in floating point: swapping j and
+    // k negates the numerator and the denominator exactly), sym(m̄) = s·S ∘ (X + Xᵀ)/2. Row j's
+    // entries k ≤ j once, written to both halves.
     let mut srow = vec![0.0f64; n];
+    let half = E::of(0.5);
     for j in 0..n {
         let (aj, sj, cj) = (al[j], sa[j], ca[j]);
         for (k, o) in srow[..=j].iter_mut().enumerate() {
             *o = s * crate::eigen::sinc_of_difference(aj - al[k], sj, cj, sa[k], ca[k]);
         }
-        for (xk, sk) in x[j * n..=j * n + j].iter_mut().zip(&srow) {
-            *xk = E::of(*sk) * *xk;
-        }
         for (k, sk) in srow[..j].iter().enumerate() {
-            x[k * n + j] = E::of(*sk) * x[k * n + j];
+            let m = E::of(*sk) * (half * (x[j * n + k] + x[k * n + j]));
+            x[j * n + k] = m;
+            x[k * n + j] = m;
         }
+        x[j * n + j] = E::of(srow[j]) * x[j * n + j];
     }
-    // H̄ = V m̄ Vᵀ
+    // sym(H̄) = V sym(m̄) Vᵀ on the rows that hold features only (98 of 128 at level 2): the
+    // first `rows` rows of V against all of it.
+    let rows = features.div_ceil(n).min(n);
     let vm = faer::MatRef::from_row_major_slice(v, n, n);
-    let mut t = vec![zero; n * n];
-    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(&mut t, n, n), faer::Accum::Replace, vm, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
-    let hb = &mut x;
-    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(hb, n, n), faer::Accum::Replace, faer::MatRef::from_row_major_slice(&t, n, n), vm.transpose(), E::of(1.0), faer::Par::Seq);
-    // v̄ = the first F entries of (H̄ + H̄ᵀ)/2, row-major (H̄ᵀ by the tiled transpose, into t).
-    crate::eigen::transpose_square(hb, &mut t, n);
-    for ((o, a), b) in vbar.iter_mut().zip(hb.iter()).zip(&t).take(features) {
-        *o = E::of(0.5) * (*a + *b);
-    }
+    let vr = faer::MatRef::from_row_major_slice(&v[..rows * n], rows, n);
+    let mut t = vec![zero; rows * n];
+    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(&mut t, rows, n), faer::Accum::Replace, vr, faer::MatRef::from_row_major_slice(&x, n, n), E::of(1.0), faer::Par::Seq);
+    let hb = &mut x[..rows * n];
+    faer::linalg::matmul::matmul(faer::MatMut::from_row_major_slice_mut(hb, rows, n), faer::Accum::Replace, faer::MatRef::from_row_major_slice(&t, rows, n), vm.transpose(), E::of(1.0), faer::Par::Seq);
+    // v̄ = the first F entries of sym(H̄), row-major.
+    vbar.copy_from_slice(&hb[..features]);
 }
 
 /// Samples a task of the re-upload loop and its adjoint: each `U_i` (128 KB a part in float32)
