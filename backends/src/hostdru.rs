@@ -17,7 +17,7 @@
 //! time, and the backward returns the kernel's and bias's cotangents instead of `v̄`. The host
 //! pass ([`HostReupload::forward`]), a rayon task a group of 8 samples: the data Hamiltonians,
 //! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
-//! rounded once to the model's dtype; then the loop, a task a group of 8 samples too, keeping
+//! rounded once to the model's dtype; then the loop, a task a group of 4 samples, keeping
 //! `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
 //! meet zero-valued leaves, so the loss's backward leaves `ψ̄_L` in their gradients.
 //! [`HostReupload::backward`] then runs the adjoint per sample (`x̄` is the real pair
@@ -117,29 +117,38 @@ fn rows_weighted<E: Elem>(m: &[E], x: [&[E]; 2], out: [&mut [E]; 2]) {
     }
 }
 
-/// `out += Σ_k x_k · M[k, :]` for a complex row-major `n × n` `m` (re, im) and complex `x`, or
-/// with the rows conjugated (`conj`: `Mᴴx`), two rows at a time.
+/// `out_g += Σ_k x_{g,k} · M[k, :]` for a complex row-major `n × n` `m` (re, im) and complex
+/// `x_g`, or with the rows conjugated (`conj`: `Mᴴ x_g`), for `count` samples at once, `x_g` at
+/// `x[xoff(g)..]`, `out_g` at `out[g·n..]`, two rows of `M` at a time. Each pair of `M`'s rows is
+/// loaded from L2 once for the group and reused from L1 for every sample (one sample at a time,
+/// all of `M`, 128 KB a part in float32, streamed from L2 once a sample).
+/// (xr + i xi)(rr ± i ri): re = xr rr ∓ xi ri, im = xi rr ± xr ri.
 #[inline(always)]
-fn rows_weighted_complex_acc<E: Elem>(m: [&[E]; 2], x: [&[E]; 2], out: [&mut [E]; 2], conj: bool) {
-    let n = out[0].len();
+fn group_complex_acc<E: Elem>(n: usize, m: [&[E]; 2], x: [&[E]; 2], xoff: impl Fn(usize) -> usize, out: [&mut [E]; 2], count: usize, conj: bool) {
     let [or, oi] = out;
     let row = |p: usize, k: usize| &m[p][k * n..(k + 1) * n];
-    // (xr + i xi)(rr ± i ri): re = xr rr ∓ xi ri, im = xi rr ± xr ri.
     let sg = if conj { E::of(-1.0) } else { E::of(1.0) };
     let mut k = 0;
     while k + 2 <= n {
         let rows = [row(0, k), row(1, k), row(0, k + 1), row(1, k + 1)];
-        let (a, b, c, d) = (x[0][k], x[1][k], x[0][k + 1], x[1][k + 1]);
-        acc_rows(or, rows, [a, -(sg * b), c, -(sg * d)]);
-        acc_rows(oi, rows, [b, sg * a, d, sg * c]);
+        for g in 0..count {
+            let o = xoff(g) + k;
+            let (a, b, c, d) = (x[0][o], x[1][o], x[0][o + 1], x[1][o + 1]);
+            acc_rows(&mut or[g * n..(g + 1) * n], rows, [a, -(sg * b), c, -(sg * d)]);
+            acc_rows(&mut oi[g * n..(g + 1) * n], rows, [b, sg * a, d, sg * c]);
+        }
         k += 2;
     }
     for k in k..n {
-        let (xr, xi) = (x[0][k], x[1][k]);
-        axpy(or, xr, row(0, k));
-        axpy(or, -(sg * xi), row(1, k));
-        axpy(oi, xi, row(0, k));
-        axpy(oi, sg * xr, row(1, k));
+        for g in 0..count {
+            let o = xoff(g) + k;
+            let (xr, xi) = (x[0][o], x[1][o]);
+            let (r, i) = (&mut or[g * n..(g + 1) * n], &mut oi[g * n..(g + 1) * n]);
+            axpy(r, xr, row(0, k));
+            axpy(r, -(sg * xi), row(1, k));
+            axpy(i, xi, row(0, k));
+            axpy(i, sg * xr, row(1, k));
+        }
     }
 }
 
@@ -276,10 +285,7 @@ impl<E: Elem> pulp::WithSimd for SampleForward<'_, E> {
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             yr.fill(E::of(0.0));
             yi.fill(E::of(0.0));
-            for g in 0..count {
-                let o = g * ln + i * n;
-                rows_weighted_complex_acc([uir, uii], [&wr[o..o + n], &wi[o..o + n]], [&mut yr[g * n..(g + 1) * n], &mut yi[g * n..(g + 1) * n]], false);
-            }
+            group_complex_acc(n, [uir, uii], [&*wr, &*wi], |g| g * ln + i * n, [&mut yr, &mut yi], count, false);
         }
         psr.copy_from_slice(&yr);
         psi_.copy_from_slice(&yi);
@@ -344,9 +350,7 @@ impl<E: Elem> pulp::WithSimd for SampleBackward<'_, E> {
             let (uir, uii) = (&ur[o..o + nn], &ui[o..o + nn]);
             wr.fill(zero);
             wi.fill(zero);
-            for g in 0..count {
-                rows_weighted_complex_acc([uir, uii], [&yr[g * n..(g + 1) * n], &yi[g * n..(g + 1) * n]], [&mut wr[g * n..(g + 1) * n], &mut wi[g * n..(g + 1) * n]], true);
-            }
+            group_complex_acc(n, [uir, uii], [&yr, &yi], |g| g * n, [&mut wr, &mut wi], count, true);
             for g in 0..count {
                 let (vg, vtg) = (&v[g * nn..(g + 1) * nn], &vt[g * nn..(g + 1) * nn]);
                 let (pg, qg) = (&pr[g * n..(g + 1) * n], &pi[g * n..(g + 1) * n]);
@@ -433,8 +437,10 @@ fn dk_adjoint<E: Elem>(n: usize, layers: usize, s: f64, features: usize, lam: &[
 
 /// Samples a task of the re-upload loop and its adjoint: each `U_i` (128 KB a part in float32)
 /// is read once for the group instead of once a sample (the loop streamed all `L` unitaries,
-/// 1.3 MB, from memory for every sample).
-const LOOP_GROUP: usize = 8;
+/// 1.3 MB, from memory for every sample), its rows reused from L1 across the group
+/// ([`group_complex_acc`]). Four rather than eight since then: the group's `V` and `Vᵀ` (128 KB
+/// a sample in float32) take half as much of L2 (bench/README.md).
+const LOOP_GROUP: usize = 4;
 
 /// Split `buf` into `count` consecutive slices of `per` elements.
 fn chunks<E>(buf: &mut [E], per: usize) -> Vec<&mut [E]> {
