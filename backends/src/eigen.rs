@@ -718,6 +718,32 @@ impl MatrixExp for EighExp {
         let g = CTensor::new(a.im.clone(), a.re.clone().neg());
         diagonalised(v, vh, [er, ei, fr, fi], g, like)
     }
+    fn expm_deferred(&self, a: CTensor<3>) -> Option<(CTensor<3>, crate::factored::ExpDeferred)> {
+        let [b, n, _] = a.re.dims();
+        let re: Vec<f64> = a.re.to_data().iter::<f64>().collect();
+        let im: Vec<f64> = a.im.to_data().iter::<f64>().collect();
+        if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
+            return None;
+        }
+        // G = −iA, as in `expm`.
+        let gim: Vec<f64> = re.iter().map(|x| -x).collect();
+        let idx: Vec<usize> = (0..b).collect();
+        let parts = par_map(&idx, |&g| {
+            let o = g * n * n;
+            let (lam, vr, vi) = eigh_hermitian(n, &im[o..o + n * n], &gim[o..o + n * n]);
+            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
+            [vr, vi, er, ei, fr, fi]
+        });
+        let [vr, vi, er, ei, fr, fi] = concat(parts);
+        let like = &a.re;
+        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
+        // U = (V ∘ e^{iλ} by columns) Vᴴ: one complex product.
+        let e = CTensor::new(upload::<3>(er, [b, 1, n], like).expand([b, n, n]), upload::<3>(ei, [b, 1, n], like).expand([b, n, n]));
+        let u = v.clone().mul(e).matmul(v.clone().adjoint());
+        let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
+        let g = CTensor::new(a.im, a.re.neg());
+        Some((u, crate::factored::ExpDeferred { v, f, g }))
+    }
     fn name(&self) -> String {
         "eigh-hermitian".into()
     }

@@ -188,3 +188,39 @@ impl Deferred {
     }
 }
 
+
+/// `U = exp(A) = V e^{iΛ} Vᴴ` of anti-Hermitian generators `A = iG` with the Daleckii–Krein
+/// adjoint deferred ([`crate::primitives::MatrixExp::expm_deferred`]): the value is made
+/// untracked by one complex product a matrix instead of the zero-valued surrogate
+/// `V (e^{iΛ} + F ∘ (Vᴴ Δ V)) Vᴴ` (four products forward and eight in its backward), and
+/// [`ExpDeferred::seed`] carries `Ū` back to the generators in four.
+#[derive(Debug, Clone)]
+pub struct ExpDeferred {
+    /// `V (L, N, N)`, untracked.
+    pub v: CTensor<3>,
+    /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` (`e^{iλ_j}` on the
+    /// diagonal) `(L, N, N)`, untracked.
+    pub f: CTensor<3>,
+    /// `G = −iA (L, N, N)`, tracked where the generators are.
+    pub g: CTensor<3>,
+}
+
+impl ExpDeferred {
+    /// The root `⟨G, Ḡ⟩` (the real inner product `Σ Re·Re + Im·Im`) whose backward carries `Ū`
+    /// to whatever made the generators, with `Ḡ = V (conj(F) ∘ (Vᴴ Ū V)) Vᴴ`: the adjoint of
+    /// `dU = V (F ∘ (Vᴴ dG V)) Vᴴ` under that inner product; `None` when `G` is not tracked.
+    ///
+    /// # Shapes
+    /// `ubar (L, N, N)` complex, as real pairs `(∂L/∂Re U, ∂L/∂Im U)`.
+    pub fn seed(&self, ubar: CTensor<3>) -> Option<Tensor<1>> {
+        if !(self.g.re.is_tracked() || self.g.im.is_tracked()) {
+            return None;
+        }
+        let inner = |c: &CTensor<3>| CTensor::new(c.re.clone().inner(), c.im.clone().inner());
+        let v = inner(&self.v);
+        let vh = v.clone().adjoint();
+        let m = vh.clone().matmul(ubar).matmul(v.clone()).mul(inner(&self.f).conj());
+        let gbar = v.matmul(m).matmul(vh);
+        Some((self.g.re.clone() * gbar.re).sum() + (self.g.im.clone() * gbar.im).sum())
+    }
+}

@@ -696,8 +696,9 @@ impl HostRun {
     /// The forward pass of `features (B, F)` with the unitaries `(L, N, N)` that `unitaries`
     /// makes (concurrently with the samples' eigendecompositions, see
     /// [`HostReupload::forward`]): the final states `(B, N)` on the features' device (not
-    /// tracked), what the backward needs, and the unitaries as made (tracked where they are).
-    pub fn forward(features: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
+    /// tracked), what the backward needs, and the unitaries as made (tracked where they are) with
+    /// what else `unitaries` returned.
+    pub fn forward<X: Send>(features: &Tensor<2>, unitaries: impl FnOnce() -> (CTensor<3>, X) + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, (CTensor<3>, X)) {
         let [b, f] = features.dims();
         // The features read in their stored dtype (a float64 copy of the batch's 2.5 M entries
         // cost ~10 ms, most of it page faults).
@@ -721,7 +722,7 @@ impl HostRun {
     /// square kernel `(C_out, C, k, k)` and `bias (C_out)` (the level-2 feature stack composed,
     /// [`crate::model::HybridNet::features_composed`]), computed on the host a group of samples
     /// at a time ([`crate::hostconv`]) in float64; the model's dtype is the kernel's.
-    pub fn forward_conv(images: &Tensor<4>, kernel: &Tensor<4>, bias: &Tensor<1>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
+    pub fn forward_conv<X: Send>(images: &Tensor<4>, kernel: &Tensor<4>, bias: &Tensor<1>, unitaries: impl FnOnce() -> (CTensor<3>, X) + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, (CTensor<3>, X)) {
         let [b, c, h, w] = images.dims();
         let [co, _, k, _] = kernel.dims();
         let wide = |d: TensorData| -> Vec<f64> {
@@ -733,17 +734,17 @@ impl HostRun {
         };
         let cv = ImageConv::new([b, c, h, w, co, k], wide(images.to_data()), wide(kernel.to_data()), wide(bias.to_data()));
         let f = cv.features();
-        Self::run::<f64>(Source::Conv(cv), b, f, &kernel.clone().reshape([co, c * k * k]), unitaries, qubits, layers, s)
+        Self::run::<f64, X>(Source::Conv(cv), b, f, &kernel.clone().reshape([co, c * k * k]), unitaries, qubits, layers, s)
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn run<F: Copy + Into<f64> + Sync>(src: Source<'_, F>, b: usize, f: usize, like: &Tensor<2>, unitaries: impl FnOnce() -> CTensor<3> + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, CTensor<3>) {
+    fn run<F: Copy + Into<f64> + Sync, X: Send>(src: Source<'_, F>, b: usize, f: usize, like: &Tensor<2>, unitaries: impl FnOnce() -> (CTensor<3>, X) + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, (CTensor<3>, X)) {
         let n = 1usize << qubits;
         macro_rules! go {
             ($e:ty, $variant:ident) => {{
                 let make = || {
-                    let us = unitaries();
-                    ([host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)], us)
+                    let (us, x) = unitaries();
+                    ([host_vec::<$e, 3>(&us.re), host_vec::<$e, 3>(&us.im)], (us, x))
                 };
                 let ([pr, pi], st, us) = HostReupload::<$e>::forward(src, b, f, qubits, layers, make, s);
                 let psi = CTensor::new(upload(pr, [b, n], like), upload(pi, [b, n], like));

@@ -394,6 +394,20 @@ impl DataReUploadingLinear {
         self.prims.expm.expm(self.generators().mul_i())
     }
 
+    /// [`Self::unitaries`] untracked with their adjoint deferred
+    /// ([`crate::primitives::MatrixExp::expm_deferred`]) where the exponential has one for these
+    /// generators, else tracked and `None`.
+    ///
+    /// # Shapes
+    /// → `(L, 2^n, 2^n)` complex.
+    pub fn unitaries_deferred(&self) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
+        let a = self.generators().mul_i();
+        match self.prims.expm.expm_deferred(a.clone()) {
+            Some((u, d)) => (u, Some(d)),
+            None => (self.prims.expm.expm(a), None),
+        }
+    }
+
     /// The generators `G_i = Σ_j ω_ij P_j` of the unitaries (`U_i = exp(i G_i)`).
     ///
     /// # Shapes
@@ -441,7 +455,7 @@ impl DataReUploadingLinear {
     pub fn state(&self, v: Tensor<2>) -> CTensor<2> {
         let [layers, _] = self.omega_re.dims();
         if self.prims.embed.host_loop() && !v.is_tracked() && !self.omega_re.val().is_tracked() {
-            return crate::hostdru::HostRun::forward(&v, || self.unitaries(), self.qubits, layers, self.convention.embedding_scale(layers)).0;
+            return crate::hostdru::HostRun::forward(&v, || (self.unitaries(), ()), self.qubits, layers, self.convention.embedding_scale(layers)).0;
         }
         let w = self.prims.embed.embed(Self::data_hamiltonian(v.clone(), self.qubits), self.convention.embedding_scale(layers));
         self.reupload(v, &|psi, step| w.run(psi, layers, step))

@@ -285,11 +285,14 @@ impl HybridNet {
     fn loss_and_grads_host(&self, d: &DataReUploadingLinear, src: HostFeatures, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
         let [layers, _] = d.omega_re.dims();
         let scale = d.convention.embedding_scale(layers);
-        let (like, (psi, run, us)) = match &src {
-            HostFeatures::Tensor(feats) => (feats.clone(), crate::hostdru::HostRun::forward(feats, || d.unitaries(), d.qubits, layers, scale)),
+        // The unitaries with their adjoint deferred where the exponential has one (Hermitian
+        // generators), else tracked.
+        let make = || d.unitaries_deferred();
+        let (like, (psi, run, (us, deferred))) = match &src {
+            HostFeatures::Tensor(feats) => (feats.clone(), crate::hostdru::HostRun::forward(feats, make, d.qubits, layers, scale)),
             HostFeatures::Conv { images, kernel, bias } => {
                 let [co, c, k, _] = kernel.dims();
-                (kernel.clone().reshape([co, c * k * k]), crate::hostdru::HostRun::forward_conv(images, kernel, bias, || d.unitaries(), d.qubits, layers, scale))
+                (kernel.clone().reshape([co, c * k * k]), crate::hostdru::HostRun::forward_conv(images, kernel, bias, make, d.qubits, layers, scale))
             }
         };
         let device = like.device();
@@ -300,9 +303,12 @@ impl HybridNet {
         let grad = |t: &Tensor<2>| t.grad(&g1).unwrap_or_else(|| t.clone().inner().zeros_like()).inner();
         let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
         // The backward through the unitaries needs only Ū: it runs while the host forms ∂L/∂H.
-        let (fbar, gu) = run.backward(&gbar, &like, |ubar| {
-            let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
-            parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())
+        let (fbar, gu) = run.backward(&gbar, &like, |ubar| match &deferred {
+            Some(dd) => dd.seed(ubar).map(|root| root.backward()),
+            None => {
+                let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
+                parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())
+            }
         });
         let gf = match (src, fbar) {
             (HostFeatures::Conv { kernel, bias, .. }, crate::hostdru::HostGrad::Conv { kernel: kb, bias: bb }) => ((kernel * kb).sum() + (bias * bb).sum()).backward(),

@@ -33,6 +33,17 @@ pub trait MatrixExp: Debug + Send + Sync {
     /// # Shapes
     /// `a (G, N, N)` → `(G, N, N)`.
     fn expm(&self, a: CTensor<3>) -> CTensor<3>;
+    /// `exp(A)` untracked, with its adjoint deferred ([`crate::factored::ExpDeferred::seed`]);
+    /// `None` (the default) where the implementation has none or `a` does not suit it (for
+    /// [`crate::eigen::EighExp`]: a generator that is not anti-Hermitian), and the caller
+    /// differentiates through [`Self::expm`] instead.
+    ///
+    /// # Shapes
+    /// `a (G, N, N)` → `(G, N, N)`.
+    fn expm_deferred(&self, a: CTensor<3>) -> Option<(CTensor<3>, crate::factored::ExpDeferred)> {
+        let _ = a;
+        None
+    }
     /// A short name for reports.
     fn name(&self) -> String;
 }

@@ -234,7 +234,7 @@ fn hostdru(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     };
     let v = tensor(values(2 * 12544, 3, 1.0), [2, 12544], &ad).require_grad();
     Ok(Box::new(move || {
-        let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(&v, || layer.unitaries(), 7, 10, 0.1);
+        let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(&v, || (layer.unitaries(), ()), 7, 10, 0.1);
         let (vbar, ubar) = run.backward(&psi, &v, |u| first(u.re.sum()));
         ubar + first(vbar.into_features().expect("features given as a tensor").sum())
     }))

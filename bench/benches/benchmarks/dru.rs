@@ -48,7 +48,7 @@ fn dru(c: &mut Criterion) {
                 if name == "eigh" {
                     g.bench_with_input(BenchmarkId::new(format!("{}/eigh/host", dev.as_str()), b), &va, |bn, v| {
                         bn.iter(|| {
-                            let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(v, || la.unitaries(), 7, 10, 0.1);
+                            let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(v, || (la.unitaries(), ()), 7, 10, 0.1);
                             let (vbar, ubar) = run.backward(&psi, v, |u| sync(u.re));
                             ubar + sync(vbar.into_features().expect("features given as a tensor"))
                         })
