@@ -193,7 +193,7 @@ impl Deferred {
 /// adjoint deferred ([`crate::primitives::MatrixExp::expm_deferred`]): the value is made
 /// untracked by one complex product a matrix instead of the zero-valued surrogate
 /// `V (e^{iΛ} + F ∘ (Vᴴ Δ V)) Vᴴ` (four products forward and eight in its backward), and
-/// [`ExpDeferred::seed`] carries `Ū` back to the generators in four.
+/// [`ExpDeferred::cotangent`] carries `Ū` back to the generators in four.
 #[derive(Debug, Clone)]
 pub struct ExpDeferred {
     /// `V (L, N, N)`, untracked.
@@ -206,21 +206,32 @@ pub struct ExpDeferred {
 }
 
 impl ExpDeferred {
-    /// The root `⟨G, Ḡ⟩` (the real inner product `Σ Re·Re + Im·Im`) whose backward carries `Ū`
-    /// to whatever made the generators, with `Ḡ = V (conj(F) ∘ (Vᴴ Ū V)) Vᴴ`: the adjoint of
-    /// `dU = V (F ∘ (Vᴴ dG V)) Vᴴ` under that inner product; `None` when `G` is not tracked.
+    /// The generators' cotangent `Ḡ = V (conj(F) ∘ (Vᴴ Ū V)) Vᴴ`, untracked: the adjoint of
+    /// `dU = V (F ∘ (Vᴴ dG V)) Vᴴ` under the real inner product `Σ Re·Re + Im·Im` (the real
+    /// pairs autodiff works in). `⟨G, Ḡ⟩` seeds a backward through whatever made `G`
+    /// ([`Self::seed`]); the host loop carries it to `ω` by the Pauli transform's adjoint instead
+    /// ([`crate::layers::DataReUploadingLinear::unitaries_seed`]).
     ///
     /// # Shapes
-    /// `ubar (L, N, N)` complex, as real pairs `(∂L/∂Re U, ∂L/∂Im U)`.
-    pub fn seed(&self, ubar: CTensor<3>) -> Option<Tensor<1>> {
-        if !(self.g.re.is_tracked() || self.g.im.is_tracked()) {
-            return None;
-        }
+    /// `ubar (L, N, N)` complex, as real pairs `(∂L/∂Re U, ∂L/∂Im U)` → `(L, N, N)`.
+    pub fn cotangent(&self, ubar: CTensor<3>) -> CTensor<3> {
         let inner = |c: &CTensor<3>| CTensor::new(c.re.clone().inner(), c.im.clone().inner());
         let v = inner(&self.v);
         let vh = v.clone().adjoint();
         let m = vh.clone().matmul(ubar).matmul(v.clone()).mul(inner(&self.f).conj());
-        let gbar = v.matmul(m).matmul(vh);
+        v.matmul(m).matmul(vh)
+    }
+
+    /// The root `⟨G, Ḡ⟩` whose backward carries `Ū` to whatever made the generators (through
+    /// autodiff of the Pauli transform); `None` when `G` is not tracked.
+    ///
+    /// # Shapes
+    /// `ubar (L, N, N)` complex.
+    pub fn seed(&self, ubar: CTensor<3>) -> Option<Tensor<1>> {
+        if !(self.g.re.is_tracked() || self.g.im.is_tracked()) {
+            return None;
+        }
+        let gbar = self.cotangent(ubar);
         Some((self.g.re.clone() * gbar.re).sum() + (self.g.im.clone() * gbar.im).sum())
     }
 }

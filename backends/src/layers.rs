@@ -401,11 +401,39 @@ impl DataReUploadingLinear {
     /// # Shapes
     /// → `(L, 2^n, 2^n)` complex.
     pub fn unitaries_deferred(&self) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
+        // (the root of their backward: `Self::unitaries_seed`)
         let a = self.generators().mul_i();
         match self.prims.expm.expm_deferred(a.clone()) {
             Some((u, d)) => (u, Some(d)),
             None => (self.prims.expm.expm(a), None),
         }
+    }
+
+    /// The root whose backward carries the unitaries' cotangent `Ū` to `ω` after
+    /// [`Self::unitaries_deferred`]: `Ḡ` by [`crate::factored::ExpDeferred::cotangent`], then
+    /// `ω̄` by the host adjoint of the Pauli transform ([`crate::pauli::generator_adjoint`],
+    /// the adjoint of either [`crate::pauli::PauliTransform`]), then `⟨ω, ω̄⟩`, so that autodiff
+    /// only runs back to the parameters themselves (its backward through the transform's gathers
+    /// and butterflies took ~12 ms a level-2 step). `None` when `ω` is not tracked.
+    ///
+    /// # Shapes
+    /// `ubar (L, 2^n, 2^n)` complex.
+    pub fn unitaries_seed(&self, deferred: &crate::factored::ExpDeferred, ubar: CTensor<3>) -> Option<Tensor<1>> {
+        let wr = self.omega_re.val();
+        let wi = self.omega_im.as_ref().map(|t| t.val());
+        if !wr.is_tracked() && !wi.as_ref().is_some_and(|t| t.is_tracked()) {
+            return None;
+        }
+        let gbar = deferred.cotangent(ubar);
+        let host = |t: Tensor<3>| -> Vec<f64> { t.to_data().iter::<f64>().collect() };
+        let (br, bi) = crate::pauli::generator_adjoint(&host(gbar.re), &host(gbar.im), self.qubits);
+        let [l, p] = wr.dims();
+        let up = |v: Vec<f64>| Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [l, p]), (&wr.device(), wr.dtype()));
+        let mut root = (wr.clone() * up(br)).sum();
+        if let Some(wi) = wi {
+            root = root + (wi * up(bi)).sum();
+        }
+        Some(root)
     }
 
     /// The generators `G_i = Σ_j ω_ij P_j` of the unitaries (`U_i = exp(i G_i)`).

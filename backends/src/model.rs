@@ -304,7 +304,7 @@ impl HybridNet {
         let gbar = crate::complex::CTensor::new(grad(&er), grad(&ei));
         // The backward through the unitaries needs only Ū: it runs while the host forms ∂L/∂H.
         let (fbar, gu) = run.backward(&gbar, &like, |ubar| match &deferred {
-            Some(dd) => dd.seed(ubar).map(|root| root.backward()),
+            Some(dd) => d.unitaries_seed(dd, ubar).map(|root| root.backward()),
             None => {
                 let parts: Vec<Tensor<1>> = [(&us.re, ubar.re), (&us.im, ubar.im)].into_iter().filter(|(u, _)| u.is_tracked()).map(|(u, b)| (u.clone() * b).sum()).collect();
                 parts.into_iter().reduce(|a, b| a + b).map(|root| root.backward())

@@ -148,3 +148,108 @@ impl PauliTransform for DenseHadamard {
         "dense-hadamard".into()
     }
 }
+
+/// The adjoint of the generator map `θ ↦ Σ_j θ_j P_j` on the host, float64: for a cotangent
+/// `Ḡ (L, 2^n, 2^n)` (row-major real pairs `(∂L/∂Re G, ∂L/∂Im G)`), `θ̄_j = ⟨P_j, Ḡ⟩ =
+/// Σ_{r,c} conj(P_j[r, c]) Ḡ[r, c]` (real part: `∂L/∂Re θ_j`, imaginary: `∂L/∂Im θ_j`), `(L, 4^n − 1)`
+/// each. The same fast transform read backwards: `F̄[x, c] = Ḡ[c ⊕ x, c]`, one length-`2^n`
+/// Walsh–Hadamard transform over `c` for each X-mask `x` (it is its own transpose), times
+/// `conj(i^{|x∧z|})`; `O(L·n·4^n)` work. Both [`PauliTransform`]s compute the generator map, so
+/// this is the adjoint of either (checked against autodiff through both by the tests below).
+///
+/// # Panics
+/// If a length is not `L·4^n`.
+pub fn generator_adjoint(gbar_re: &[f64], gbar_im: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    let d = 1usize << n;
+    let dd = d * d;
+    assert!(gbar_re.len() % dd == 0 && gbar_re.len() == gbar_im.len(), "Ḡ must be L·{dd} entries a part");
+    let layers = gbar_re.len() / dd;
+    let t = tables(n);
+    let (mut out_re, mut out_im) = (vec![0.0; layers * (dd - 1)], vec![0.0; layers * (dd - 1)]);
+    let (mut fr, mut fi) = (vec![0.0; d], vec![0.0; d]);
+    for l in 0..layers {
+        let (gr, gi) = (&gbar_re[l * dd..(l + 1) * dd], &gbar_im[l * dd..(l + 1) * dd]);
+        for x in 0..d {
+            for c in 0..d {
+                fr[c] = gr[(c ^ x) * d + c];
+                fi[c] = gi[(c ^ x) * d + c];
+            }
+            wht_in_place(&mut fr);
+            wht_in_place(&mut fi);
+            for z in 0..d {
+                let k = x * d + z;
+                let code = t.perm[k] as usize;
+                if code == 0 {
+                    continue; // I…I is not a parameter
+                }
+                // conj(φ)·(fr + i fi), φ = phase_re + i phase_im.
+                let (pr, pi) = (t.phase_re[k], t.phase_im[k]);
+                out_re[l * (dd - 1) + code - 1] = pr * fr[z] + pi * fi[z];
+                out_im[l * (dd - 1) + code - 1] = pr * fi[z] - pi * fr[z];
+            }
+        }
+    }
+    (out_re, out_im)
+}
+
+/// `f(c) ← Σ_z f(z)(−1)^{|z∧c|}` in place (length a power of two).
+fn wht_in_place(f: &mut [f64]) {
+    let d = f.len();
+    let mut h = 1;
+    while h < d {
+        for blk in (0..d).step_by(2 * h) {
+            for i in blk..blk + h {
+                let (a, b) = (f[i], f[i + h]);
+                f[i] = a + b;
+                f[i + h] = a - b;
+            }
+        }
+        h *= 2;
+    }
+}
+
+#[cfg(test)]
+mod adjoint_tests {
+    use super::*;
+    use crate::device::DeviceName;
+
+    /// `⟨generator(θ), Ḡ⟩` differentiated by autodiff through both transforms against
+    /// [`generator_adjoint`], for n = 1, 2, 3 and two layers, complex θ and Ḡ; relative 2-norm
+    /// error of the whole gradient (re and im parts together).
+    #[test]
+    fn generator_adjoint_is_the_vjp_of_both_transforms() {
+        let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
+        let mut failures = Vec::new();
+        let mut s = 7u64;
+        let mut rnd = |k: usize| -> Vec<f64> {
+            (0..k)
+                .map(|_| {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+                })
+                .collect()
+        };
+        for n in 1..=3usize {
+            let (d, l) = (1usize << n, 2usize);
+            let p = d * d - 1;
+            let (tr, ti, gr, gi) = (rnd(l * p), rnd(l * p), rnd(l * d * d), rnd(l * d * d));
+            let (wr, wi) = generator_adjoint(&gr, &gi, n);
+            let transforms: [&dyn PauliTransform; 2] = [&ButterflyWht, &DenseHadamard];
+            for tf in transforms {
+                let up = |v: &Vec<f64>, shape: [usize; 2]| Tensor::<2>::from_data(TensorData::new(v.clone(), shape), (&device, burn::tensor::DType::F64));
+                let (a, b) = (up(&tr, [l, p]).require_grad(), up(&ti, [l, p]).require_grad());
+                let g = tf.generator(CTensor::new(a.clone(), b.clone()), n);
+                let gb = |v: &Vec<f64>| Tensor::<3>::from_data(TensorData::new(v.clone(), [l, d, d]), (&device, burn::tensor::DType::F64));
+                let root = (g.re * gb(&gr)).sum() + (g.im * gb(&gi)).sum();
+                let grads = root.backward();
+                let got: Vec<f64> = [a.grad(&grads).unwrap(), b.grad(&grads).unwrap()].iter().flat_map(|t| t.to_data().iter::<f64>().collect::<Vec<_>>()).collect();
+                let want: Vec<f64> = wr.iter().chain(&wi).copied().collect();
+                let err = got.iter().zip(&want).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt() / want.iter().map(|y| y * y).sum::<f64>().sqrt();
+                if !(err <= 1e-13) {
+                    failures.push(format!("n = {n}, {}: ‖Δ‖₂/‖θ̄‖₂ = {err:.2e}", tf.name()));
+                }
+            }
+        }
+        assert!(failures.is_empty(), "{}", failures.join("\n"));
+    }
+}
