@@ -691,6 +691,22 @@ fn anti_hermitian_defect(n: usize, re: &[f64], im: &[f64]) -> f64 {
     if a == 0.0 { 0.0 } else { d / a }
 }
 
+/// For `b` anti-Hermitian `A` (host, row-major `re`, `im`): `G = −iA = V Λ Vᴴ` (`re(G) = im(A)`,
+/// `im(G) = −re(A)`) and `[V_re, V_im, e^{iλ}_re, e^{iλ}_im, F_re, F_im]` laid end to end, `F` the
+/// divided differences of `e^{ix}` ([`phases_and_divided_differences`]).
+fn hermitian_factors(b: usize, n: usize, re: &[f64], im: Vec<f64>) -> [Vec<f64>; 6] {
+    let gre = im;
+    let gim: Vec<f64> = re.iter().map(|x| -x).collect();
+    let idx: Vec<usize> = (0..b).collect();
+    let parts = par_map(&idx, |&g| {
+        let o = g * n * n;
+        let (lam, vr, vi) = eigh_hermitian(n, &gre[o..o + n * n], &gim[o..o + n * n]);
+        let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
+        [vr, vi, er, ei, fr, fi]
+    });
+    concat(parts)
+}
+
 impl MatrixExp for EighExp {
     fn expm(&self, a: CTensor<3>) -> CTensor<3> {
         let [b, n, _] = a.re.dims();
@@ -701,17 +717,7 @@ impl MatrixExp for EighExp {
         if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
             return self.expm_general(a, &re, &im);
         }
-        // G = −iA: re(G) = im(A), im(G) = −re(A).
-        let gre = im;
-        let gim: Vec<f64> = re.iter().map(|x| -x).collect();
-        let idx: Vec<usize> = (0..b).collect();
-        let parts = par_map(&idx, |&g| {
-            let o = g * n * n;
-            let (lam, vr, vi) = eigh_hermitian(n, &gre[o..o + n * n], &gim[o..o + n * n]);
-            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
-            [vr, vi, er, ei, fr, fi]
-        });
-        let [vr, vi, er, ei, fr, fi] = concat(parts);
+        let [vr, vi, er, ei, fr, fi] = hermitian_factors(b, n, &re, im);
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         let vh = v.clone().adjoint();
@@ -725,16 +731,7 @@ impl MatrixExp for EighExp {
         if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
             return None;
         }
-        // G = −iA, as in `expm`.
-        let gim: Vec<f64> = re.iter().map(|x| -x).collect();
-        let idx: Vec<usize> = (0..b).collect();
-        let parts = par_map(&idx, |&g| {
-            let o = g * n * n;
-            let (lam, vr, vi) = eigh_hermitian(n, &im[o..o + n * n], &gim[o..o + n * n]);
-            let (er, ei, fr, fi) = phases_and_divided_differences(&lam, 1.0);
-            [vr, vi, er, ei, fr, fi]
-        });
-        let [vr, vi, er, ei, fr, fi] = concat(parts);
+        let [vr, vi, er, ei, fr, fi] = hermitian_factors(b, n, &re, im);
         let like = &a.re;
         let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
         // U = (V ∘ e^{iλ} by columns) Vᴴ: one complex product.
