@@ -738,8 +738,7 @@ impl MatrixExp for EighExp {
         let e = CTensor::new(upload::<3>(er, [b, 1, n], like).expand([b, n, n]), upload::<3>(ei, [b, 1, n], like).expand([b, n, n]));
         let u = v.clone().mul(e).matmul(v.clone().adjoint());
         let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
-        let g = CTensor::new(a.im, a.re.neg());
-        Some((u, crate::factored::ExpDeferred { v, f, g }))
+        Some((u, crate::factored::ExpDeferred { v, f }))
     }
     fn name(&self) -> String {
         "eigh-hermitian".into()

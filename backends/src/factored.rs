@@ -201,15 +201,12 @@ pub struct ExpDeferred {
     /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` (`e^{iλ_j}` on the
     /// diagonal) `(L, N, N)`, untracked.
     pub f: CTensor<3>,
-    /// `G = −iA (L, N, N)`, tracked where the generators are.
-    pub g: CTensor<3>,
 }
 
 impl ExpDeferred {
     /// The generators' cotangent `Ḡ = V (conj(F) ∘ (Vᴴ Ū V)) Vᴴ`, untracked: the adjoint of
     /// `dU = V (F ∘ (Vᴴ dG V)) Vᴴ` under the real inner product `Σ Re·Re + Im·Im` (the real
-    /// pairs autodiff works in). `⟨G, Ḡ⟩` seeds a backward through whatever made `G`
-    /// ([`Self::seed`]); the host loop carries it to `ω` by the Pauli transform's adjoint instead
+    /// pairs autodiff works in). The host loop carries it to `ω` by the Pauli transform's adjoint
     /// ([`crate::layers::DataReUploadingLinear::unitaries_seed`]).
     ///
     /// # Shapes
@@ -220,18 +217,5 @@ impl ExpDeferred {
         let vh = v.clone().adjoint();
         let m = vh.clone().matmul(ubar).matmul(v.clone()).mul(inner(&self.f).conj());
         v.matmul(m).matmul(vh)
-    }
-
-    /// The root `⟨G, Ḡ⟩` whose backward carries `Ū` to whatever made the generators (through
-    /// autodiff of the Pauli transform); `None` when `G` is not tracked.
-    ///
-    /// # Shapes
-    /// `ubar (L, N, N)` complex.
-    pub fn seed(&self, ubar: CTensor<3>) -> Option<Tensor<1>> {
-        if !(self.g.re.is_tracked() || self.g.im.is_tracked()) {
-            return None;
-        }
-        let gbar = self.cotangent(ubar);
-        Some((self.g.re.clone() * gbar.re).sum() + (self.g.im.clone() * gbar.im).sum())
     }
 }

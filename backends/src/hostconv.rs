@@ -36,7 +36,7 @@ pub struct ImageConv {
     pub b: usize,
     /// Input channels.
     pub c: usize,
-    /// Image height and width.
+    /// Image height.
     pub h: usize,
     /// Image width.
     pub w: usize,

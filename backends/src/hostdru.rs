@@ -725,14 +725,7 @@ impl HostRun {
     pub fn forward_conv<X: Send>(images: &Tensor<4>, kernel: &Tensor<4>, bias: &Tensor<1>, unitaries: impl FnOnce() -> (CTensor<3>, X) + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, (CTensor<3>, X)) {
         let [b, c, h, w] = images.dims();
         let [co, _, k, _] = kernel.dims();
-        let wide = |d: TensorData| -> Vec<f64> {
-            match (d.as_slice::<f32>(), d.as_slice::<f64>()) {
-                (Ok(x), _) => x.iter().map(|&y| y as f64).collect(),
-                (_, Ok(x)) => x.to_vec(),
-                _ => d.iter::<f64>().collect(),
-            }
-        };
-        let cv = ImageConv::new([b, c, h, w, co, k], wide(images.to_data()), wide(kernel.to_data()), wide(bias.to_data()));
+        let cv = ImageConv::new([b, c, h, w, co, k], host_vec::<f64, 4>(images), host_vec::<f64, 4>(kernel), host_vec::<f64, 1>(bias));
         let f = cv.features();
         Self::run::<f64, X>(Source::Conv(cv), b, f, &kernel.clone().reshape([co, c * k * k]), unitaries, qubits, layers, s)
     }

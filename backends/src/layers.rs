@@ -396,12 +396,12 @@ impl DataReUploadingLinear {
 
     /// [`Self::unitaries`] untracked with their adjoint deferred
     /// ([`crate::primitives::MatrixExp::expm_deferred`]) where the exponential has one for these
-    /// generators, else tracked and `None`.
+    /// generators, else tracked and `None`; the root of their backward is then
+    /// [`Self::unitaries_seed`].
     ///
     /// # Shapes
     /// → `(L, 2^n, 2^n)` complex.
     pub fn unitaries_deferred(&self) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
-        // (the root of their backward: `Self::unitaries_seed`)
         let a = self.generators().mul_i();
         match self.prims.expm.expm_deferred(a.clone()) {
             Some((u, d)) => (u, Some(d)),

@@ -33,7 +33,7 @@ pub trait MatrixExp: Debug + Send + Sync {
     /// # Shapes
     /// `a (G, N, N)` → `(G, N, N)`.
     fn expm(&self, a: CTensor<3>) -> CTensor<3>;
-    /// `exp(A)` untracked, with its adjoint deferred ([`crate::factored::ExpDeferred::seed`]);
+    /// `exp(A)` untracked, with its adjoint deferred ([`crate::factored::ExpDeferred::cotangent`]);
     /// `None` (the default) where the implementation has none or `a` does not suit it (for
     /// [`crate::eigen::EighExp`]: a generator that is not anti-Hermitian), and the caller
     /// differentiates through [`Self::expm`] instead.
