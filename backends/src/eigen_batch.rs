@@ -14,17 +14,27 @@
 //!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
 //!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
 //!    rotations are the identity and its `d`, `e` are kept), so one vector square root and one
-//!    vector reciprocal serve `W` rotations. Only the rotations are recorded here.
-//! 3. **Explicit `Q`, interleaved.** `Q = H₀H₁⋯H_{n−3}` for all lanes at once, a block of four
-//!    columns at a time (in L1 while the reflectors stream past; column `j` meets only the
-//!    reflectors `k < j`): `4n³/3` flops a lane, all full-vector FMAs. (faer's blocked
-//!    back-transformation `V = Q Z` afterwards cost `2n³` a lane, one lane at a time, and took
-//!    twice as long.)
-//! 4. **Per-lane replay of the rotations onto `Q`'s rows, a block of rows at a time.** A rotation
-//!    mixes two columns and leaves the rows independent, so each block of 32 rows of `Q` (32 KB
-//!    in float64: L1, on whole cache lines) takes every rotation of every sweep before the next
-//!    block is touched: `V = Q·G₁G₂⋯` directly. Eigenvalues sorted ascending, the columns
-//!    permuted with them.
+//!    vector reciprocal serve `W` rotations. The rotations are recorded for step 4.
+//! 3. **Eigenvectors by inverse iteration, interleaved** (every lane whose eigenvalues are all at
+//!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
+//!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
+//!    with partial pivoting by selects, two solves from a fixed start, then Gram–Schmidt against
+//!    the eigenvectors whose eigenvalues lie within `0.01‖T‖_∞` (the only ones an error of
+//!    `ε‖T‖/gap` can leave it leaning on by more than `2·10⁻¹⁴`), two eigenvalues at a time: `n²`
+//!    divisions and ~`40n²` lane operations a matrix instead of the rotations' `6n³` flops. Then
+//!    `V = Q·Z` by applying the reflectors `H₀⋯H_{n−3}` to `Z` for all lanes at once, a block of
+//!    four columns in L1 while the reflectors stream past (`2n³` flops a lane, full-vector FMAs,
+//!    each reflector's update and the next one's product in one pass).
+//! 4. **Otherwise: explicit `Q` and a per-lane replay of the rotations** (a lane with eigenvalues
+//!    closer than `√ε‖T‖` — repeated, clustered — or whose last solve did not grow the vector by
+//!    `1/(10³nε‖T‖)`). `Q = H₀H₁⋯H_{n−3}` for all lanes at once, a block of four columns at a
+//!    time (column `j` meets only the reflectors `k < j`: `4n³/3` flops a lane); then each such
+//!    lane's rotations are replayed onto `Q`'s rows a block of 32 rows at a time (32 KB in
+//!    float64: L1, on whole cache lines; every rotation of every sweep before the next block):
+//!    `V = Q·G₁G₂⋯` directly, the columns permuted with the sorted eigenvalues.
+//!
+//! The lanes stay independent, bit for bit: a lane's path, its clusters and its arithmetic do not
+//! depend on the other lanes ([`eigh_group`] says which path each lane took).
 //!
 //! Inputs are scaled per lane to `max |a| = 1` (no overflow or underflow in the square roots);
 //! a lane with non-finite input, or whose QL iteration does not converge in `30·n` sweeps per
@@ -165,8 +175,10 @@ pub struct GroupOut<'a> {
 
 /// Eigendecompose `out.len()` (at most `T::LANES`) real symmetric `n × n` matrices given by
 /// `entry(lane, i, j)` (read for `j ≤ i`) at once, in `T`'s precision; `out[lane]` gets the
-/// factors.
-pub fn eigh_group<T: Real>(n: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+/// factors. Returns per lane whether its eigenvectors came from inverse iteration (`true`) or
+/// from the QL rotations (`false`: eigenvalues closer than `√ε‖T‖`, a failed inverse iteration,
+/// or non-finite input).
+pub fn eigh_group<T: Real>(n: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> Vec<bool> {
     let count = out.len();
     assert!(count <= T::LANES, "a group holds at most {} matrices, not {count}", T::LANES);
     match T::LANES {
@@ -209,9 +221,9 @@ pub fn eigh_real_batched(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (lam, v)
 }
 
-fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> Vec<bool> {
     if n == 0 || count == 0 {
-        return;
+        return vec![false; count];
     }
     struct Op<'a, 'b, T, const W: usize> {
         n: usize,
@@ -221,9 +233,9 @@ fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, 
         _t: std::marker::PhantomData<T>,
     }
     impl<T: Real, const W: usize> pulp::WithSimd for Op<'_, '_, T, W> {
-        type Output = ();
+        type Output = [bool; W];
         #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _: S) {
+        fn with_simd<S: pulp::Simd>(self, _: S) -> [bool; W] {
             // Everything below is inlined into pulp's `#[target_feature]` entry point, so the
             // lane arrays become the CPU's widest vectors.
             if S::IS_SCALAR {
@@ -233,12 +245,12 @@ fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, 
             }
         }
     }
-    pulp::Arch::new().dispatch(Op::<T, W> { n, count, entry, out, _t: std::marker::PhantomData });
+    pulp::Arch::new().dispatch(Op::<T, W> { n, count, entry, out, _t: std::marker::PhantomData })[..count].to_vec()
 }
 
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is true for NaN, on purpose
-fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) {
+fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> [bool; W] {
     // 1. Load the lower triangle (each entry read once), then scale each lane to max |a| = 1 in
     // one vector pass.
     let mut scale = [1.0f64; W];
@@ -372,31 +384,327 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
     }
     d[n - 1] = a[(n - 1) * n + n - 1].0;
     drop(a);
-    // 3. The QL recurrence in lockstep, recording each lane's rotations.
+    // The tridiagonal matrices as they are before QL overwrites them (inverse iteration reads
+    // them), and each lane's ‖T‖_∞.
+    let (d0, e0) = (d.clone(), e.clone());
+    let tnorm: V<T, W> = std::array::from_fn(|q| {
+        let mut m = T::ZERO;
+        for i in 0..n {
+            let t = d[i][q].abs_() + e[i][q].abs_() + if i > 0 { e[i - 1][q].abs_() } else { T::ZERO };
+            if t > m {
+                m = t;
+            }
+        }
+        m
+    });
     let mut rots: Vec<Rotations<T>> = (0..count).map(|_| Rotations::default()).collect();
     let mut failed = bad;
     ql_lanes::<T, W>(n, count, &mut d, &mut e, &mut rots, &mut failed);
-    // 4. Q explicitly, all lanes at once; then per lane: sort, replay the rotations onto Q's rows.
-    let mut q: Vec<Al<T, W>> = vec![Al(zero); n * n];
-    form_q::<T, W, F>(n, &ys, &tau, &mut q);
-    drop(ys);
-    let mut z = vec![T::ZERO; n * n];
-    for (lane, o) in out.iter_mut().enumerate() {
+    let mut orders: Vec<Vec<usize>> = vec![Vec::new(); count];
+    let mut sorted: Vec<V<T, W>> = vec![zero; n];
+    let mut inverse = [false; W];
+    let floor = T::EPS.sqrt_();
+    for lane in 0..count {
         if failed[lane] {
-            o.lam.fill(f64::NAN);
-            o.v_cols.fill(f64::NAN);
             continue;
         }
         let lam: Vec<f64> = d.iter().map(|x| x[lane].f64() * scale[lane]).collect();
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&x, &y| lam[x].total_cmp(&lam[y]));
         for (j, &k) in order.iter().enumerate() {
-            o.lam[j] = lam[k];
+            sorted[j][lane] = d[k][lane];
         }
-        replay::<T, W, F>(n, &rots[lane], &order, &q, lane, &mut z);
-        for (o, x) in o.v_cols.iter_mut().zip(&z) {
-            *o = x.f64();
+        let t = tnorm[lane];
+        inverse[lane] = t > T::ZERO && (1..n).all(|j| sorted[j][lane] - sorted[j - 1][lane] >= floor * t);
+        orders[lane] = order;
+    }
+    // 4a. Inverse iteration in the lanes whose gaps allow it, then V = Q·Z by the reflectors.
+    let mut z: Vec<Al<T, W>> = Vec::new();
+    if inverse.iter().any(|&x| x) {
+        z = vec![Al(zero); n * n];
+        let ok = inverse_iteration::<T, W, F>(n, &d0, &e0, &sorted, tnorm, inverse, &mut z);
+        for (x, ok) in inverse.iter_mut().zip(ok) {
+            *x &= ok;
         }
+        apply_q::<T, W, F>(n, &ys, &tau, &mut z);
+    }
+    // 4b. The other lanes: Q explicitly, all lanes at once; the rotations replayed onto its rows.
+    let replayed = (0..count).any(|q| !failed[q] && !inverse[q]);
+    let mut q: Vec<Al<T, W>> = Vec::new();
+    if replayed {
+        q = vec![Al(zero); n * n];
+        form_q::<T, W, F>(n, &ys, &tau, &mut q);
+    }
+    drop(ys);
+    let mut zl = vec![T::ZERO; n * n];
+    for (lane, o) in out.iter_mut().enumerate() {
+        if failed[lane] {
+            o.lam.fill(f64::NAN);
+            o.v_cols.fill(f64::NAN);
+            continue;
+        }
+        for (j, &k) in orders[lane].iter().enumerate() {
+            o.lam[j] = d[k][lane].f64() * scale[lane];
+        }
+        if inverse[lane] {
+            for (o, x) in o.v_cols.iter_mut().zip(&z) {
+                *o = x.0[lane].f64();
+            }
+        } else {
+            replay::<T, W, F>(n, &rots[lane], &orders[lane], &q, lane, &mut zl);
+            for (o, x) in o.v_cols.iter_mut().zip(&zl) {
+                *o = x.f64();
+            }
+        }
+    }
+    inverse
+}
+
+/// An eigenvector is orthogonalised against those of the eigenvalues within this times `‖T‖_∞`
+/// of its own (pairwise, not chained into clusters as LAPACK `dstein`'s `1e-3` is: its
+/// `ε‖T‖/gap` error leaves it leaning on the others by at most `ε/ORTOL`). Scratch measurements
+/// on the data Hamiltonians, `max |VᵀV − I|` over 20 matrices: `1e-3` chained 1.1e-13 (QL:
+/// 1.0e-14), `0.05` chained 1.8e-15 but every eigenvector in one cluster (0.56 ms a matrix),
+/// `0.01` pairwise 3.3e-15.
+const ORTOL: f64 = 0.01;
+
+/// Solves per eigenvector: the first from a fixed start, the second from its normalised result.
+const SOLVES: usize = 2;
+
+/// The eigenvectors of `W` tridiagonal matrices (`d`, `e` as for [`ql_lanes`], before it) for
+/// their eigenvalues `lam` (ascending per lane) by inverse iteration, in the lanes of `use_`;
+/// column `j` of `z` (column-major, lane-interleaved) gets lane `q`'s eigenvector of `lam[j][q]`.
+///
+/// Per eigenvalue `σ`: `T − σI = PLU` by Gaussian elimination with partial pivoting (pivots
+/// below `ε‖T‖_∞` raised to it), then [`SOLVES`] solves, each result normalised; then
+/// Gram–Schmidt against the earlier eigenvectors within [`ORTOL`] and normalised again. (No
+/// orthogonalisation between the solves: with every gap at least `√ε‖T‖` one solve already
+/// amplifies the wanted eigenvector `1/√ε` times more than any other.)
+/// `n²` divisions and ~`40n²` lane operations a matrix, against `6n³` flops for replaying
+/// the QL rotations. The caller gives this path only lanes whose gaps are all at least
+/// `√ε‖T‖_∞`, so an eigenvector's error before orthogonalisation (`ε‖T‖/gap`) stays below
+/// `√ε`. Returns the lanes whose last solve grew the unit vector by at least
+/// `1/(10³·n·ε‖T‖_∞)` (the eigenvalue is one of `T` to within `10³·n·ε‖T‖_∞`) with a finite
+/// result: the others must take the QL path.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(gap < tol)`: a NaN gap leaves the window
+fn inverse_iteration<T: Real, const W: usize, const F: bool>(n: usize, d: &[V<T, W>], e: &[V<T, W>], lam: &[V<T, W>], tnorm: V<T, W>, use_: [bool; W], z: &mut [Al<T, W>]) -> [bool; W] {
+    let zero = splat::<T, W>(T::ZERO);
+    let pert: V<T, W> = std::array::from_fn(|q| T::EPS * tnorm[q]);
+    let ortol: V<T, W> = std::array::from_fn(|q| T::of(ORTOL) * tnorm[q]);
+    let least: V<T, W> = std::array::from_fn(|q| T::ONE / (T::of(1e3 * n as f64) * T::EPS * tnorm[q]));
+    // A fixed start, the same for every eigenvector: a hash of the row, uniform in (−1, 1), unit.
+    let raw: Vec<f64> = (0..n as u64)
+        .map(|i| {
+            let mut h = (i + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            h = (h ^ (h >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            h ^= h >> 29;
+            (h >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        })
+        .collect();
+    let rn = raw.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let start: Vec<T> = raw.iter().map(|x| T::of(x / rn)).collect();
+    let mut st = Factors::<T, W, 2>::new(n);
+    let mut xs: [Vec<Al<T, W>>; 2] = [vec![Al(zero); n], vec![Al(zero); n]];
+    let mut ok = use_;
+    let mut c = [0usize; W];
+    let mut j = 0;
+    while j < n {
+        // Two eigenvalues at once where there are two left (their recurrences are independent
+        // dependency chains: the pair fills the pipeline one alone leaves idle).
+        let pair = j + 1 < n;
+        let growth: [V<T, W>; 2] = if pair {
+            factor_and_solve::<T, W, F, 2>(n, d, e, [lam[j], lam[j + 1]], pert, &start, &mut st, &mut xs)
+        } else {
+            let mut one = Factors::<T, W, 1>::new(n);
+            let g = factor_and_solve::<T, W, F, 1>(n, d, e, [lam[j]], pert, &start, &mut one, std::slice::from_mut(&mut xs[0]).try_into().expect("one"));
+            [g[0], zero]
+        };
+        for (p, g) in growth.iter().enumerate().take(if pair { 2 } else { 1 }) {
+            let jj = j + p;
+            // Lane q's eigenvectors c[q]..jj have eigenvalues within ORTOL·‖T‖ of σ (c[q] = jj:
+            // none, or a lane not on this path).
+            for q in 0..W {
+                if !use_[q] {
+                    c[q] = jj;
+                }
+                while c[q] < jj && !(lam[jj][q] - lam[c[q]][q] < ortol[q]) {
+                    c[q] += 1;
+                }
+                // NaN or ∞ growth fails the lane.
+                if !(g[q] >= least[q] && g[q].f64().is_finite()) {
+                    ok[q] = false;
+                }
+            }
+            let lo = *c.iter().min().expect("W ≥ 1");
+            let x = &mut xs[p];
+            if lo < jj {
+                orthogonalise::<T, W, F>(n, z, lo, jj, &c, x);
+                normalise::<T, W, F>(x, std::array::from_fn(|q| c[q] < jj));
+            }
+            z[jj * n..(jj + 1) * n].copy_from_slice(x);
+        }
+        j += if pair { 2 } else { 1 };
+    }
+    ok
+}
+
+/// `T − σ_p I = P_p L_p U_p` for `P` shifts at once: row `k` of `U_p` is `(u0, u1, u2)` at
+/// columns `k, k+1, k+2` (`u0i = 1/u0`), `mlt` the multipliers, `swp` the row interchanges.
+struct Factors<T, const W: usize, const P: usize> {
+    u0i: Vec<[V<T, W>; P]>,
+    u1: Vec<[V<T, W>; P]>,
+    u2: Vec<[V<T, W>; P]>,
+    mlt: Vec<[V<T, W>; P]>,
+    swp: Vec<[[bool; W]; P]>,
+}
+
+impl<T: Real, const W: usize, const P: usize> Factors<T, W, P> {
+    fn new(n: usize) -> Self {
+        let z = [splat::<T, W>(T::ZERO); P];
+        Factors { u0i: vec![z; n], u1: vec![z; n], u2: vec![z; n], mlt: vec![z; n], swp: vec![[[false; W]; P]; n] }
+    }
+}
+
+/// For `P` shifts `s`: factor `T − σI` (pivots below `pert` raised to it), then [`SOLVES`]
+/// solves from `start`, each result normalised into `xs[p]`; returns the last solve's growth.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)] // `p` indexes several arrays at once
+fn factor_and_solve<T: Real, const W: usize, const F: bool, const P: usize>(n: usize, d: &[V<T, W>], e: &[V<T, W>], s: [V<T, W>; P], pert: V<T, W>, start: &[T], st: &mut Factors<T, W, P>, xs: &mut [Vec<Al<T, W>>; P]) -> [V<T, W>; P] {
+    let zero = splat::<T, W>(T::ZERO);
+    let neg: V<T, W> = std::array::from_fn(|q| -pert[q]);
+    let raise = |p: V<T, W>| -> V<T, W> {
+        let small: [bool; W] = std::array::from_fn(|q| p[q].abs_() < pert[q]);
+        let below: [bool; W] = std::array::from_fn(|q| p[q] < T::ZERO);
+        sel(small, sel(below, neg, pert), p)
+    };
+    let mut alpha: [V<T, W>; P] = std::array::from_fn(|p| std::array::from_fn(|q| d[0][q] - s[p][q]));
+    let mut beta = [e[0]; P];
+    for k in 0..n - 1 {
+        let (cc, en) = (e[k], e[k + 1]);
+        for p in 0..P {
+            let an: V<T, W> = std::array::from_fn(|q| d[k + 1][q] - s[p][q]);
+            let al = alpha[p];
+            let sw: [bool; W] = std::array::from_fn(|q| cc[q].abs_() > al[q].abs_());
+            let pv = raise(sel(sw, cc, al));
+            let pi: V<T, W> = std::array::from_fn(|q| T::ONE / pv[q]);
+            let m: V<T, W> = zip2(sel(sw, al, cc), pi, |a, r| a * r);
+            st.u0i[k][p] = pi;
+            st.u1[k][p] = sel(sw, an, beta[p]);
+            st.u2[k][p] = sel(sw, en, zero);
+            st.mlt[k][p] = m;
+            st.swp[k][p] = sw;
+            let b = beta[p];
+            // Swapped: (β − m·a_{k+1}, −m·e_{k+1}); not: (a_{k+1} − m·β, e_{k+1}).
+            let (f1, f2) = (sel(sw, an, b), sel(sw, b, an));
+            alpha[p] = std::array::from_fn(|q| (-m[q]).fma_or::<F>(f1[q], f2[q]));
+            let me: V<T, W> = std::array::from_fn(|q| -(m[q] * en[q]));
+            beta[p] = sel(sw, me, en);
+        }
+    }
+    for p in 0..P {
+        st.u0i[n - 1][p] = std::array::from_fn(|q| T::ONE / raise(alpha[p])[q]);
+    }
+    for x in xs.iter_mut() {
+        for (xi, &b) in x.iter_mut().zip(start) {
+            xi.0 = splat(b);
+        }
+    }
+    let mut growth = [zero; P];
+    for _ in 0..SOLVES {
+        for k in 0..n - 1 {
+            for p in 0..P {
+                let x = &mut xs[p];
+                let (a, b, m, sw) = (x[k].0, x[k + 1].0, st.mlt[k][p], st.swp[k][p]);
+                let (hi, lo) = (sel(sw, b, a), sel(sw, a, b));
+                x[k].0 = hi;
+                x[k + 1].0 = std::array::from_fn(|q| (-m[q]).fma_or::<F>(hi[q], lo[q]));
+            }
+        }
+        for p in 0..P {
+            let x = &mut xs[p];
+            x[n - 1].0 = zip2(x[n - 1].0, st.u0i[n - 1][p], |x, r| x * r);
+            if n >= 2 {
+                let k = n - 2;
+                let x1 = x[k + 1].0;
+                x[k].0 = std::array::from_fn(|q| (-st.u1[k][p][q]).fma_or::<F>(x1[q], x[k].0[q]) * st.u0i[k][p][q]);
+            }
+        }
+        for k in (0..n.saturating_sub(2)).rev() {
+            for p in 0..P {
+                let x = &mut xs[p];
+                let (x1, x2) = (x[k + 1].0, x[k + 2].0);
+                let (u1, u2, r) = (st.u1[k][p], st.u2[k][p], st.u0i[k][p]);
+                x[k].0 = std::array::from_fn(|q| (-u2[q]).fma_or::<F>(x2[q], (-u1[q]).fma_or::<F>(x1[q], x[k].0[q])) * r[q]);
+            }
+        }
+        for p in 0..P {
+            growth[p] = normalise::<T, W, F>(&mut xs[p], [true; W]);
+        }
+    }
+    growth
+}
+
+/// `x ← x / ‖x‖₂` in the lanes of `m` (the others unchanged, bit for bit: a lane's result must
+/// not depend on what its neighbours' clusters ask for); returns the norms.
+#[inline(always)]
+fn normalise<T: Real, const W: usize, const F: bool>(x: &mut [Al<T, W>], m: [bool; W]) -> V<T, W> {
+    let mut ss = splat::<T, W>(T::ZERO);
+    for v in x.iter() {
+        ss = std::array::from_fn(|q| v.0[q].fma_or::<F>(v.0[q], ss[q]));
+    }
+    let norm: V<T, W> = std::array::from_fn(|q| ss[q].sqrt_());
+    let inv: V<T, W> = std::array::from_fn(|q| if m[q] { T::ONE / norm[q] } else { T::ONE });
+    for v in x.iter_mut() {
+        v.0 = zip2(v.0, inv, |x, s| x * s);
+    }
+    norm
+}
+
+/// Gram–Schmidt of `x` against columns `lo..j` of `z`, in lane `q` only against the columns
+/// from `c[q]` on, in blocks of four columns aligned to multiples of four (classical within a
+/// block: four independent dot products in one pass over the rows; modified between blocks).
+/// The blocks do not depend on `lo`, and a lane with nothing to remove in a block is selected
+/// through unchanged, so a lane's result does not depend on its neighbours' clusters, bit for
+/// bit.
+#[inline(always)]
+fn orthogonalise<T: Real, const W: usize, const F: bool>(n: usize, z: &[Al<T, W>], lo: usize, j: usize, c: &[usize; W], x: &mut [Al<T, W>]) {
+    let mut b = lo - lo % 4;
+    while b < j {
+        match (j - b).min(4) {
+            4 => ortho_block::<T, W, F, 4>(n, z, b, c, x),
+            3 => ortho_block::<T, W, F, 3>(n, z, b, c, x),
+            2 => ortho_block::<T, W, F, 2>(n, z, b, c, x),
+            _ => ortho_block::<T, W, F, 1>(n, z, b, c, x),
+        }
+        b += 4;
+    }
+}
+
+/// One block of [`orthogonalise`]: columns `b..b + M` of `z`.
+#[inline(always)]
+fn ortho_block<T: Real, const W: usize, const F: bool, const M: usize>(n: usize, z: &[Al<T, W>], b: usize, c: &[usize; W], x: &mut [Al<T, W>]) {
+    let live: [[bool; W]; M] = std::array::from_fn(|m| std::array::from_fn(|q| b + m >= c[q]));
+    let any: [bool; W] = std::array::from_fn(|q| live.iter().any(|l| l[q]));
+    if !any.iter().any(|&a| a) {
+        return;
+    }
+    let mut dot = [splat::<T, W>(T::ZERO); M];
+    for r in 0..n {
+        let xr = x[r].0;
+        for m in 0..M {
+            let v = z[(b + m) * n + r].0;
+            dot[m] = std::array::from_fn(|q| v[q].fma_or::<F>(xr[q], dot[m][q]));
+        }
+    }
+    let coef: [V<T, W>; M] = std::array::from_fn(|m| std::array::from_fn(|q| if live[m][q] { -dot[m][q] } else { T::ZERO }));
+    for r in 0..n {
+        let mut y = x[r].0;
+        for m in 0..M {
+            let v = z[(b + m) * n + r].0;
+            y = std::array::from_fn(|q| coef[m][q].fma_or::<F>(v[q], y[q]));
+        }
+        x[r].0 = sel(any, y, x[r].0);
     }
 }
 
@@ -421,50 +729,83 @@ fn form_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau
                 x.0 = if i == j0 + jj { one } else { zero };
             }
         }
-        // Reflectors k ≤ j0 + c − 2 (the block's last column) and k ≤ n − 3, last first.
+        // Reflectors k ≤ j0 + c − 2 (the block's last column) and k ≤ n − 3.
         let kend = (j0 + c).saturating_sub(1).min(n.saturating_sub(2));
-        if kend == 0 {
-            continue;
+        reflect_block::<T, W, F>(n, ys, tau, blk, kend);
+    }
+}
+
+/// `Z ← Q·Z = H₀H₁⋯H_{n−3} Z` in place (`z` column-major, lane-interleaved, as [`form_q`]'s
+/// `q`), a block of [`QCOLS`] columns at a time: every column meets every reflector, `2n³`
+/// flops a lane, all full-vector FMAs.
+#[inline(always)]
+fn apply_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], z: &mut [Al<T, W>]) {
+    for blk in z.chunks_mut(QCOLS * n) {
+        reflect_block::<T, W, F>(n, ys, tau, blk, n.saturating_sub(2));
+    }
+}
+
+/// The block's columns (`blk`: `blk.len() / n` of them, at most [`QCOLS`], column-major) ←
+/// `H₀H₁⋯H_{kend−1}` times them, the last reflector first: dispatched to a const column count so
+/// the per-column accumulators live in registers (a loop over a runtime count kept them on the
+/// stack: 0.20 ms a matrix for `apply_q`).
+#[inline(always)]
+fn reflect_block<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], blk: &mut [Al<T, W>], kend: usize) {
+    match blk.len() / n {
+        4 => reflect_cols::<T, W, F, 4>(n, ys, tau, blk, kend),
+        3 => reflect_cols::<T, W, F, 3>(n, ys, tau, blk, kend),
+        2 => reflect_cols::<T, W, F, 2>(n, ys, tau, blk, kend),
+        1 => reflect_cols::<T, W, F, 1>(n, ys, tau, blk, kend),
+        c => unreachable!("a block of {c} columns"),
+    }
+}
+
+/// [`reflect_block`] for `C` columns. Each reflector's update of the block and the block's
+/// product with the next reflector are one pass (rows ≥ k + 1 are read once a reflector instead
+/// of twice; row k is not touched by reflector k).
+#[inline(always)]
+fn reflect_cols<T: Real, const W: usize, const F: bool, const C: usize>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], blk: &mut [Al<T, W>], kend: usize) {
+    let zero = splat::<T, W>(T::ZERO);
+    if kend == 0 {
+        return;
+    }
+    let blk = &mut blk[..C * n];
+    // acc_c = Σ_i v_k[i] Z_ic for the next reflector k; the first one's by itself, each later
+    // one's in the same pass as the update by the reflector before it.
+    let mut acc = [zero; C];
+    let k = kend - 1;
+    for i in k + 1..n {
+        let vi = ys[k * n + i].0;
+        for cc in 0..C {
+            let x = blk[cc * n + i].0;
+            acc[cc] = std::array::from_fn(|l| vi[l].fma_or::<F>(x[l], acc[cc][l]));
         }
-        let mut cols: Vec<&mut [Al<T, W>]> = blk.chunks_mut(n).collect();
-        // acc_c = Σ_i v_k[i] Q_ic for the next reflector k; the first one's by itself, each later
-        // one's in the same pass as the update by the reflector before it (rows ≥ k + 1 are
-        // read once a reflector instead of twice; row k is not touched by reflector k).
-        let mut acc = [zero; QCOLS];
-        let k = kend - 1;
+    }
+    for k in (0..kend).rev() {
+        // Z_ic −= τ_k acc_c v_k[i]
+        let t: [V<T, W>; C] = std::array::from_fn(|cc| std::array::from_fn(|l| -(acc[cc][l] * tau[k][l])));
+        let v = &ys[k * n..(k + 1) * n];
+        if k == 0 {
+            for cc in 0..C {
+                let tc = t[cc];
+                for (x, vi) in blk[cc * n + k + 1..(cc + 1) * n].iter_mut().zip(&v[k + 1..]) {
+                    x.0 = std::array::from_fn(|l| tc[l].fma_or::<F>(vi.0[l], x.0[l]));
+                }
+            }
+            break;
+        }
+        let u = &ys[(k - 1) * n..k * n];
+        let uk = u[k].0;
+        for cc in 0..C {
+            let x = blk[cc * n + k].0;
+            acc[cc] = std::array::from_fn(|l| uk[l] * x[l]);
+        }
         for i in k + 1..n {
-            let vi = ys[k * n + i].0;
-            for (ac, col) in acc.iter_mut().zip(cols.iter()) {
-                let x = col[i].0;
-                *ac = std::array::from_fn(|l| vi[l].fma_or::<F>(x[l], ac[l]));
-            }
-        }
-        for k in (0..kend).rev() {
-            // Q_ic −= τ_k acc_c v_k[i]
-            let t: [V<T, W>; QCOLS] = std::array::from_fn(|cc| std::array::from_fn(|l| -(acc[cc][l] * tau[k][l])));
-            let v = &ys[k * n..(k + 1) * n];
-            if k == 0 {
-                for (cc, col) in cols.iter_mut().enumerate() {
-                    let tc = t[cc];
-                    for (x, vi) in col[k + 1..].iter_mut().zip(&v[k + 1..]) {
-                        x.0 = std::array::from_fn(|l| tc[l].fma_or::<F>(vi.0[l], x.0[l]));
-                    }
-                }
-                break;
-            }
-            let u = &ys[(k - 1) * n..k * n];
-            let uk = u[k].0;
-            for (ac, col) in acc.iter_mut().zip(cols.iter()) {
-                let x = col[k].0;
-                *ac = std::array::from_fn(|l| uk[l] * x[l]);
-            }
-            for i in k + 1..n {
-                let (vi, ui) = (v[i].0, u[i].0);
-                for ((ac, col), tc) in acc.iter_mut().zip(cols.iter_mut()).zip(&t) {
-                    let x: V<T, W> = std::array::from_fn(|l| tc[l].fma_or::<F>(vi[l], col[i].0[l]));
-                    col[i].0 = x;
-                    *ac = std::array::from_fn(|l| ui[l].fma_or::<F>(x[l], ac[l]));
-                }
+            let (vi, ui) = (v[i].0, u[i].0);
+            for cc in 0..C {
+                let x: V<T, W> = std::array::from_fn(|l| t[cc][l].fma_or::<F>(vi[l], blk[cc * n + i].0[l]));
+                blk[cc * n + i].0 = x;
+                acc[cc] = std::array::from_fn(|l| ui[l].fma_or::<F>(x[l], acc[cc][l]));
             }
         }
     }

@@ -1,7 +1,7 @@
 //! The eigendecomposition primitives' own invariants: residuals of the host solvers
 //! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`) and the divided differences against their definition.
 use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
-use qcreep_backends::eigen_batch::{eigh_real_batch_cols, eigh_real_batched, Real};
+use qcreep_backends::eigen_batch::{eigh_group, eigh_real_batch_cols, eigh_real_batched, GroupOut, Real};
 use qcreep_params::rng::SplitMix64;
 
 /// `(‖AV − VΛ‖_F/‖A‖_F, ‖VᵀV − I‖_F/√n)` (the residual absolute where `A = 0`).
@@ -47,6 +47,15 @@ fn catalogue() -> Vec<(String, usize, Vec<f64>)> {
     let lam: Vec<f64> = (0..n).map(|i| if i < 20 { 1.0 + 1e-12 * i as f64 } else { 2.0 + i as f64 }).collect();
     let a: Vec<f64> = (0..n * n).map(|k| (0..n).map(|t| q(k / n, t) * lam[t] * q(k % n, t)).sum()).collect();
     out.push(("rotated cluster of 20 within 2e-11".into(), n, sym(n, &a)));
+    // Clusters the batched solver's inverse iteration takes in float64 (gaps above √ε‖T‖) and
+    // must orthogonalise within: ten eigenvalues 1e-6 apart and ten 1e-3 apart, rotated.
+    let n = 60;
+    let w: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+    let ww: f64 = w.iter().map(|x| x * x).sum();
+    let q = |i: usize, j: usize| (if i == j { 1.0 } else { 0.0 }) - 2.0 * w[i] * w[j] / ww;
+    let lam: Vec<f64> = (0..n).map(|i| if i < 10 { 1.0 + 1e-6 * i as f64 } else if i < 20 { -2.0 + 1e-3 * i as f64 } else { 3.0 + 0.1 * i as f64 }).collect();
+    let a: Vec<f64> = (0..n * n).map(|k| (0..n).map(|t| q(k / n, t) * lam[t] * q(k % n, t)).sum()).collect();
+    out.push(("rotated clusters of 10 at 1e-6 and 1e-3 spacing".into(), n, sym(n, &a)));
     // Wilkinson's W⁺₂₁: tridiagonal, diagonal |10 − i|, off-diagonal 1.
     let n: usize = 21;
     let wk: Vec<f64> = (0..n * n).map(|k| {
@@ -262,4 +271,31 @@ fn general_eigensolver_has_small_residuals_and_exp_divided_differences_match_the
             assert!((f - want).norm() <= tol * want.norm(), "F[{j},{k}] = {f} vs {want}");
         }
     }
+}
+
+/// Which path each catalogue case's eigenvectors take in the batched solver (inverse iteration,
+/// or the QL rotations where eigenvalues are closer than `√ε‖T‖` or the input is not finite):
+/// both paths must be exercised by the catalogue, so the accuracy checks above cover both.
+#[test]
+fn batched_eigensolver_takes_inverse_iteration_for_separated_spectra_and_the_rotations_for_near_degenerate_ones() {
+    let paths = |n: usize, a: &[f64]| -> bool {
+        let (mut lam, mut v) = (vec![0.0; n], vec![0.0; n * n]);
+        let mut out = vec![GroupOut { lam: &mut lam, v_cols: &mut v }];
+        eigh_group::<f64>(n, |_, i, j| a[i * n + j], &mut out)[0]
+    };
+    let mut failures = Vec::new();
+    for (name, n, a) in catalogue() {
+        let expect = name.starts_with("random normal") || name.starts_with("data Hamiltonian") || name.starts_with("rotated clusters of 10");
+        let expect = expect && n > 1 || name == "random normal n=1";
+        let got = paths(n, &a);
+        if got != expect {
+            failures.push(format!("{name}: inverse iteration {got}, expected {expect}"));
+        }
+    }
+    let mut bad = vec![1.0; 9];
+    bad[4] = f64::NAN;
+    if paths(3, &bad) {
+        failures.push("a non-finite matrix took inverse iteration".into());
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }
