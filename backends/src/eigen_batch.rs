@@ -19,8 +19,8 @@
 //!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
 //!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
 //!    with partial pivoting by selects, two solves from a fixed start, then Gram–Schmidt against
-//!    the eigenvectors whose eigenvalues lie within `0.01‖T‖_∞` (the only ones an error of
-//!    `ε‖T‖/gap` can leave it leaning on by more than `2·10⁻¹⁴`), two eigenvalues at a time: `n²`
+//!    the eigenvectors whose eigenvalues lie within `0.002‖T‖_∞` (the only ones an error of
+//!    `ε‖T‖/gap` can leave it leaning on by more than `10⁻¹³`), two eigenvalues at a time: `n²`
 //!    divisions and ~`40n²` lane operations a matrix instead of the rotations' `6n³` flops. Then
 //!    `V = Q·Z` by applying the reflectors `H₀⋯H_{n−3}` to `Z` for all lanes at once, a block of
 //!    four columns in L1 while the reflectors stream past (`2n³` flops a lane, full-vector FMAs,
@@ -461,12 +461,15 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
 }
 
 /// An eigenvector is orthogonalised against those of the eigenvalues within this times `‖T‖_∞`
-/// of its own (pairwise, not chained into clusters as LAPACK `dstein`'s `1e-3` is: its
-/// `ε‖T‖/gap` error leaves it leaning on the others by at most `ε/ORTOL`). Scratch measurements
-/// on the data Hamiltonians, `max |VᵀV − I|` over 20 matrices: `1e-3` chained 1.1e-13 (QL:
-/// 1.0e-14), `0.05` chained 1.8e-15 but every eigenvector in one cluster (0.56 ms a matrix),
-/// `0.01` pairwise 3.3e-15.
-const ORTOL: f64 = 0.01;
+/// of its own (pairwise, not chained into clusters as in LAPACK `dstein`: its `ε‖T‖/gap`
+/// error leaves it leaning on the others by at most `ε/ORTOL`). `‖T‖` counts the outliers: the
+/// model's data Hamiltonians have their bulk within ±11 and two eigenvalues at −81 and 51.
+/// Scratch measurements on eight of them (from `bench step --level 2`), `max |VᵀV − I|` and
+/// the inverse iteration's time a matrix: no orthogonalisation 2.4e-12; `1e-4` 3.6e-13;
+/// `3e-4` 1.9e-13; `1e-3` 1.9e-14, 0.17–0.20 ms; `2e-3` 2.2e-15; `3e-3` 2.1e-15, 0.22 ms;
+/// `0.01` 2.1e-15, 0.35 ms (26 earlier eigenvectors within reach on average); the QL
+/// solver one matrix at a time 6.2e-15.
+const ORTOL: f64 = 0.002;
 
 /// Solves per eigenvector: the first from a fixed start, the second from its normalised result.
 const SOLVES: usize = 2;
