@@ -14,7 +14,8 @@
 //!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
 //!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
 //!    rotations are the identity and its `d`, `e` are kept), so one vector square root and one
-//!    vector reciprocal serve `W` rotations. The rotations are recorded for step 4.
+//!    vector reciprocal serve `W` rotations. The rotations are recorded for the lanes that take
+//!    step 4 (recording them where none does made no difference measurable by wall time).
 //! 3. **Eigenvectors by inverse iteration, interleaved** (every lane whose eigenvalues are all at
 //!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
 //!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
@@ -397,9 +398,11 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
         }
         m
     });
+    // 3. The QL recurrence in lockstep, recording each lane's rotations.
     let mut rots: Vec<Rotations<T>> = (0..count).map(|_| Rotations::default()).collect();
     let mut failed = bad;
     ql_lanes::<T, W>(n, count, &mut d, &mut e, &mut rots, &mut failed);
+    // 4. Per lane: the eigenvalues sorted, and the path its eigenvectors take.
     let mut orders: Vec<Vec<usize>> = vec![Vec::new(); count];
     let mut sorted: Vec<V<T, W>> = vec![zero; n];
     let mut inverse = [false; W];
