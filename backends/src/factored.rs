@@ -198,8 +198,8 @@ impl Deferred {
 pub struct ExpDeferred {
     /// `V (L, N, N)`, untracked.
     pub v: CTensor<3>,
-    /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` (`e^{iλ_j}` on the
-    /// diagonal) `(L, N, N)`, untracked.
+    /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` (the derivative
+    /// `i e^{iλ_j}` on the diagonal) `(L, N, N)`, untracked.
     pub f: CTensor<3>,
 }
 
