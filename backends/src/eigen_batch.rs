@@ -20,8 +20,8 @@
 //!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
 //!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
 //!    with partial pivoting by selects, two solves from a fixed start, then Gram–Schmidt against
-//!    the eigenvectors whose eigenvalues lie within `0.002‖T‖_∞` (the only ones an error of
-//!    `ε‖T‖/gap` can leave it leaning on by more than `10⁻¹³`), two eigenvalues at a time: `n²`
+//!    the eigenvectors whose eigenvalues lie within `‖T‖_∞/4n` (the only ones an error of
+//!    `ε‖T‖/gap` can leave it leaning on by more than `8nu`), two eigenvalues at a time: `n²`
 //!    divisions and ~`40n²` lane operations a matrix instead of the rotations' `6n³` flops. Then
 //!    `V = Q·Z` by applying the reflectors `H₀⋯H_{n−3}` to `Z` for all lanes at once, a block of
 //!    four columns in L1 while the reflectors stream past (`2n³` flops a lane, full-vector FMAs,
@@ -463,16 +463,18 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
     inverse
 }
 
-/// An eigenvector is orthogonalised against those of the eigenvalues within this times `‖T‖_∞`
-/// of its own (pairwise, not chained into clusters as in LAPACK `dstein`: its `ε‖T‖/gap`
-/// error leaves it leaning on the others by at most `ε/ORTOL`). `‖T‖` counts the outliers: the
-/// model's data Hamiltonians have their bulk within ±11 and two eigenvalues at −81 and 51.
-/// Scratch measurements on eight of them (from `bench step --level 2`), `max |VᵀV − I|` and
-/// the inverse iteration's time a matrix: no orthogonalisation 2.4e-12; `1e-4` 3.6e-13;
-/// `3e-4` 1.9e-13; `1e-3` 1.9e-14, 0.17–0.20 ms; `2e-3` 2.2e-15; `3e-3` 2.1e-15, 0.22 ms;
-/// `0.01` 2.1e-15, 0.35 ms (26 earlier eigenvectors within reach on average); the QL
-/// solver one matrix at a time 6.2e-15.
-const ORTOL: f64 = 0.002;
+/// An eigenvector is orthogonalised against those of the eigenvalues within `‖T‖_∞/(ORTOL_N·n)`
+/// of its own (pairwise, not chained into clusters as in LAPACK `dstein`): its `ε‖T‖/gap` error
+/// leaves it leaning on the others by at most `ORTOL_N·n·ε = 8·n·u`, the residual bound the
+/// solvers are held to (`backends/tests/eigen.rs`). For `n = 128` the window is `0.00195‖T‖`.
+/// `‖T‖` counts the outliers: the model's data Hamiltonians have their bulk within ±11 and two
+/// eigenvalues at −81 and 51. Scratch measurements on eight of them (from `bench step --level
+/// 2`), `max |VᵀV − I|` and the inverse iteration's time a matrix, by window: none 2.4e-12;
+/// `1e-4‖T‖` 3.6e-13; `3e-4` 1.9e-13; `1e-3` 1.9e-14, 0.17–0.20 ms; `2e-3` 2.2e-15; `3e-3`
+/// 2.1e-15, 0.22 ms; `0.01` 2.1e-15, 0.35 ms (26 earlier eigenvectors within reach on
+/// average); the QL solver one matrix at a time 6.2e-15. A fixed `0.002‖T‖` left small
+/// matrices short of `8·n·u` (n = 6, a pair `1.5·10⁻³` apart: 1.3e-14 against 5.3e-15).
+const ORTOL_N: f64 = 4.0;
 
 /// Solves per eigenvector: the first from a fixed start, the second from its normalised result.
 const SOLVES: usize = 2;
@@ -483,7 +485,8 @@ const SOLVES: usize = 2;
 ///
 /// Per eigenvalue `σ`: `T − σI = PLU` by Gaussian elimination with partial pivoting (pivots
 /// below `ε‖T‖_∞` raised to it), then [`SOLVES`] solves, each result normalised; then
-/// Gram–Schmidt against the earlier eigenvectors within [`ORTOL`] and normalised again. (No
+/// Gram–Schmidt against the earlier eigenvectors within `‖T‖/(ORTOL_N·n)` ([`ORTOL_N`]) and
+/// normalised again. (No
 /// orthogonalisation between the solves: with every gap at least `√ε‖T‖` one solve already
 /// amplifies the wanted eigenvector `1/√ε` times more than any other.)
 /// `n²` divisions and ~`40n²` lane operations a matrix, against `6n³` flops for replaying
@@ -497,7 +500,7 @@ const SOLVES: usize = 2;
 fn inverse_iteration<T: Real, const W: usize, const F: bool>(n: usize, d: &[V<T, W>], e: &[V<T, W>], lam: &[V<T, W>], tnorm: V<T, W>, use_: [bool; W], z: &mut [Al<T, W>]) -> [bool; W] {
     let zero = splat::<T, W>(T::ZERO);
     let pert: V<T, W> = std::array::from_fn(|q| T::EPS * tnorm[q]);
-    let ortol: V<T, W> = std::array::from_fn(|q| T::of(ORTOL) * tnorm[q]);
+    let ortol: V<T, W> = std::array::from_fn(|q| tnorm[q] / T::of(ORTOL_N * n as f64));
     let least: V<T, W> = std::array::from_fn(|q| T::ONE / (T::of(1e3 * n as f64) * T::EPS * tnorm[q]));
     // A fixed start, the same for every eigenvector: a hash of the row, uniform in (−1, 1), unit.
     let raw: Vec<f64> = (0..n as u64)
@@ -528,7 +531,7 @@ fn inverse_iteration<T: Real, const W: usize, const F: bool>(n: usize, d: &[V<T,
         };
         for (p, g) in growth.iter().enumerate().take(if pair { 2 } else { 1 }) {
             let jj = j + p;
-            // Lane q's eigenvectors c[q]..jj have eigenvalues within ORTOL·‖T‖ of σ (c[q] = jj:
+            // Lane q's eigenvectors c[q]..jj have eigenvalues within ‖T‖/(ORTOL_N·n) of σ (c[q] = jj:
             // none, or a lane not on this path).
             for q in 0..W {
                 if !use_[q] {

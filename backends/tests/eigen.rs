@@ -299,3 +299,56 @@ fn batched_eigensolver_takes_inverse_iteration_for_separated_spectra_and_the_rot
     }
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }
+
+/// The batched solver around its path boundary: rotated spectra in [−1, 1] with a cluster of five
+/// eigenvalues spaced `g·√ε` apart, `g` from below the inverse-iteration floor (`√ε‖T‖_∞`) to far
+/// above it, eight spacings in the lanes of one group, so both paths run side by side. Every lane
+/// must meet the residual bounds (`8·n·u`), and both paths must have been taken.
+#[test]
+fn batched_eigensolver_is_accurate_on_both_sides_of_its_path_boundary() {
+    let u = f64::EPSILON / 2.0;
+    let root = f64::EPSILON.sqrt();
+    let mut r = SplitMix64(97);
+    let mut failures = Vec::new();
+    let (mut inverse, mut rotations) = (0, 0);
+    for n in [6usize, 33, 128] {
+        let gs = [0.25, 1.0, 2.0, 4.0, 16.0, 1e3, 1e5, 1e7];
+        let mats: Vec<Vec<f64>> = gs
+            .iter()
+            .map(|&g| {
+                let lam: Vec<f64> = (0..n).map(|i| if i < 5 { 0.3 + g * root * i as f64 } else { 2.0 * r.uniform() - 1.0 }).collect();
+                // Q = H₁H₂H₃ (three Householder reflectors), A = Q diag(λ) Qᵀ.
+                let mut q: Vec<f64> = (0..n * n).map(|k| if k / n == k % n { 1.0 } else { 0.0 }).collect();
+                for _ in 0..3 {
+                    let w: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+                    let ww: f64 = w.iter().map(|x| x * x).sum();
+                    for i in 0..n {
+                        let dot: f64 = (0..n).map(|k| q[i * n + k] * w[k]).sum();
+                        for k in 0..n {
+                            q[i * n + k] -= 2.0 * dot * w[k] / ww;
+                        }
+                    }
+                }
+                (0..n * n).map(|k| (0..n).map(|t| q[(k / n) * n + t] * lam[t] * q[(k % n) * n + t]).sum::<f64>()).collect::<Vec<f64>>()
+            })
+            .map(|a| (0..n * n).map(|k| 0.5 * (a[k] + a[(k % n) * n + k / n])).collect())
+            .collect();
+        let (mut lam, mut cols) = (vec![0.0; 8 * n], vec![0.0; 8 * n * n]);
+        let mut out: Vec<GroupOut<'_>> = lam.chunks_mut(n).zip(cols.chunks_mut(n * n)).map(|(lam, v_cols)| GroupOut { lam, v_cols }).collect();
+        let paths = eigh_group::<f64>(n, |l, i, j| mats[l][i * n + j], &mut out);
+        for (lane, (a, g)) in mats.iter().zip(gs).enumerate() {
+            if paths[lane] { inverse += 1 } else { rotations += 1 }
+            let mut v = vec![0.0; n * n];
+            qcreep_backends::eigen::transpose_square(&cols[lane * n * n..(lane + 1) * n * n], &mut v, n);
+            let (res, orth) = residuals(n, a, &lam[lane * n..(lane + 1) * n], &v);
+            let tol = 8.0 * n as f64 * u;
+            if !(res <= tol && orth <= tol) {
+                failures.push(format!("n={n}, spacing {g}·√ε ({}): ‖AV − VΛ‖_F/‖A‖_F = {res:.1e}, ‖VᵀV − I‖_F/√n = {orth:.1e} (tolerance 8·n·u = {tol:.1e})", if paths[lane] { "inverse iteration" } else { "rotations" }));
+            }
+        }
+    }
+    if inverse == 0 || rotations == 0 {
+        failures.push(format!("paths taken: inverse iteration {inverse}, rotations {rotations}: both must be"));
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+}
