@@ -416,6 +416,7 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
         order.sort_by(|&x, &y| lam[x].total_cmp(&lam[y]));
         for (j, &k) in order.iter().enumerate() {
             sorted[j][lane] = d[k][lane];
+            out[lane].lam[j] = lam[k];
         }
         let t = tnorm[lane];
         inverse[lane] = t > T::ZERO && (1..n).all(|j| sorted[j][lane] - sorted[j - 1][lane] >= floor * t);
@@ -439,15 +440,12 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
         form_q::<T, W, F>(n, &ys, &tau, &mut q);
     }
     drop(ys);
-    let mut zl = vec![T::ZERO; n * n];
+    let mut zl = if replayed { vec![T::ZERO; n * n] } else { Vec::new() };
     for (lane, o) in out.iter_mut().enumerate() {
         if failed[lane] {
             o.lam.fill(f64::NAN);
             o.v_cols.fill(f64::NAN);
             continue;
-        }
-        for (j, &k) in orders[lane].iter().enumerate() {
-            o.lam[j] = d[k][lane].f64() * scale[lane];
         }
         if inverse[lane] {
             for (o, x) in o.v_cols.iter_mut().zip(&z) {
@@ -526,7 +524,7 @@ fn inverse_iteration<T: Real, const W: usize, const F: bool>(n: usize, d: &[V<T,
             factor_and_solve::<T, W, F, 2>(n, d, e, [lam[j], lam[j + 1]], pert, &start, &mut st, &mut xs)
         } else {
             let mut one = Factors::<T, W, 1>::new(n);
-            let g = factor_and_solve::<T, W, F, 1>(n, d, e, [lam[j]], pert, &start, &mut one, std::slice::from_mut(&mut xs[0]).try_into().expect("one"));
+            let g = factor_and_solve::<T, W, F, 1>(n, d, e, [lam[j]], pert, &start, &mut one, std::array::from_mut(&mut xs[0]));
             [g[0], zero]
         };
         for (p, g) in growth.iter().enumerate().take(if pair { 2 } else { 1 }) {

@@ -188,7 +188,6 @@ impl Deferred {
     }
 }
 
-
 /// `U = exp(A) = V e^{iΛ} Vᴴ` of anti-Hermitian generators `A = iG` with the Daleckii–Krein
 /// adjoint deferred ([`crate::primitives::MatrixExp::expm_deferred`]): the value is made
 /// untracked by one complex product a matrix instead of the zero-valued surrogate
