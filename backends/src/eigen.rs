@@ -5,8 +5,10 @@
 //!   applied to a state as `W ψ = V (e^{isΛ} ∘ (Vᵀ ψ))`, never formed in the model.
 //! - [`EighExp`] ([`MatrixExp`]): `exp(A)` for anti-Hermitian `A = iG` (SU(N) with real
 //!   parameters) from `G = VΛVᴴ`; a non-normal input (the complex-parameter mode once the
-//!   imaginary parts have drifted) from a general eigendecomposition `A = VΛV⁻¹`, and a nearly
-//!   defective one (ill-conditioned `V`) from the Taylor fallback.
+//!   imaginary parts have drifted) from a general eigendecomposition `A = VΛV⁻¹` ([`GeneralEig`]:
+//!   Newton refinement from the Hermitian part's eigenvectors, [`crate::nearly_normal`], or
+//!   faer's general solver), and a nearly defective one (ill-conditioned `V`) from the Taylor
+//!   fallback.
 //!
 //! # Where it runs
 //! The eigendecomposition runs on the host, in float64, with [`eigh_real`] (chosen by
@@ -38,7 +40,8 @@
 //! the leaves' gradients, and [`crate::factored::Deferred::adjoint`] forms `H̄` from them and the kept `a_i`
 //! (formula there). `HybridNet::loss_and_grads` then seeds the feature layers' backward with it:
 //! two backward passes, the same gradients (`backends/tests/deferred.rs`; conformance
-//! `grad.level2` and `grad.level2.single_pass`).
+//! `grad.level2` and `grad.level2.single_pass`). The unitaries' adjoint is deferred the same way
+//! ([`crate::factored::ExpDeferred`]), for drifted complex generators too (with their `V⁻¹`).
 use crate::complex::CTensor;
 use crate::expm::{TaylorExp, unit_roundoff};
 use crate::factored::EigenEmbedded;
@@ -50,7 +53,7 @@ use burn::tensor::{Tensor, TensorData};
 /// (measured in `bench/README.md`).
 const RECURSION_THRESHOLD: usize = 32;
 
-fn evd<T: faer::traits::ComplexField>(a: faer::MatRef<'_, T>) -> (faer::Mat<T>, Vec<T>) {
+pub(crate) fn evd<T: faer::traits::ComplexField>(a: faer::MatRef<'_, T>) -> (faer::Mat<T>, Vec<T>) {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::evd::{self, ComputeEigenvectors, SelfAdjointEvdParams};
     let n = a.nrows();
@@ -357,27 +360,45 @@ pub fn eig_general(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>; 6], f
 
 /// `e^λ` and the divided differences `F_jk = (e^{λ_j} − e^{λ_k})/(λ_j − λ_k)` of `exp` for a
 /// complex spectrum, as `(e_re, e_im, F_re, F_im)`: `F_jk = e^m · sinh(d)/d` with
-/// `m = (λ_j + λ_k)/2`, `d = (λ_j − λ_k)/2` (no cancellation; `e^{λ_j}` at `d = 0`), the series
-/// `1 + d²/6 + d⁴/120 + d⁶/5040 + d⁸/362880` for `|d| < 1/8`.
+/// `m = (λ_j + λ_k)/2`, `d = (λ_j − λ_k)/2`, evaluated with no transcendental function in the
+/// `n²` loop: `e^m = h_j h_k` with `h = e^{λ/2}`, the series
+/// `1 + d²/6 + d⁴/120 + d⁶/5040 + d⁸/362880` for `|d| < 1/8` (truncation < 1e-16 there;
+/// `e^{λ_j}` at `d = 0`), and the difference quotient itself for `|d| ≥ 1/8`, whose cancellation
+/// costs at most `~(|e^{λ_j}| + |e^{λ_k}|)·u/|λ_j − λ_k|`, a few `u` of `|e^m|` (as the real
+/// mode's sine-difference formula, [`phases_and_divided_differences`]). Complex `exp` and `sinh`
+/// an element took ~1.1 ms for `n = 128`.
 pub fn exp_divided_differences(lr: &[f64], li: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
     use faer::c64;
     let n = lr.len();
     let lam: Vec<c64> = lr.iter().zip(li).map(|(&r, &i)| c64::new(r, i)).collect();
     let e: Vec<c64> = lam.iter().map(|l| l.exp()).collect();
+    let h: Vec<c64> = lam.iter().map(|l| (l * 0.5).exp()).collect();
     let (mut fr, mut fi) = (vec![0.0; n * n], vec![0.0; n * n]);
+    const R6: f64 = 1.0 / 6.0;
+    const R20: f64 = 1.0 / 20.0;
+    const R42: f64 = 1.0 / 42.0;
+    const R72: f64 = 1.0 / 72.0;
     for j in 0..n {
+        let (fr, fi) = (&mut fr[j * n..(j + 1) * n], &mut fi[j * n..(j + 1) * n]);
         for k in 0..n {
-            let m = (lam[j] + lam[k]) * 0.5;
-            let d = (lam[j] - lam[k]) * 0.5;
-            let q = if d.norm() >= 0.125 {
-                d.sinh() / d
-            } else {
-                let d2 = d * d;
-                c64::new(1.0, 0.0) + d2 / 6.0 * (c64::new(1.0, 0.0) + d2 / 20.0 * (c64::new(1.0, 0.0) + d2 / 42.0 * (c64::new(1.0, 0.0) + d2 / 72.0)))
-            };
-            let f = m.exp() * q;
-            fr[j * n + k] = f.re;
-            fi[j * n + k] = f.im;
+            // d = (λ_j − λ_k)/2; both branches computed and one selected (the loop vectorises).
+            let (x, y) = (lam[j].re - lam[k].re, lam[j].im - lam[k].im);
+            let (dx, dy) = (0.5 * x, 0.5 * y);
+            let (d2r, d2i) = (dx * dx - dy * dy, 2.0 * dx * dy);
+            // s = 1 + d²/6 (1 + d²/20 (1 + d²/42 (1 + d²/72))), Horner in complex arithmetic.
+            let (mut sr, mut si) = (1.0 + d2r * R72, d2i * R72);
+            for c in [R42, R20, R6] {
+                let (pr, pi) = (d2r * sr - d2i * si, d2r * si + d2i * sr);
+                sr = 1.0 + pr * c;
+                si = pi * c;
+            }
+            let (mr, mi) = (h[j].re * h[k].re - h[j].im * h[k].im, h[j].re * h[k].im + h[j].im * h[k].re);
+            let series = (mr * sr - mi * si, mr * si + mi * sr);
+            let far = dx * dx + dy * dy >= 1.0 / 64.0;
+            let r = if far { 1.0 / (x * x + y * y) } else { 0.0 };
+            let (nr, ni) = (e[j].re - e[k].re, e[j].im - e[k].im);
+            let quotient = ((nr * x + ni * y) * r, (ni * x - nr * y) * r);
+            (fr[k], fi[k]) = if far { quotient } else { series };
         }
     }
     (e.iter().map(|z| z.re).collect(), e.iter().map(|z| z.im).collect(), fr, fi)
@@ -665,13 +686,51 @@ impl DataEmbedding for EighEmbedding {
 /// drifted), go to `fallback`. The eigensolver reads the lower triangle of `G`.
 #[derive(Debug, Clone, Copy)]
 pub struct EighExp {
-    /// For non-normal inputs.
+    /// For nearly defective inputs (ill-conditioned eigenvectors).
     pub fallback: TaylorExp,
+    /// How a generator that is not anti-Hermitian is diagonalised.
+    pub general: GeneralEig,
 }
 
 impl Default for EighExp {
     fn default() -> Self {
-        Self { fallback: TaylorExp { precision: ExpPrecision::PromoteF64 } }
+        Self { fallback: TaylorExp { precision: ExpPrecision::PromoteF64 }, general: GeneralEig::default() }
+    }
+}
+
+/// The smallest matrix [`GeneralEig::NewtonThenFaer`] refines by Newton: below it faer's general
+/// solver is as fast, and the refinement declines some SU(4) generators (whose Hermitian parts
+/// have repeated eigenvalues) and would then run both. Measured by
+/// `cargo run -p qcreep-backends --example general_eigensolvers` (Pauli-basis generators,
+/// imaginary parameters 1e-3 of the real ones, one thread, best of three; faer against Newton):
+/// SU(4) 8.9 / 8.4 µs (445 of 512 accepted), SU(8) 20.1 / 20.6 µs, SU(16) 89 / 63 µs, SU(32) 371 /
+/// 255 µs, SU(64) 2.01 / 1.25 ms, SU(128) 13.1–13.4 / 7.4–7.7 ms.
+pub const NEWTON_MIN_SIZE: usize = 16;
+
+/// The general eigensolvers of [`EighExp`] for generators that are not anti-Hermitian (the
+/// complex-parameter mode), both returning what [`eig_general`] returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GeneralEig {
+    /// Newton refinement from the Hermitian part's eigenvectors
+    /// ([`crate::nearly_normal::eig_nearly_normal`]) for `n ≥` [`NEWTON_MIN_SIZE`], and faer's
+    /// general solver where it declines (drift not small against the eigenvalue gaps) and for
+    /// smaller matrices.
+    #[default]
+    NewtonThenFaer,
+    /// faer's general solver ([`eig_general`]: Hessenberg reduction, complex Schur form,
+    /// back-substitution) for every matrix.
+    Faer,
+}
+
+impl GeneralEig {
+    /// `(λ, V, V⁻¹)` and `κ_F(V)` of a general `n × n` matrix (row-major re, im), as
+    /// [`eig_general`] lays them out; `None` where no solver succeeds.
+    #[allow(clippy::type_complexity)]
+    pub fn solve(self, n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>; 6], f64)> {
+        match self {
+            Self::NewtonThenFaer if n >= NEWTON_MIN_SIZE => crate::nearly_normal::eig_nearly_normal(n, re, im).or_else(|| eig_general(n, re, im)),
+            Self::NewtonThenFaer | Self::Faer => eig_general(n, re, im),
+        }
     }
 }
 
@@ -707,38 +766,59 @@ fn hermitian_factors(b: usize, n: usize, re: &[f64], im: Vec<f64>) -> [Vec<f64>;
     concat(parts)
 }
 
+/// What [`EighExp`] computes on the host for a batch of generators `A`, before anything goes to
+/// the device.
+enum ExpFactors {
+    /// Anti-Hermitian `A = iG`: `[V_re, V_im, e^{iλ}_re, e^{iλ}_im, F_re, F_im]` of `G`
+    /// ([`hermitian_factors`]).
+    Hermitian([Vec<f64>; 6]),
+    /// Not anti-Hermitian, diagonalisable with well-conditioned eigenvectors:
+    /// `[V_re, V_im, V⁻¹_re, V⁻¹_im, e^λ_re, e^λ_im, F_re, F_im]` of `A`
+    /// ([`EighExp::general_factors`]).
+    General([Vec<f64>; 8]),
+    /// Not anti-Hermitian and some matrix nearly defective (or no solver converged): the
+    /// Taylor fallback.
+    Fallback,
+}
+
 impl MatrixExp for EighExp {
     fn expm(&self, a: CTensor<3>) -> CTensor<3> {
         let [b, n, _] = a.re.dims();
-        let re: Vec<f64> = a.re.to_data().iter::<f64>().collect();
-        let im: Vec<f64> = a.im.to_data().iter::<f64>().collect();
-        // Rounding leaves a defect of a few units in the last place (the butterfly computes
-        // H[r, c] and H[c, r] by different sums); anything larger is a non-normal generator.
-        if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
-            return self.expm_general(a, &re, &im);
+        let like = &a.re.clone();
+        let up = |r: Vec<f64>, i: Vec<f64>| CTensor::new(upload(r, [b, n, n], like), upload(i, [b, n, n], like));
+        match self.host_factors(&a) {
+            ExpFactors::Hermitian([vr, vi, er, ei, fr, fi]) => {
+                let v = up(vr, vi);
+                let vh = v.clone().adjoint();
+                let g = CTensor::new(a.im.clone(), a.re.clone().neg());
+                diagonalised(v, vh, [er, ei, fr, fi], g, like)
+            }
+            ExpFactors::General([vr, vi, wr, wi, er, ei, fr, fi]) => diagonalised(up(vr, vi), up(wr, wi), [er, ei, fr, fi], a, like),
+            ExpFactors::Fallback => self.fallback.expm(a),
         }
-        let [vr, vi, er, ei, fr, fi] = hermitian_factors(b, n, &re, im);
-        let like = &a.re;
-        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
-        let vh = v.clone().adjoint();
-        let g = CTensor::new(a.im.clone(), a.re.clone().neg());
-        diagonalised(v, vh, [er, ei, fr, fi], g, like)
     }
     fn expm_deferred(&self, a: CTensor<3>) -> Option<(CTensor<3>, crate::factored::ExpDeferred)> {
         let [b, n, _] = a.re.dims();
-        let re: Vec<f64> = a.re.to_data().iter::<f64>().collect();
-        let im: Vec<f64> = a.im.to_data().iter::<f64>().collect();
-        if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
-            return None;
-        }
-        let [vr, vi, er, ei, fr, fi] = hermitian_factors(b, n, &re, im);
         let like = &a.re;
-        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
-        // U = (V ∘ e^{iλ} by columns) Vᴴ: one complex product.
-        let e = CTensor::new(upload::<3>(er, [b, 1, n], like).expand([b, n, n]), upload::<3>(ei, [b, 1, n], like).expand([b, n, n]));
-        let u = v.clone().mul(e).matmul(v.clone().adjoint());
-        let f = CTensor::new(upload(fr, [b, n, n], like), upload(fi, [b, n, n], like));
-        Some((u, crate::factored::ExpDeferred { v, f }))
+        let up = |r: Vec<f64>, i: Vec<f64>| CTensor::new(upload(r, [b, n, n], like), upload(i, [b, n, n], like));
+        let row = |r: Vec<f64>, i: Vec<f64>| CTensor::new(upload::<3>(r, [b, 1, n], like).expand([b, n, n]), upload::<3>(i, [b, 1, n], like).expand([b, n, n]));
+        match self.host_factors(&a) {
+            ExpFactors::Hermitian([vr, vi, er, ei, fr, fi]) => {
+                let v = up(vr, vi);
+                // U = (V ∘ e^{iλ} by columns) Vᴴ: one complex product.
+                let u = v.clone().mul(row(er, ei)).matmul(v.clone().adjoint());
+                Some((u, crate::factored::ExpDeferred { v, f: up(fr, fi), vinv: None }))
+            }
+            ExpFactors::General([vr, vi, wr, wi, er, ei, fr, fi]) => {
+                let (v, w) = (up(vr, vi), up(wr, wi));
+                // U = (V ∘ e^λ by columns) V⁻¹; the cotangent is taken with respect to
+                // G = −iA, whose divided differences are i·F (those of e^{ix} at λ(G) = −iλ).
+                let u = v.clone().mul(row(er, ei)).matmul(w.clone());
+                let f = up(fr, fi).mul_i();
+                Some((u, crate::factored::ExpDeferred { v, f, vinv: Some(w) }))
+            }
+            ExpFactors::Fallback => None,
+        }
     }
     fn name(&self) -> String {
         "eigh-hermitian".into()
@@ -773,33 +853,45 @@ fn diagonalised(v: CTensor<3>, vinv: CTensor<3>, [er, ei, fr, fi]: [Vec<f64>; 4]
 pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e4;
 
 impl EighExp {
-    /// `exp(A)` for a general (non-normal) complex `A = V Λ V⁻¹`, the complex-parameter mode
-    /// once the imaginary parts have drifted: `V e^Λ V⁻¹`, and the same Daleckii–Krein surrogate
-    /// `V (e^Λ + F ∘ (V⁻¹ Δ V)) V⁻¹`, `Δ = A − stop_gradient(A)`, whose vector–Jacobian product is
-    /// the adjoint Fréchet derivative `V⁻ᴴ (F̄ ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (module docs). Both this path and
-    /// the Taylor fallback agree with the reference on generators with large growth (conformance
-    /// family `nonnormal`); this one is about 2× faster for 10 drifted SU(128), forward and
-    /// backward (bench/README.md). A matrix whose eigenvectors are worse conditioned than
-    /// [`MAX_EIGENVECTOR_CONDITION`] goes to `fallback`.
-    fn expm_general(&self, a: CTensor<3>, re: &[f64], im: &[f64]) -> CTensor<3> {
+    /// Reads the batch back once and decomposes it (the shared preamble of [`MatrixExp::expm`]
+    /// and [`MatrixExp::expm_deferred`]).
+    fn host_factors(&self, a: &CTensor<3>) -> ExpFactors {
         let [b, n, _] = a.re.dims();
+        let re: Vec<f64> = a.re.to_data().iter::<f64>().collect();
+        let im: Vec<f64> = a.im.to_data().iter::<f64>().collect();
+        // Rounding leaves a defect of a few units in the last place (the butterfly computes
+        // H[r, c] and H[c, r] by different sums); anything larger is a non-normal generator.
+        if anti_hermitian_defect(n, &re, &im) > 64.0 * unit_roundoff(a.re.dtype()) {
+            return match self.general_factors(b, n, &re, &im) {
+                Some(f) => ExpFactors::General(f),
+                None => ExpFactors::Fallback,
+            };
+        }
+        ExpFactors::Hermitian(hermitian_factors(b, n, &re, im))
+    }
+
+    /// The host factors of `exp(A)` for general (non-normal) complex `A = V Λ V⁻¹`, the
+    /// complex-parameter mode once the imaginary parts have drifted: `U = V e^Λ V⁻¹`, and the
+    /// same Daleckii–Krein surrogate `V (e^Λ + F ∘ (V⁻¹ Δ V)) V⁻¹`, `Δ = A − stop_gradient(A)`,
+    /// whose vector–Jacobian product is the adjoint Fréchet derivative
+    /// `V⁻ᴴ (F̄ ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (module docs), or that adjoint deferred
+    /// ([`crate::factored::ExpDeferred`] with `vinv`). Both this path and the Taylor fallback
+    /// agree with the reference on generators with large growth (conformance family
+    /// `nonnormal`); this one is about 2× faster for 10 drifted SU(128), forward and backward
+    /// (bench/README.md). The eigendecompositions come from [`Self::general`]; `None` (the
+    /// Taylor fallback) when a matrix's eigenvectors are worse conditioned than
+    /// [`MAX_EIGENVECTOR_CONDITION`] or no solver succeeds.
+    fn general_factors(&self, b: usize, n: usize, re: &[f64], im: &[f64]) -> Option<[Vec<f64>; 8]> {
         let idx: Vec<usize> = (0..b).collect();
         let parts = par_map(&idx, |&g| {
             let o = g * n * n;
-            let ([lr, li, vr, vi, wr, wi], kappa) = eig_general(n, &re[o..o + n * n], &im[o..o + n * n])?;
+            let ([lr, li, vr, vi, wr, wi], kappa) = self.general.solve(n, &re[o..o + n * n], &im[o..o + n * n])?;
             if kappa > MAX_EIGENVECTOR_CONDITION {
                 return None;
             }
             let (er, ei, fr, fi) = exp_divided_differences(&lr, &li);
             Some([vr, vi, wr, wi, er, ei, fr, fi])
         });
-        let Some(parts) = parts.into_iter().collect::<Option<Vec<_>>>() else {
-            return self.fallback.expm(a);
-        };
-        let [vr, vi, wr, wi, er, ei, fr, fi] = concat(parts);
-        let like = &a.re;
-        let v = CTensor::new(upload(vr, [b, n, n], like), upload(vi, [b, n, n], like));
-        let vinv = CTensor::new(upload(wr, [b, n, n], like), upload(wi, [b, n, n], like));
-        diagonalised(v, vinv, [er, ei, fr, fi], a.clone(), like)
+        Some(concat(parts.into_iter().collect::<Option<Vec<_>>>()?))
     }
 }

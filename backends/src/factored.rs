@@ -188,24 +188,29 @@ impl Deferred {
     }
 }
 
-/// `U = exp(A) = V e^{iΛ} Vᴴ` of anti-Hermitian generators `A = iG` with the Daleckii–Krein
-/// adjoint deferred ([`crate::primitives::MatrixExp::expm_deferred`]): the value is made
-/// untracked by one complex product a matrix instead of the zero-valued surrogate
-/// `V (e^{iΛ} + F ∘ (Vᴴ Δ V)) Vᴴ` (four products forward and eight in its backward), and
-/// [`ExpDeferred::cotangent`] carries `Ū` back to the generators in four.
+/// `U = exp(A) = V e^{iΛ} V⁻¹` of generators `A = iG` with the Daleckii–Krein adjoint deferred
+/// ([`crate::primitives::MatrixExp::expm_deferred`]): the value is made untracked by one complex
+/// product a matrix instead of the zero-valued surrogate `V (e^{iΛ} + F ∘ (V⁻¹ Δ V)) V⁻¹` (four
+/// products forward and eight in its backward, and autodiff back through the Pauli transform),
+/// and [`ExpDeferred::cotangent`] carries `Ū` back to the generators in four. `V⁻¹ = Vᴴ` for
+/// anti-Hermitian `A` (real parameters); drifted complex ones keep their `V⁻¹`.
 #[derive(Debug, Clone)]
 pub struct ExpDeferred {
     /// `V (L, N, N)`, untracked.
     pub v: CTensor<3>,
-    /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` (the derivative
-    /// `i e^{iλ_j}` on the diagonal) `(L, N, N)`, untracked.
+    /// The divided differences `F_jk = (e^{iλ_j} − e^{iλ_k})/(λ_j − λ_k)` of `e^{ix}` at the
+    /// eigenvalues `λ` of `G` (the derivative `i e^{iλ_j}` on the diagonal) `(L, N, N)`,
+    /// untracked.
     pub f: CTensor<3>,
+    /// `V⁻¹ (L, N, N)` where `V` is not unitary (`None`: `V⁻¹ = Vᴴ`), untracked.
+    pub vinv: Option<CTensor<3>>,
 }
 
 impl ExpDeferred {
-    /// The generators' cotangent `Ḡ = V (conj(F) ∘ (Vᴴ Ū V)) Vᴴ`, untracked: the adjoint of
-    /// `dU = V (F ∘ (Vᴴ dG V)) Vᴴ` under the real inner product `Σ Re·Re + Im·Im` (the real
-    /// pairs autodiff works in). The host loop carries it to `ω` by the Pauli transform's adjoint
+    /// The generators' cotangent `Ḡ = V⁻ᴴ (conj(F) ∘ (Vᴴ Ū V⁻ᴴ)) Vᴴ` (`V (conj(F) ∘ (Vᴴ Ū V))
+    /// Vᴴ` for unitary `V`), untracked: the adjoint of `dU = V (F ∘ (V⁻¹ dG V)) V⁻¹` under the
+    /// real inner product `Σ Re·Re + Im·Im` (the real pairs autodiff works in). The host loop
+    /// carries it to `ω` by the Pauli transform's adjoint
     /// ([`crate::layers::DataReUploadingLinear::unitaries_seed`]).
     ///
     /// # Shapes
@@ -214,7 +219,9 @@ impl ExpDeferred {
         let inner = |c: &CTensor<3>| CTensor::new(c.re.clone().inner(), c.im.clone().inner());
         let v = inner(&self.v);
         let vh = v.clone().adjoint();
-        let m = vh.clone().matmul(ubar).matmul(v.clone()).mul(inner(&self.f).conj());
-        v.matmul(m).matmul(vh)
+        // V⁻ᴴ, or V itself where V⁻¹ = Vᴴ.
+        let wh = self.vinv.as_ref().map(|w| inner(w).adjoint()).unwrap_or_else(|| v.clone());
+        let m = vh.clone().matmul(ubar).matmul(wh.clone()).mul(inner(&self.f).conj());
+        wh.matmul(m).matmul(vh)
     }
 }

@@ -70,9 +70,13 @@ pub struct Primitives {
 /// for float32 models).
 pub const EMBEDDINGS: [&str; 3] = ["eigh", "eigh-tensor", "taylor"];
 
-/// The SU(N) exponentials by name (`--expm`): `eigh` (Hermitian eigendecomposition on the host
-/// for real parameters, Taylor for drifted complex ones; the default) and `taylor`.
-pub const EXPMS: [&str; 2] = ["eigh", "taylor"];
+/// The SU(N) exponentials by name (`--expm`): `eigh` (a Hermitian eigendecomposition on the
+/// host for real parameters; for drifted complex ones a general eigendecomposition, by Newton
+/// refinement from the Hermitian part's eigenvectors and faer's general solver where that
+/// declines, and Taylor for nearly defective ones; the default), `eigh-faer` (the same with
+/// faer's general solver for every drifted generator, to diff and benchmark against) and
+/// `taylor`.
+pub const EXPMS: [&str; 3] = ["eigh", "eigh-faer", "taylor"];
 
 impl Default for Primitives {
     fn default() -> Self {
@@ -111,7 +115,8 @@ impl Primitives {
             e => return Err(crate::BackendError::format("--embedding", format!("expected one of {}, found {e:?}", EMBEDDINGS.join(", ")))),
         };
         let expm: Arc<dyn MatrixExp> = match expm {
-            "eigh" => Arc::new(crate::eigen::EighExp { fallback: taylor }),
+            "eigh" => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::NewtonThenFaer }),
+            "eigh-faer" => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::Faer }),
             "taylor" => Arc::new(taylor),
             e => return Err(crate::BackendError::format("--expm", format!("expected one of {}, found {e:?}", EXPMS.join(", ")))),
         };

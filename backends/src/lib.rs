@@ -14,6 +14,8 @@
 //! - [`eigen`]: their eigendecomposition implementations (Daleckii–Krein backward) and the two
 //!   per-matrix host eigensolvers; [`eigen_batch`]: the batched one (several matrices in the
 //!   SIMD lanes); [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
+//! - [`nearly_normal`]: the general eigendecomposition of nearly normal generators (the
+//!   complex-parameter mode) by Newton refinement, beside faer's general solver;
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
 //!   [`hostconv`]: the composed feature convolution per sample inside it;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
@@ -35,6 +37,7 @@ pub mod hostdru;
 pub mod layers;
 pub mod loss;
 pub mod model;
+pub mod nearly_normal;
 pub mod pauli;
 pub mod primitives;
 

@@ -22,13 +22,31 @@ fn rel(a: &[f64], b: &[f64]) -> f64 {
 }
 
 #[test]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(e <= bound)`: a NaN fails
 fn deferred_adjoint_equals_one_backward_through_the_embedding() {
     let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
     let p = Precision::F64;
     let mut failures = Vec::new();
-    let cases = [(1usize, ParamDtype::Real, ConvPath::Collapsed), (3, ParamDtype::Complex, ConvPath::Collapsed), (1, ParamDtype::Real, ConvPath::Burn)];
-    for (embedding, (c, dtype, conv)) in ["eigh", "eigh-tensor"].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
-        let sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
+    // (channels, parameter dtype, convolution path, drift): the drift is the standard deviation
+    // of the imaginary parts given to the DRU parameters `ω` (0: the Hermitian generators of the
+    // initialisation). 3e-3 is the size training reaches within a few steps (the general
+    // eigendecomposition by Newton refinement); 0.1, generators far from normal (faer's general
+    // solver: the refinement declines for all ten; gradients ~1e24): both through the general
+    // path's deferred adjoint with `V⁻¹`.
+    let cases = [
+        (1usize, ParamDtype::Real, ConvPath::Collapsed, 0.0),
+        (3, ParamDtype::Complex, ConvPath::Collapsed, 0.0),
+        (1, ParamDtype::Real, ConvPath::Burn, 0.0),
+        (1, ParamDtype::Complex, ConvPath::Collapsed, 3e-3),
+        (1, ParamDtype::Complex, ConvPath::Collapsed, 0.1),
+    ];
+    for (embedding, (c, dtype, conv, drift)) in ["eigh", "eigh-tensor"].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
+        let mut sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
+        if drift > 0.0 {
+            let mut r = SplitMix64(29);
+            let im = sd.get_mut("layers.3.params").and_then(|a| a.im.as_mut()).expect("complex DRU parameters");
+            im.iter_mut().for_each(|v| *v = drift * r.normal());
+        }
         let mut r = SplitMix64(13);
         // 11 samples: a full group of 8 (the batched eigensolver, the grouped loop) and a
         // partial one of 3 (decomposed one at a time).
@@ -43,19 +61,20 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
         let (la, ha, ga) = model.loss_and_grads(xt(), &labels, p);
         let (lb, hb, g) = backward_cross_entropy(model.forward(xt()), &labels, &device, p);
         let gb = model.grads_state(&g);
-        let what = format!("{embedding}, C = {c}, {dtype:?}, {conv:?}");
-        if (la - lb).abs() > 1e-13 * lb.abs() || rel(&ha, &hb) > 1e-13 {
+        let what = format!("{embedding}, C = {c}, {dtype:?}, {conv:?}, drift {drift}");
+        // Written as `!(error ≤ bound)` so that a NaN fails.
+        if !((la - lb).abs() <= 1e-13 * lb.abs() && rel(&ha, &hb) <= 1e-13) {
             failures.push(format!("{what}: loss {la} vs {lb}, logits ‖Δ‖₂/‖z‖₂ = {:.2e}", rel(&ha, &hb)));
         }
         for (k, want) in &gb {
             let e = rel(&ga[k].re, &want.re);
             // Every gradient is non-zero here, so a missing contribution (a pass left out) shows.
-            if e > 1e-11 || want.re.iter().all(|v| *v == 0.0) {
+            if !(e <= 1e-11) || want.re.iter().all(|v| *v == 0.0) {
                 failures.push(format!("{what}: grad {k} ‖Δ‖₂/‖g‖₂ = {e:.2e}"));
             }
             if let (Some(gi), Some(wi)) = (&ga[k].im, &want.im) {
                 let e = rel(gi, wi);
-                if e > 1e-11 && !k.ends_with("bias") {
+                if !(e <= 1e-11) && !k.ends_with("bias") {
                     failures.push(format!("{what}: grad Im {k} ‖Δ‖₂/‖g‖₂ = {e:.2e}"));
                 }
             }

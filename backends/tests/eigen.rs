@@ -1,5 +1,7 @@
 //! The eigendecomposition primitives' own invariants: residuals of the host solvers
-//! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`) and the divided differences against their definition.
+//! (`‖AV − VΛ‖_F/‖A‖_F`, `‖VᵀV − I‖_F/√n`; for the general ones `‖VV⁻¹ − I‖_F/√n` and the
+//! eigenvalues of the Newton refinement against faer's) and the divided differences against
+//! their definition.
 use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
 use qcreep_backends::eigen_batch::{eigh_group, eigh_real_batch_cols, eigh_real_batched, GroupOut, Real};
 use qcreep_params::rng::SplitMix64;
@@ -349,6 +351,99 @@ fn batched_eigensolver_is_accurate_on_both_sides_of_its_path_boundary() {
     }
     if inverse == 0 || rotations == 0 {
         failures.push(format!("paths taken: inverse iteration {inverse}, rotations {rotations}: both must be"));
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+}
+
+/// Drifted generators `A = i(H + iδK)` (`H`, `K` random Hermitian with N(0, 1) entries), as the
+/// complex-parameter mode's SU(N) generators drift, and inputs the Newton refinement must
+/// decline: `(name, n, re, im, whether the refinement should accept it)`.
+fn drifted_catalogue() -> Vec<(String, usize, Vec<f64>, Vec<f64>, bool)> {
+    let mut r = SplitMix64(31);
+    let herm = |n: usize, r: &mut SplitMix64| -> (Vec<f64>, Vec<f64>) {
+        let m: Vec<f64> = (0..2 * n * n).map(|_| r.normal()).collect();
+        let re = (0..n * n).map(|k| m[k] + m[(k % n) * n + k / n]).collect();
+        let im = (0..n * n).map(|k| m[n * n + k] - m[n * n + (k % n) * n + k / n]).collect();
+        (re, im)
+    };
+    // A = iG with G = H + iδK: re(A) = −im(H) − δ re(K), im(A) = re(H) − δ im(K).
+    let a_of = |h: &(Vec<f64>, Vec<f64>), k: &(Vec<f64>, Vec<f64>), delta: f64| -> (Vec<f64>, Vec<f64>) {
+        let re = h.1.iter().zip(&k.0).map(|(hi, kr)| -hi - delta * kr).collect();
+        let im = h.0.iter().zip(&k.1).map(|(hr, ki)| hr - delta * ki).collect();
+        (re, im)
+    };
+    let mut out = Vec::new();
+    for n in [24usize, 64, 128] {
+        let (h, k) = (herm(n, &mut r), herm(n, &mut r));
+        for delta in [0.0, 1e-6, 1e-4, 1e-3] {
+            let (re, im) = a_of(&h, &k, delta);
+            out.push((format!("n={n}, drift {delta:e}"), n, re, im, true));
+        }
+        let (re, im) = a_of(&h, &k, 0.3);
+        out.push((format!("n={n}, drift 0.3 (far from normal)"), n, re, im, false));
+    }
+    // A Hermitian part with every eigenvalue twice, coupled by the drift: P = E/(λ − λ) blows up.
+    let n = 64;
+    let k = herm(n, &mut r);
+    let h: (Vec<f64>, Vec<f64>) = ((0..n * n).map(|i| if i % (n + 1) == 0 { ((i / (n + 1)) / 2) as f64 } else { 0.0 }).collect(), vec![0.0; n * n]);
+    let (re, im) = a_of(&h, &k, 1e-3);
+    out.push(("n=64, repeated eigenvalues of the Hermitian part".into(), n, re, im, false));
+    let (mut re, im) = a_of(&herm(8, &mut r), &herm(8, &mut r), 1e-3);
+    re[5] = f64::NAN;
+    out.push(("n=8, a NaN".into(), 8, re, im, false));
+    out
+}
+
+/// The Newton refinement of nearly normal generators (`nearly_normal::eig_nearly_normal`) over
+/// the drifted catalogue: where it accepts, `‖AV − VΛ‖_F/‖A‖_F ≤ n^{3/2}u` (its own check's bound
+/// with unit columns), `‖VV⁻¹ − I‖_F/√n ≤ 1e-12·κ`, and every eigenvalue within `1e-12‖A‖_F` of
+/// one of faer's general solver (matched greedily); and it accepts exactly the cases it should.
+#[test]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(e <= bound)`: a NaN fails
+fn nearly_normal_refinement_matches_the_general_solver_and_declines_far_from_normal() {
+    use faer::c64;
+    use qcreep_backends::eigen::eig_general;
+    use qcreep_backends::nearly_normal::eig_nearly_normal;
+    let mut failures = Vec::new();
+    for (name, n, re, im, accept) in drifted_catalogue() {
+        let got = eig_nearly_normal(n, &re, &im);
+        if got.is_some() != accept {
+            failures.push(format!("{name}: accepted {} (expected {accept})", got.is_some()));
+        }
+        let Some(([lr, li, vr, vi, wr, wi], kappa)) = got else { continue };
+        let a = |i: usize, j: usize| c64::new(re[i * n + j], im[i * n + j]);
+        let v = |i: usize, j: usize| c64::new(vr[i * n + j], vi[i * n + j]);
+        let w = |i: usize, j: usize| c64::new(wr[i * n + j], wi[i * n + j]);
+        let (mut res, mut inv, mut norm) = (0.0, 0.0, 0.0);
+        for i in 0..n {
+            for j in 0..n {
+                let av: c64 = (0..n).map(|k| a(i, k) * v(k, j)).sum();
+                res += (av - v(i, j) * c64::new(lr[j], li[j])).norm_sqr();
+                let vw: c64 = (0..n).map(|k| v(i, k) * w(k, j)).sum();
+                inv += (vw - c64::new(if i == j { 1.0 } else { 0.0 }, 0.0)).norm_sqr();
+                norm += a(i, j).norm_sqr();
+            }
+        }
+        let (res, inv, norm) = ((res / norm).sqrt(), (inv / n as f64).sqrt(), norm.sqrt());
+        let u = f64::EPSILON / 2.0;
+        if !(res <= (n as f64).powf(1.5) * u) {
+            failures.push(format!("{name}: ‖AV − VΛ‖_F/‖A‖_F = {res:.2e} > n^1.5·u = {:.2e}", (n as f64).powf(1.5) * u));
+        }
+        if !(inv <= 1e-12 * kappa) {
+            failures.push(format!("{name}: ‖VV⁻¹ − I‖_F/√n = {inv:.2e} (κ = {kappa:.3})"));
+        }
+        let ([fr, fi, ..], _) = eig_general(n, &re, &im).expect("faer's general solver converges here");
+        let mut theirs: Vec<c64> = fr.iter().zip(&fi).map(|(&x, &y)| c64::new(x, y)).collect();
+        let mut worst = 0.0f64;
+        for (&x, &y) in lr.iter().zip(&li) {
+            let z = c64::new(x, y);
+            let (k, d) = theirs.iter().enumerate().map(|(k, t)| (k, (t - z).norm())).fold((0, f64::INFINITY), |b, c| if c.1 < b.1 { c } else { b });
+            worst = worst.max(d);
+            theirs.swap_remove(k);
+        }
+        if !(worst <= 1e-12 * norm) {
+            failures.push(format!("{name}: eigenvalues {worst:.2e} from faer's (‖A‖_F = {norm:.1})"));
+        }
     }
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }

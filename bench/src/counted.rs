@@ -76,6 +76,7 @@ pub enum Kind {
 pub const WORKLOADS: &[Workload] = &[
     Workload { name: "expm.su4", what: "SU(4) exp(iG), 64 generators (eigh), forward + backward", kind: Kind::InProcess(su4) },
     Workload { name: "expm.su128", what: "SU(128) exp(iG), 2 generators (eigh), forward + backward", kind: Kind::InProcess(su128) },
+    Workload { name: "expm.su128.drifted", what: "SU(128) exp(iG), 1 generator with imaginary parameters (the general eigendecomposition, Newton refinement), forward + backward", kind: Kind::InProcess(su128_drifted) },
     Workload { name: "eigh.ql", what: "QL eigendecomposition of 8 data-shaped 128×128 symmetric matrices (host, f64)", kind: Kind::InProcess(eigh_batch) },
     Workload { name: "eigh.batched", what: "the same 8 matrices as one group of the batched (SIMD-lane) eigensolver (host, f64)", kind: Kind::InProcess(eigh_group) },
     Workload { name: "hostdru", what: "the level-2 re-upload loop on the host and its adjoint, batch 2", kind: Kind::InProcess(hostdru) },
@@ -157,24 +158,37 @@ fn first(t: Tensor<1>) -> f64 {
 }
 
 /// `exp(iΣθP)` for `count` SU(2^n) generators with the default (eigh) primitive, and the
-/// backward of `Σ Re U + Σ Im U` to θ.
-fn su(n: usize, count: usize) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
+/// backward of `Σ Re U + Σ Im U` to `Re θ`; `Im θ` fixed values of size `drift` (0: Hermitian
+/// generators).
+fn su(n: usize, count: usize, drift: f64) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let ad = flex()?.autodiff();
-    let theta = tensor(values(count * ((1 << (2 * n)) - 1), 3, 1.7), [count, (1 << (2 * n)) - 1], &ad).require_grad();
+    let shape = [count, (1 << (2 * n)) - 1];
+    let theta = tensor(values(count * shape[1], 3, 1.7), shape, &ad).require_grad();
+    let theta_im = (drift != 0.0).then(|| tensor(values(count * shape[1], 4, drift), shape, &ad));
     let e = EighExp::default();
     Ok(Box::new(move || {
-        let u = e.expm(ButterflyWht.generator(CTensor::from_real(theta.clone()), n).mul_i());
+        let th = match &theta_im {
+            Some(im) => CTensor::new(theta.clone(), im.clone()),
+            None => CTensor::from_real(theta.clone()),
+        };
+        let u = e.expm(ButterflyWht.generator(th, n).mul_i());
         let g = (u.re.sum() + u.im.sum()).backward();
         theta.grad(&g).map(|t| first(t.sum())).unwrap_or(f64::NAN)
     }))
 }
 
 fn su4(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
-    su(2, 64)
+    su(2, 64, 0.0)
 }
 
 fn su128(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
-    su(7, 2)
+    su(7, 2, 0.0)
+}
+
+/// Imaginary parts 3e-3·U(−1, 1) against real ones 1.7·U(−1, 1): a drift the Newton refinement
+/// takes, as training's generators reach within a few steps.
+fn su128_drifted(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
+    su(7, 1, 3e-3)
 }
 
 /// The eigen workloads' 8 symmetric `n × n` matrices (row-major): a 98 × 98 block of the fixed
@@ -262,7 +276,10 @@ fn collapsed1(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
 }
 
 /// One `Trainer::step` (what training runs: forward, loss and seed on the host, backward, Adam)
-/// on two synthetic images, the torch protocol's settings otherwise.
+/// on two synthetic images, the torch protocol's settings otherwise. (A level-2 step with
+/// complex parameters, the second one so that the generators have drifted, took 195 s under
+/// valgrind, too long for the suite's 3 minutes: `expm.su128.drifted` covers its general
+/// eigendecomposition.)
 fn step(level: u8) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let device = flex()?;
     let mut tc = TrainConfig::new("synthetic", level, Protocol::Torch);

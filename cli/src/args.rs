@@ -25,8 +25,9 @@ pub(crate) struct PrimitiveArgs {
     /// taylor (device-resident series).
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EMBEDDING)]
     pub embedding: String,
-    /// SU(N) exponential: eigh (Hermitian eigendecomposition; Taylor for drifted complex
-    /// parameters) or taylor.
+    /// SU(N) exponential: eigh (Hermitian eigendecomposition; for drifted complex parameters a
+    /// general one, Newton refinement then faer's solver, Taylor for nearly defective ones),
+    /// eigh-faer (faer's general solver for every drifted generator) or taylor.
     #[arg(long, default_value = qcreep_backends::layers::DEFAULT_EXPM)]
     pub expm: String,
     /// 3×3 convolutions: collapsed (levels 0/1: the linear network as one affine map, the head
