@@ -339,13 +339,23 @@ pub fn eig_general(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>; 6], f
     let s = e.S();
     use faer::linalg::solvers::DenseSolveCore;
     let inv = u.partial_piv_lu().inverse();
+    let lam: Vec<faer::c64> = (0..n).map(|i| s[i]).collect();
+    general_output(&lam, u, inv.as_ref())
+}
+
+/// `(λ, V, V⁻¹)` as [`eig_general`] returns them (row-major `(re, im)` pairs) and
+/// `κ_F(V) = ‖V‖_F ‖V⁻¹‖_F / n`; `None` when `κ` is not finite. Shared with
+/// [`crate::nearly_normal::eig_nearly_normal`].
+#[allow(clippy::type_complexity)]
+pub(crate) fn general_output(lam: &[faer::c64], v: faer::MatRef<'_, faer::c64>, w: faer::MatRef<'_, faer::c64>) -> Option<([Vec<f64>; 6], f64)> {
+    let n = lam.len();
     let mut out: [Vec<f64>; 6] = std::array::from_fn(|k| vec![0.0; if k < 2 { n } else { n * n }]);
     let (mut nu, mut ni) = (0.0f64, 0.0f64);
     for i in 0..n {
-        out[0][i] = s[i].re;
-        out[1][i] = s[i].im;
+        out[0][i] = lam[i].re;
+        out[1][i] = lam[i].im;
         for j in 0..n {
-            let (z, w) = (u[(i, j)], inv[(i, j)]);
+            let (z, w) = (v[(i, j)], w[(i, j)]);
             out[2][i * n + j] = z.re;
             out[3][i * n + j] = z.im;
             out[4][i * n + j] = w.re;

@@ -181,21 +181,7 @@ pub fn eig_nearly_normal(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>;
         return None;
     }
     let w = v.partial_piv_lu().inverse();
-    let mut out: [Vec<f64>; 6] = std::array::from_fn(|k| vec![0.0; if k < 2 { n } else { n * n }]);
-    for (k, l) in lam.iter().enumerate() {
-        // λ(A) = i·λ(G).
-        out[0][k] = -l.im;
-        out[1][k] = l.re;
-    }
-    for i in 0..n {
-        for j in 0..n {
-            let (a, c) = (v[(i, j)], w[(i, j)]);
-            out[2][i * n + j] = a.re;
-            out[3][i * n + j] = a.im;
-            out[4][i * n + j] = c.re;
-            out[5][i * n + j] = c.im;
-        }
-    }
-    let kappa = vn * frobenius(&w) / n as f64;
-    kappa.is_finite().then_some((out, kappa))
+    // λ(A) = i·λ(G).
+    let lam: Vec<c64> = lam.iter().map(|l| c64::new(-l.im, l.re)).collect();
+    crate::eigen::general_output(&lam, v.as_ref(), w.as_ref())
 }

@@ -616,6 +616,10 @@ struct ModelCase {
     /// adjoint deferred) or `taylor` (the Taylor primitives everywhere, the device-resident
     /// path).
     embedding: &'static str,
+    /// The SU(N) exponential by `--expm` name (with `eigh` and `eigh-tensor`): the default `eigh`,
+    /// or `eigh-faer` (faer's general eigensolver for drifted generators instead of the Newton
+    /// refinement).
+    expm: &'static str,
     /// The layers one after the other (Burn's conv2d per image) instead of the default
     /// collapsed affine map of levels 0 and 1 and the composed 5×5 feature stack of level 2
     /// (`ConvPath::Collapsed`).
@@ -638,7 +642,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
     let mut prims = match mc.embedding {
         "taylor" => Primitives::taylor(),
-        e => Primitives::named(e, qcreep_backends::layers::DEFAULT_EXPM, qcreep_backends::layers::DEFAULT_CONV)?,
+        e => Primitives::named(e, mc.expm, qcreep_backends::layers::DEFAULT_CONV)?,
     };
     if mc.layered {
         prims.conv = qcreep_backends::layers::ConvPath::Burn;
@@ -724,7 +728,10 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
 ///   carried relative to a growing norm.
 ///
 /// Measured (flex, seed 1701, 2026-12-14; `qcreep conform --device all` checks the other
-/// devices): margins 10–90× in float64, 7–110× in float32.
+/// devices): margins 10–90× in float64, 7–110× in float32. `grad.level2.complex.eigh_faer`
+/// (2026-12-17): 6.7× in float64 (9.8e-12), where the Newton refinement's `grad.level2.complex`
+/// on the same case has 48× (1.4e-12): faer's general solver's eigenvectors carry twice its
+/// residual (`backends/examples/general_eigensolvers.rs`).
 fn model_case_tolerance(mc: &ModelCase, p: Precision, grads: bool) -> Tolerance {
     let u = unit(p);
     let u64_ = unit(Precision::F64);
@@ -767,7 +774,7 @@ pub use qcreep_backends::loss::{backward_cross_entropy, cross_entropy_host};
 macro_rules! model_checks {
     ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr, $batch:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, layered: $layered, single_pass: $single, drift: $drift, batch: $batch }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, expm: qcreep_backends::layers::DEFAULT_EXPM, layered: $layered, single_pass: $single, drift: $drift, batch: $batch }, $grads)
         })*
     };
 }
@@ -803,6 +810,13 @@ model_checks! {
     nonnormal_grad_taylor, 2, true, false, "taylor", false, false, Some(0.3), true, 2;
     grad_l2_batch8, 2, false, false, "eigh", false, false, None, true, 8;
     nonnormal_grad_batch8, 2, true, false, "eigh", false, false, Some(0.3), true, 8;
+}
+
+/// `grad.level2.complex` with faer's general eigensolver for the drifted generators (`--expm
+/// eigh-faer`) instead of the Newton refinement: the same parameters and images (the same seed),
+/// so the two rows compare both solvers against the reference on one case.
+fn grad_l2c_faer(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, embedding: "eigh", expm: "eigh-faer", layered: false, single_pass: false, drift: None, batch: 2 }, true)
 }
 
 /// Every check, in report order.
@@ -852,6 +866,7 @@ pub fn catalogue() -> Vec<Check> {
         c("grad.level2.single_pass", "grad", grad_l2_single),
         c("grad.level2.batch8", "grad", grad_l2_batch8),
         c("grad.level2.complex", "grad", grad_l2c),
+        c("grad.level2.complex.eigh_faer", "grad", grad_l2c_faer),
         c("grad.level2.paper", "grad", grad_l2p),
         c("grad.level2.taylor", "grad", grad_l2t),
         c("grad.level2.eigh_tensor", "grad", grad_l2_tensor),
