@@ -32,6 +32,7 @@ pub mod eigen_batch;
 pub mod error;
 pub mod expm;
 pub mod factored;
+mod faer_evd;
 pub mod hostconv;
 pub mod hostdru;
 pub mod layers;
