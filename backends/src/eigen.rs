@@ -323,7 +323,6 @@ pub fn eig_general(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>; 6], f
     general_output(&lam, u, inv.as_ref())
 }
 
-
 /// `e^λ` and the divided differences `F_jk = (e^{λ_j} − e^{λ_k})/(λ_j − λ_k)` of `exp` for a
 /// complex spectrum, as `(e_re, e_im, F_re, F_im)`: `F_jk = e^m · sinh(d)/d` with
 /// `m = (λ_j + λ_k)/2`, `d = (λ_j − λ_k)/2`, evaluated with no transcendental function in the
@@ -763,7 +762,7 @@ impl MatrixExp for EighExp {
             ExpFactors::Fallback => self.fallback.expm(a),
         }
     }
-    fn expm_deferred(&self, a: CTensor<3>) -> Option<(CTensor<3>, crate::factored::ExpDeferred)> {
+    fn expm_deferred(&self, a: CTensor<3>) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
         let [b, n, _] = a.re.dims();
         let like = &a.re;
         let up = |r: Vec<f64>, i: Vec<f64>| CTensor::new(upload(r, [b, n, n], like), upload(i, [b, n, n], like));
@@ -773,7 +772,7 @@ impl MatrixExp for EighExp {
                 let v = up(vr, vi);
                 // U = (V ∘ e^{iλ} by columns) Vᴴ: one complex product.
                 let u = v.clone().mul(row(er, ei)).matmul(v.clone().adjoint());
-                Some((u, crate::factored::ExpDeferred { v, f: up(fr, fi), vinv: None }))
+                (u, Some(crate::factored::ExpDeferred { v, f: up(fr, fi), vinv: None }))
             }
             ExpFactors::General([vr, vi, wr, wi, er, ei, fr, fi]) => {
                 let (v, w) = (up(vr, vi), up(wr, wi));
@@ -781,9 +780,10 @@ impl MatrixExp for EighExp {
                 // G = −iA, whose divided differences are i·F (those of e^{ix} at λ(G) = −iλ).
                 let u = v.clone().mul(row(er, ei)).matmul(w.clone());
                 let f = up(fr, fi).mul_i();
-                Some((u, crate::factored::ExpDeferred { v, f, vinv: Some(w) }))
+                (u, Some(crate::factored::ExpDeferred { v, f, vinv: Some(w) }))
             }
-            ExpFactors::Fallback => None,
+            // Tracked: the caller differentiates through the Taylor series.
+            ExpFactors::Fallback => (self.fallback.expm(a), None),
         }
     }
     fn name(&self) -> String {

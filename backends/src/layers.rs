@@ -407,11 +407,7 @@ impl DataReUploadingLinear {
     /// # Shapes
     /// → `(L, 2^n, 2^n)` complex.
     pub fn unitaries_deferred(&self) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
-        let a = self.generators().mul_i();
-        match self.prims.expm.expm_deferred(a.clone()) {
-            Some((u, d)) => (u, Some(d)),
-            None => (self.prims.expm.expm(a), None),
-        }
+        self.prims.expm.expm_deferred(self.generators().mul_i())
     }
 
     /// The root whose backward carries the unitaries' cotangent `Ū` to `ω` after

@@ -286,7 +286,7 @@ impl HybridNet {
         let [layers, _] = d.omega_re.dims();
         let scale = d.convention.embedding_scale(layers);
         // The unitaries with their adjoint deferred where the exponential has one (Hermitian
-        // generators), else tracked.
+        // generators, and drifted ones with well-conditioned eigenvectors), else tracked.
         let make = || d.unitaries_deferred();
         let (like, (psi, run, (us, deferred))) = match &src {
             HostFeatures::Tensor(feats) => (feats.clone(), crate::hostdru::HostRun::forward(feats, make, d.qubits, layers, scale)),

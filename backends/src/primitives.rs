@@ -33,16 +33,16 @@ pub trait MatrixExp: Debug + Send + Sync {
     /// # Shapes
     /// `a (G, N, N)` → `(G, N, N)`.
     fn expm(&self, a: CTensor<3>) -> CTensor<3>;
-    /// `exp(A)` untracked, with its adjoint deferred ([`crate::factored::ExpDeferred::cotangent`]);
-    /// `None` (the default) where the implementation has none or `a` does not suit it (for
-    /// [`crate::eigen::EighExp`]: a generator that is not anti-Hermitian), and the caller
-    /// differentiates through [`Self::expm`] instead.
+    /// `exp(A)` untracked with its adjoint deferred ([`crate::factored::ExpDeferred::cotangent`]),
+    /// or, where the implementation has no deferred adjoint or `a` does not suit it (for
+    /// [`crate::eigen::EighExp`]: a nearly defective generator, the Taylor fallback), the value
+    /// of [`Self::expm`], tracked, and `None` (the default). Either way `a` is exponentiated
+    /// once.
     ///
     /// # Shapes
     /// `a (G, N, N)` → `(G, N, N)`.
-    fn expm_deferred(&self, a: CTensor<3>) -> Option<(CTensor<3>, crate::factored::ExpDeferred)> {
-        let _ = a;
-        None
+    fn expm_deferred(&self, a: CTensor<3>) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
+        (self.expm(a), None)
     }
     /// A short name for reports.
     fn name(&self) -> String;
