@@ -24,7 +24,7 @@ type Solver = fn(usize, &[f64], &[f64]) -> Option<([Vec<f64>; 6], f64)>;
 
 fn main() {
     let (qubits, b) = (7usize, 10usize);
-    let (n, p) = (1usize << qubits, (1usize << (2 * qubits)) - 1);
+    let n = 1usize << qubits;
     let device = DeviceName::Flex.device().expect("flex is always compiled in");
     let mut r = SplitMix64(7);
     let host = |t: Tensor<3>| -> Vec<f64> { t.into_data().iter::<f64>().collect() };
@@ -52,7 +52,6 @@ fn main() {
         let a = ButterflyWht.generator(CTensor::new(tr, ti), qubits).mul_i();
         (host(a.re), host(a.im))
     };
-    let _ = p;
     for delta in [1e-3, 6e-3] {
         let (re, im) = generators(qubits, b, delta);
         for round in 1..=3 {

@@ -83,8 +83,8 @@ pub fn eig_nearly_normal(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>;
         let (mut off, mut pn) = (0.0f64, 0.0f64);
         for j in 0..n {
             let (ej, pj) = (b.col(j), p.as_mut().col_mut(j));
-            // P_ij = E_ij / (D_j − D_i) = E_ij · conj(δ)/|δ|² by hand (the library division
-            // scales against overflow, a third of a step's time here); the diagonal stays 0.
+            // P_ij = E_ij / (D_j − D_i) = E_ij · conj(δ)/|δ|², written out (the library's
+            // division also scales against overflow); the diagonal stays 0.
             for (i, (w, e)) in pj.iter_mut().zip(ej.iter()).enumerate() {
                 let (x, y) = (d[j].re - d[i].re, d[j].im - d[i].im);
                 let r = if i == j { 0.0 } else { 1.0 / (x * x + y * y) };
@@ -130,11 +130,14 @@ pub fn eig_nearly_normal(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>;
         // solve cost about three products); else the LU.
         let terms = (1..=NEUMANN_TERMS).find(|&k| pn < 0.5 && pn.powi(k as i32) * zn / (1.0 - pn) <= u * dnorm);
         if let Some(k) = terms {
-            let y0 = z.clone();
-            for _ in 1..k {
-                matmul(t.as_mut(), Accum::Replace, p.as_ref(), z.as_ref(), one, Par::Seq);
-                z.copy_from(&y0);
-                z -= &t;
+            // k = 1: Z itself.
+            if k > 1 {
+                let y0 = z.clone();
+                for _ in 1..k {
+                    matmul(t.as_mut(), Accum::Replace, p.as_ref(), z.as_ref(), one, Par::Seq);
+                    z.copy_from(&y0);
+                    z -= &t;
+                }
             }
         } else {
             for k in 0..n {

@@ -22,6 +22,35 @@ fn residuals(n: usize, a: &[f64], lam: &[f64], v: &[f64]) -> (f64, f64) {
     ((res / norm).sqrt(), (orth / n as f64).sqrt())
 }
 
+/// `(‖AV − VΛ‖_F/‖A‖_F, ‖VV⁻¹ − I‖_F/√n, ‖A‖_F)` of a general eigendecomposition
+/// `[λ_re, λ_im, V_re, V_im, V⁻¹_re, V⁻¹_im]` (row-major) of `A = re + i·im`.
+fn general_residuals(n: usize, re: &[f64], im: &[f64], [lr, li, vr, vi, wr, wi]: &[Vec<f64>; 6]) -> (f64, f64, f64) {
+    let (mut res, mut inv, mut norm) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        for j in 0..n {
+            // (A V)_ij − V_ij λ_j and (V V⁻¹)_ij − δ_ij, complex.
+            let (mut x, mut y, mut p, mut q) = (0.0, 0.0, 0.0, 0.0);
+            for k in 0..n {
+                let (a, b) = (re[i * n + k], im[i * n + k]);
+                let (s, t) = (vr[k * n + j], vi[k * n + j]);
+                x += a * s - b * t;
+                y += a * t + b * s;
+                let (c, d) = (wr[k * n + j], wi[k * n + j]);
+                let (g, h) = (vr[i * n + k], vi[i * n + k]);
+                p += g * c - h * d;
+                q += g * d + h * c;
+            }
+            let (s, t) = (vr[i * n + j], vi[i * n + j]);
+            x -= s * lr[j] - t * li[j];
+            y -= s * li[j] + t * lr[j];
+            res += x * x + y * y;
+            norm += re[i * n + j].powi(2) + im[i * n + j].powi(2);
+            inv += (p - if i == j { 1.0 } else { 0.0 }).powi(2) + q * q;
+        }
+    }
+    ((res / norm).sqrt(), (inv / n as f64).sqrt(), norm.sqrt())
+}
+
 /// Symmetric test matrices: random, the data Hamiltonians' zero-padded shape, and the hard cases
 /// of a tridiagonal QL solver (repeated and clustered eigenvalues, a huge spread, rank one,
 /// zero, the smallest sizes, Wilkinson's W⁺₂₁ with its nearly equal pairs).
@@ -229,33 +258,11 @@ fn general_eigensolver_has_small_residuals_and_exp_divided_differences_match_the
     let mut r = SplitMix64(9);
     let re: Vec<f64> = (0..n * n).map(|_| r.normal()).collect();
     let im: Vec<f64> = (0..n * n).map(|_| 0.3 * r.normal()).collect();
-    let ([lr, li, vr, vi, wr, wi], kappa) = eig_general(n, &re, &im).expect("a random complex matrix is diagonalisable");
+    let (out, kappa) = eig_general(n, &re, &im).expect("a random complex matrix is diagonalisable");
     assert!(kappa >= 1.0 - 1e-12, "κ_F(V) = ‖V‖_F‖V⁻¹‖_F/n ≥ 1, got {kappa}");
-    let (mut res, mut inv, mut norm) = (0.0, 0.0, 0.0);
-    for i in 0..n {
-        for j in 0..n {
-            // (A V)_ij − V_ij λ_j and (V V⁻¹)_ij − δ_ij, complex.
-            let (mut x, mut y, mut p, mut q) = (0.0, 0.0, 0.0, 0.0);
-            for k in 0..n {
-                let (a, b) = (re[i * n + k], im[i * n + k]);
-                let (s, t) = (vr[k * n + j], vi[k * n + j]);
-                x += a * s - b * t;
-                y += a * t + b * s;
-                let (c, d) = (wr[k * n + j], wi[k * n + j]);
-                let (g, h) = (vr[i * n + k], vi[i * n + k]);
-                p += g * c - h * d;
-                q += g * d + h * c;
-            }
-            let (s, t) = (vr[i * n + j], vi[i * n + j]);
-            x -= s * lr[j] - t * li[j];
-            y -= s * li[j] + t * lr[j];
-            res += x * x + y * y;
-            norm += re[i * n + j].powi(2) + im[i * n + j].powi(2);
-            inv += (p - if i == j { 1.0 } else { 0.0 }).powi(2) + q * q;
-        }
-    }
-    assert!((res / norm).sqrt() < 1e-12 * kappa, "‖AV − VΛ‖_F/‖A‖_F = {:e} (κ = {kappa:.2})", (res / norm).sqrt());
-    assert!((inv / n as f64).sqrt() < 1e-12 * kappa, "‖VV⁻¹ − I‖_F/√n = {:e}", (inv / n as f64).sqrt());
+    let (res, inv, _) = general_residuals(n, &re, &im, &out);
+    assert!(res < 1e-12 * kappa, "‖AV − VΛ‖_F/‖A‖_F = {res:e} (κ = {kappa:.2})");
+    assert!(inv < 1e-12 * kappa, "‖VV⁻¹ − I‖_F/√n = {inv:e}");
     // Divided differences of exp: (e^{λj} − e^{λk})/(λj − λk) for separated pairs, e^{λj} on the
     // diagonal, and continuity across the series/closed-form switch at |d| = 1/8.
     let lr2 = [0.3, 0.3 + 0.2499, 0.3 + 0.2501, -1.0, 2.0];
@@ -410,21 +417,9 @@ fn nearly_normal_refinement_matches_the_general_solver_and_declines_far_from_nor
         if got.is_some() != accept {
             failures.push(format!("{name}: accepted {} (expected {accept})", got.is_some()));
         }
-        let Some(([lr, li, vr, vi, wr, wi], kappa)) = got else { continue };
-        let a = |i: usize, j: usize| c64::new(re[i * n + j], im[i * n + j]);
-        let v = |i: usize, j: usize| c64::new(vr[i * n + j], vi[i * n + j]);
-        let w = |i: usize, j: usize| c64::new(wr[i * n + j], wi[i * n + j]);
-        let (mut res, mut inv, mut norm) = (0.0, 0.0, 0.0);
-        for i in 0..n {
-            for j in 0..n {
-                let av: c64 = (0..n).map(|k| a(i, k) * v(k, j)).sum();
-                res += (av - v(i, j) * c64::new(lr[j], li[j])).norm_sqr();
-                let vw: c64 = (0..n).map(|k| v(i, k) * w(k, j)).sum();
-                inv += (vw - c64::new(if i == j { 1.0 } else { 0.0 }, 0.0)).norm_sqr();
-                norm += a(i, j).norm_sqr();
-            }
-        }
-        let (res, inv, norm) = ((res / norm).sqrt(), (inv / n as f64).sqrt(), norm.sqrt());
+        let Some((out, kappa)) = got else { continue };
+        let (res, inv, norm) = general_residuals(n, &re, &im, &out);
+        let [lr, li, ..] = &out;
         let u = f64::EPSILON / 2.0;
         if !(res <= (n as f64).powf(1.5) * u) {
             failures.push(format!("{name}: ‖AV − VΛ‖_F/‖A‖_F = {res:.2e} > n^1.5·u = {:.2e}", (n as f64).powf(1.5) * u));
@@ -435,7 +430,7 @@ fn nearly_normal_refinement_matches_the_general_solver_and_declines_far_from_nor
         let ([fr, fi, ..], _) = eig_general(n, &re, &im).expect("faer's general solver converges here");
         let mut theirs: Vec<c64> = fr.iter().zip(&fi).map(|(&x, &y)| c64::new(x, y)).collect();
         let mut worst = 0.0f64;
-        for (&x, &y) in lr.iter().zip(&li) {
+        for (&x, &y) in lr.iter().zip(li.iter()) {
             let z = c64::new(x, y);
             let (k, d) = theirs.iter().enumerate().map(|(k, t)| (k, (t - z).norm())).fold((0, f64::INFINITY), |b, c| if c.1 < b.1 { c } else { b });
             worst = worst.max(d);
