@@ -1,4 +1,5 @@
-//! The batched real symmetric eigensolver: `W` matrices of one size in the SIMD lanes at once.
+//! The batched real symmetric eigensolver: matrices of one size in the SIMD lanes, `W` a vector
+//! and two vectors a group.
 //!
 //! The level-2 step eigendecomposes 200 independent 128×128 data Hamiltonians. One matrix at a
 //! time ([`crate::eigen::eigh_real_ql`]) the implicit QL algorithm is bound by the scalar
@@ -14,8 +15,13 @@
 //!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
 //!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
 //!    rotations are the identity and its `d`, `e` are kept), so one vector square root and one
-//!    vector reciprocal serve `W` rotations. The rotations are recorded for the lanes that take
-//!    step 4 (recording them where none does made no difference measurable by wall time).
+//!    vector reciprocal serve `W` rotations. A group is two such vectors ([`Real::GROUP`]
+//!    matrices), whose recurrences run side by side in one loop body: each is one dependent
+//!    chain (square root, division, multiply-adds), and the second fills the first's latency.
+//!    Eigenvalues only: a half with a lane that takes step 4 runs the recurrence again,
+//!    recording the rotations (recording every time, the per-lane scatter of each `(c, s)` took
+//!    0.11 of 0.25 ms a matrix; phase timers in a scratch build of `cargo run -p
+//!    qcreep-backends --example eigensolvers`, bench/README.md).
 //! 3. **Eigenvectors by inverse iteration, interleaved** (every lane whose eigenvalues are all at
 //!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
 //!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
@@ -64,8 +70,10 @@ pub trait Real:
     const ZERO: Self;
     /// `1`.
     const ONE: Self;
-    /// Lanes a group holds (a 512-bit vector's worth, twice under AVX2).
+    /// Lanes a vector holds (a 512-bit vector's worth, twice under AVX2).
     const LANES: usize;
+    /// Matrices a group holds: two lane vectors, whose QL recurrences run interleaved.
+    const GROUP: usize;
     /// Rounded from float64.
     fn of(x: f64) -> Self;
     /// Widened to float64.
@@ -96,6 +104,7 @@ macro_rules! real {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const LANES: usize = $lanes;
+            const GROUP: usize = 2 * $lanes;
             #[inline(always)]
             fn of(x: f64) -> Self {
                 x as $t
@@ -174,29 +183,47 @@ pub struct GroupOut<'a> {
     pub v_cols: &'a mut [f64],
 }
 
-/// Eigendecompose `out.len()` (at most `T::LANES`) real symmetric `n × n` matrices given by
+/// Eigendecompose `out.len()` (at most `T::GROUP`) real symmetric `n × n` matrices given by
 /// `entry(lane, i, j)` (read for `j ≤ i`) at once, in `T`'s precision; `out[lane]` gets the
 /// factors. Returns per lane whether its eigenvectors came from inverse iteration (`true`) or
 /// from the QL rotations (`false`: eigenvalues closer than `√ε‖T‖`, a failed inverse iteration,
 /// or non-finite input).
 pub fn eigh_group<T: Real>(n: usize, entry: impl Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> Vec<bool> {
+    eigh_group_rows::<T>(
+        n,
+        |lane, buf| {
+            for i in 0..n {
+                for j in 0..=i {
+                    buf[i * n + j] = entry(lane, i, j);
+                }
+            }
+        },
+        out,
+    )
+}
+
+/// [`eigh_group`] with the matrices given a lane at a time: `rows(lane, buf)` writes matrix
+/// `lane`'s lower triangle into `buf` (`n·n`, row-major; the upper triangle is not read). One
+/// call a matrix instead of one a entry (the model's loader, 8 256 entries a matrix through
+/// two `dyn` calls each, took 0.05 of 0.7 ms a matrix).
+pub fn eigh_group_rows<T: Real>(n: usize, rows: impl Fn(usize, &mut [f64]), out: &mut [GroupOut<'_>]) -> Vec<bool> {
     let count = out.len();
-    assert!(count <= T::LANES, "a group holds at most {} matrices, not {count}", T::LANES);
+    assert!(count <= T::GROUP, "a group holds at most {} matrices, not {count}", T::GROUP);
     match T::LANES {
-        8 => solve::<T, 8>(n, count, &entry, out),
-        16 => solve::<T, 16>(n, count, &entry, out),
+        8 => solve::<T, 8>(n, count, &rows, out),
+        16 => solve::<T, 16>(n, count, &rows, out),
         w => unreachable!("no {w}-lane instantiation"),
     }
 }
 
 /// `(λ, V column-major)` of every `n × n` matrix of `mats` (row-major, lower triangle read,
 /// concatenated): the layout of [`crate::eigen::eigh_real_ql_cols`] per matrix, in groups of
-/// `T::LANES` on the calling thread.
+/// `T::GROUP` on the calling thread.
 pub fn eigh_real_batch_cols<T: Real>(n: usize, mats: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let nn = n * n;
     let b = mats.len().checked_div(nn).unwrap_or(0);
     let (mut lam, mut v) = (vec![0.0; b * n], vec![0.0; b * nn]);
-    let w = T::LANES;
+    let w = T::GROUP;
     for (g, (lg, vg)) in lam.chunks_mut((w * n).max(1)).zip(v.chunks_mut((w * nn).max(1))).enumerate() {
         let mut out: Vec<GroupOut<'_>> = lg.chunks_mut(n).zip(vg.chunks_mut(nn)).map(|(lam, v_cols)| GroupOut { lam, v_cols }).collect();
         let base = g * w;
@@ -222,61 +249,177 @@ pub fn eigh_real_batched(n: usize, a: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (lam, v)
 }
 
-fn solve<T: Real, const W: usize>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> Vec<bool> {
+/// One phase of the solver, run inside pulp's `#[target_feature]` entry point ([`simd`]):
+/// `run` is inlined there, so the lane arrays become the CPU's widest vectors (`F`: fused
+/// multiply-adds, see [`Real::fma_or`]). Each phase has an entry point of its own: with all of
+/// them in one body, LLVM stopped inlining `array::from_fn` into it (the float32 instance ran
+/// 10× slower, every multiply-add a libm call). Nothing inside `run` may sit in a closure that
+/// is not inlined either: a closure is a function of its own, outside the entry point.
+trait Phase {
+    type Output;
+    fn run<const F: bool>(self) -> Self::Output;
+}
+
+struct Simd<P>(P);
+
+impl<P: Phase> pulp::WithSimd for Simd<P> {
+    type Output = P::Output;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> P::Output {
+        if S::IS_SCALAR {
+            self.0.run::<false>()
+        } else {
+            self.0.run::<true>()
+        }
+    }
+}
+
+/// Run `phase` at the CPU's widest vectors.
+fn simd<P: Phase>(phase: P) -> P::Output {
+    pulp::Arch::new().dispatch(Simd(phase))
+}
+
+/// Steps 1–2 ([`reduce`]).
+struct ReducePhase<'a, T, const W: usize> {
+    n: usize,
+    count: usize,
+    rows: &'a dyn Fn(usize, &mut [f64]),
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T: Real, const W: usize> Phase for ReducePhase<'_, T, W> {
+    type Output = Reduced<T, W>;
+    #[inline(always)]
+    fn run<const F: bool>(self) -> Reduced<T, W> {
+        reduce::<T, W, F>(self.n, self.count, self.rows)
+    }
+}
+
+/// Step 3 ([`ql_lanes`]).
+struct QlPhase<'a, T, const W: usize, const H: usize, const REC: bool> {
+    n: usize,
+    count: usize,
+    d: &'a mut [[V<T, W>; H]],
+    e: &'a mut [[V<T, W>; H]],
+    rots: &'a mut [Rotations<T>],
+    failed: &'a mut [[bool; W]; H],
+}
+
+impl<T: Real, const W: usize, const H: usize, const REC: bool> Phase for QlPhase<'_, T, W, H, REC> {
+    type Output = ();
+    #[inline(always)]
+    fn run<const F: bool>(self) {
+        ql_lanes::<T, W, H, REC>(self.n, self.count, self.d, self.e, self.rots, self.failed)
+    }
+}
+
+/// Step 4 ([`finish`]).
+struct FinishPhase<'a, 'b, T, const W: usize> {
+    n: usize,
+    count: usize,
+    r: Reduced<T, W>,
+    d: &'a [V<T, W>],
+    failed: [bool; W],
+    out: &'a mut [GroupOut<'b>],
+}
+
+impl<T: Real, const W: usize> Phase for FinishPhase<'_, '_, T, W> {
+    type Output = [bool; W];
+    #[inline(always)]
+    fn run<const F: bool>(self) -> [bool; W] {
+        finish::<T, W, F>(self.n, self.count, self.r, self.d, self.failed, self.out)
+    }
+}
+
+/// A half-group after steps 1–2: its tridiagonal matrices, the reflectors, each lane's scale
+/// and whether its input was finite.
+struct Reduced<T, const W: usize> {
+    scale: [f64; W],
+    bad: [bool; W],
+    d: Vec<V<T, W>>,
+    e: Vec<V<T, W>>,
+    ys: Vec<Al<T, W>>,
+    tau: Vec<V<T, W>>,
+}
+
+/// Steps 1–4 on up to `2W` matrices: each half of `W` lanes reduced to tridiagonal form, their
+/// QL recurrences interleaved ([`ql_lanes`] with two halves: two independent dependency chains
+/// for the CPU to overlap), then each half's eigenvectors. Returns per matrix the path of
+/// [`eigh_group`].
+fn solve<T: Real, const W: usize>(n: usize, count: usize, rows: &dyn Fn(usize, &mut [f64]), out: &mut [GroupOut<'_>]) -> Vec<bool> {
     if n == 0 || count == 0 {
         return vec![false; count];
     }
-    struct Op<'a, 'b, T, const W: usize> {
-        n: usize,
-        count: usize,
-        entry: &'a dyn Fn(usize, usize, usize) -> f64,
-        out: &'a mut [GroupOut<'b>],
-        _t: std::marker::PhantomData<T>,
-    }
-    impl<T: Real, const W: usize> pulp::WithSimd for Op<'_, '_, T, W> {
-        type Output = [bool; W];
-        #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _: S) -> [bool; W] {
-            // Everything below is inlined into pulp's `#[target_feature]` entry point, so the
-            // lane arrays become the CPU's widest vectors.
-            if S::IS_SCALAR {
-                solve_body::<T, W, false>(self.n, self.count, self.entry, self.out)
-            } else {
-                solve_body::<T, W, true>(self.n, self.count, self.entry, self.out)
-            }
+    let reduced: Vec<Reduced<T, W>> = (0..count.div_ceil(W))
+        .map(|h| {
+            let first = h * W;
+            simd(ReducePhase::<T, W> { n, count: (count - first).min(W), rows: &|lane, buf| rows(first + lane, buf), _t: std::marker::PhantomData })
+        })
+        .collect();
+    let zero = splat::<T, W>(T::ZERO);
+    let (mut d, mut e) = (vec![[zero; 2]; n], vec![[zero; 2]; n]);
+    let mut failed = [[true; W]; 2];
+    for (h, r) in reduced.iter().enumerate() {
+        for i in 0..n {
+            d[i][h] = r.d[i];
+            e[i][h] = r.e[i];
         }
+        failed[h] = r.bad;
     }
-    pulp::Arch::new().dispatch(Op::<T, W> { n, count, entry, out, _t: std::marker::PhantomData })[..count].to_vec()
+    if reduced.len() == 2 {
+        simd(QlPhase::<T, W, 2, false> { n, count, d: &mut d, e: &mut e, rots: &mut [], failed: &mut failed });
+    } else {
+        // One half: its recurrence alone (an empty second half would double the instructions).
+        let one = |x: &[V<T, W>; 2]| [x[0]];
+        let (mut d1, mut e1, mut f1) = (d.iter().map(one).collect::<Vec<_>>(), e.iter().map(one).collect::<Vec<_>>(), [failed[0]]);
+        simd(QlPhase::<T, W, 1, false> { n, count, d: &mut d1, e: &mut e1, rots: &mut [], failed: &mut f1 });
+        for (x, y) in d.iter_mut().zip(&d1) {
+            x[0] = y[0];
+        }
+        failed[0] = f1[0];
+    }
+    let mut paths = Vec::with_capacity(count);
+    for ((h, r), out) in reduced.into_iter().enumerate().zip(out.chunks_mut(W)) {
+        let count = out.len();
+        let lam: Vec<V<T, W>> = d.iter().map(|x| x[h]).collect();
+        paths.extend_from_slice(&simd(FinishPhase::<T, W> { n, count, r, d: &lam, failed: failed[h], out })[..count]);
+    }
+    paths
 }
 
+/// Steps 1–2 for `count ≤ W` matrices.
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is true for NaN, on purpose
-fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, entry: &dyn Fn(usize, usize, usize) -> f64, out: &mut [GroupOut<'_>]) -> [bool; W] {
-    // 1. Load the lower triangle (each entry read once), then scale each lane to max |a| = 1 in
-    // one vector pass.
+fn reduce<T: Real, const W: usize, const F: bool>(n: usize, count: usize, rows: &dyn Fn(usize, &mut [f64])) -> Reduced<T, W> {
+    // 1. Load each lane's lower triangle scaled to max |a| = 1; a lane with a non-finite entry
+    // stays zero.
     let mut scale = [1.0f64; W];
     let mut bad = [false; W];
     let zero = splat::<T, W>(T::ZERO);
     let mut a: Vec<Al<T, W>> = vec![Al(zero); n * n];
+    let mut buf = vec![0.0f64; n * n];
     for lane in 0..count {
+        rows(lane, &mut buf);
         let (mut m, mut finite) = (0.0f64, true);
         for i in 0..n {
-            for j in 0..=i {
-                let x = entry(lane, i, j);
+            for &x in &buf[i * n..=i * n + i] {
                 finite &= x.is_finite();
                 m = m.max(x.abs());
-                a[i * n + j].0[lane] = T::of(x);
             }
         }
         bad[lane] = !finite;
-        if finite && m > 0.0 {
+        if !finite {
+            continue;
+        }
+        if m > 0.0 {
             scale[lane] = m;
         }
-    }
-    let inv: V<T, W> = std::array::from_fn(|q| if bad[q] { T::ZERO } else { T::of(1.0 / scale[q]) });
-    for x in a.iter_mut() {
-        // A zero times a non-finite entry of a bad lane is NaN: select, do not multiply.
-        x.0 = std::array::from_fn(|q| if bad[q] { T::ZERO } else { x.0[q] * inv[q] });
+        let inv = T::of(1.0 / scale[lane]);
+        for i in 0..n {
+            for (x, &y) in a[i * n..=i * n + i].iter_mut().zip(&buf[i * n..=i * n + i]) {
+                x.0[lane] = T::of(y) * inv;
+            }
+        }
     }
     // 2. Householder tridiagonalisation, all lanes at once.
     let mut d: Vec<V<T, W>> = vec![zero; n];
@@ -384,24 +527,27 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
         e[n - 2] = a[(n - 1) * n + n - 2].0;
     }
     d[n - 1] = a[(n - 1) * n + n - 1].0;
-    drop(a);
-    // The tridiagonal matrices as they are before QL overwrites them (inverse iteration reads
-    // them), and each lane's ‖T‖_∞.
-    let (d0, e0) = (d.clone(), e.clone());
+    Reduced { scale, bad, d, e, ys, tau }
+}
+
+/// Steps 3–4 for a half-group: `d` the eigenvalues the recurrence left (unsorted), `r` the
+/// tridiagonal matrices as [`reduce`] left them (inverse iteration reads them), `failed` the
+/// lanes the recurrence (or bad input) failed.
+#[inline(always)]
+fn finish<T: Real, const W: usize, const F: bool>(n: usize, count: usize, r: Reduced<T, W>, d: &[V<T, W>], failed: [bool; W], out: &mut [GroupOut<'_>]) -> [bool; W] {
+    let Reduced { scale, bad, d: d0, e: e0, ys, tau } = r;
+    let zero = splat::<T, W>(T::ZERO);
+    // Each lane's ‖T‖_∞.
     let tnorm: V<T, W> = std::array::from_fn(|q| {
         let mut m = T::ZERO;
         for i in 0..n {
-            let t = d[i][q].abs_() + e[i][q].abs_() + if i > 0 { e[i - 1][q].abs_() } else { T::ZERO };
+            let t = d0[i][q].abs_() + e0[i][q].abs_() + if i > 0 { e0[i - 1][q].abs_() } else { T::ZERO };
             if t > m {
                 m = t;
             }
         }
         m
     });
-    // 3. The QL recurrence in lockstep, recording each lane's rotations.
-    let mut rots: Vec<Rotations<T>> = (0..count).map(|_| Rotations::default()).collect();
-    let mut failed = bad;
-    ql_lanes::<T, W>(n, count, &mut d, &mut e, &mut rots, &mut failed);
     // 4. Per lane: the eigenvalues sorted, and the path its eigenvectors take.
     let mut orders: Vec<Vec<usize>> = vec![Vec::new(); count];
     let mut sorted: Vec<V<T, W>> = vec![zero; n];
@@ -435,7 +581,15 @@ fn solve_body<T: Real, const W: usize, const F: bool>(n: usize, count: usize, en
     // 4b. The other lanes: Q explicitly, all lanes at once; the rotations replayed onto its rows.
     let replayed = (0..count).any(|q| !failed[q] && !inverse[q]);
     let mut q: Vec<Al<T, W>> = Vec::new();
+    let mut rots: Vec<Rotations<T>> = Vec::new();
     if replayed {
+        // The rotations, from the recurrence run again on the same tridiagonal matrices: the
+        // same operations on the same inputs, so the eigenvalues sorted in 4 are these
+        // rotations' bit for bit.
+        rots = (0..count).map(|_| Rotations::default()).collect();
+        let (mut d2, mut e2, mut failed2) = (d0.iter().map(|x| [*x]).collect::<Vec<_>>(), e0.iter().map(|x| [*x]).collect::<Vec<_>>(), [bad]);
+        simd(QlPhase::<T, W, 1, true> { n, count, d: &mut d2, e: &mut e2, rots: &mut rots, failed: &mut failed2 });
+        debug_assert!(failed2[0] == failed && (0..n).all(|i| (0..count).all(|l| failed[l] || d2[i][0][l].f64().to_bits() == d[i][l].f64().to_bits())), "the recorded recurrence differs from the first");
         q = vec![Al(zero); n * n];
         form_q::<T, W, F>(n, &ys, &tau, &mut q);
     }
@@ -818,117 +972,155 @@ fn reflect_cols<T: Real, const W: usize, const F: bool, const C: usize>(n: usize
     }
 }
 
-/// EISPACK `tql2` on `W` tridiagonal matrices `(d, e)` (`e[i] = T[i+1, i]`, `e[n−1] = 0`) in
-/// lockstep; eigenvalues left unsorted in `d`, the rotations in `rots`. A lane that takes more
-/// than `30·n` sweeps for one eigenvalue is marked in `failed` and stops rotating.
+/// EISPACK `tql2` on `H·W` tridiagonal matrices `(d, e)` (`e[i] = T[i+1, i]`, `e[n−1] = 0`;
+/// matrix `h·W + q` in half `h`, lane `q`) in lockstep; eigenvalues left unsorted in `d`, the
+/// rotations in `rots` (indexed by matrix) where `REC` (`rots` is not touched otherwise). A lane
+/// that takes more than `30·n` sweeps for one eigenvalue is marked in `failed` and stops
+/// rotating.
+///
+/// The halves are two `W`-lane vectors whose rotations are computed side by side in one loop
+/// body: the recurrence is one dependent chain of a square root, a division and four
+/// multiply-adds per rotation, so a second, independent chain fills the latency (one `2W`-lane
+/// array instead made LLVM spill or scalarise). Recording is the other cost: scattering every
+/// lane's `(c, s)` into its own list took 0.11 of 0.25 ms a matrix (`n = 128`, the model's
+/// data Hamiltonians, one half), so the solver runs without it, and again with it only for a
+/// half that has a lane to replay.
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > tol)`: NaN counts as converged (and fails later)
-fn ql_lanes<T: Real, const W: usize>(n: usize, count: usize, d: &mut [V<T, W>], e: &mut [V<T, W>], rots: &mut [Rotations<T>], failed: &mut [bool; W]) {
+#[allow(clippy::needless_range_loop)] // `h` indexes several arrays of halves at once
+fn ql_lanes<T: Real, const W: usize, const H: usize, const REC: bool>(n: usize, count: usize, d: &mut [[V<T, W>; H]], e: &mut [[V<T, W>; H]], rots: &mut [Rotations<T>], failed: &mut [[bool; W]; H]) {
     let zero = splat::<T, W>(T::ZERO);
     let one = splat::<T, W>(T::ONE);
-    let mut f = zero;
-    let mut tst1 = zero;
-    let (mut rc, mut rs) = (vec![one; n], vec![zero; n]);
+    let used = |h: usize, q: usize| h * W + q < count;
+    let mut f = [zero; H];
+    let mut tst1 = [zero; H];
+    let (mut rc, mut rs) = if REC { (vec![[one; H]; n], vec![[zero; H]; n]) } else { (Vec::new(), Vec::new()) };
     for l in 0..n {
-        tst1 = std::array::from_fn(|q| {
-            let t = d[l][q].abs_() + e[l][q].abs_();
-            if t > tst1[q] { t } else { tst1[q] }
-        });
+        for h in 0..H {
+            tst1[h] = std::array::from_fn(|q| {
+                let t = d[l][h][q].abs_() + e[l][h][q].abs_();
+                if t > tst1[h][q] { t } else { tst1[h][q] }
+            });
+        }
         // Each lane's split point m ≥ l; m = l: converged (or a lane that is not in use).
-        let mut m = [l; W];
-        for (q, mq) in m.iter_mut().enumerate().take(count) {
-            if failed[q] {
-                continue;
-            }
-            while *mq < n - 1 && e[*mq][q].abs_() > T::EPS * tst1[q] {
-                *mq += 1;
+        let mut m = [[l; W]; H];
+        for h in 0..H {
+            for q in 0..W {
+                if !used(h, q) || failed[h][q] {
+                    continue;
+                }
+                let mq = &mut m[h][q];
+                while *mq < n - 1 && e[*mq][h][q].abs_() > T::EPS * tst1[h][q] {
+                    *mq += 1;
+                }
             }
         }
-        let mut sweeps = [0usize; W];
+        let mut sweeps = [[0usize; W]; H];
         loop {
             // Count the sweep of every lane still working at l; one past the limit fails it.
-            for q in 0..W {
-                if m[q] > l {
-                    sweeps[q] += 1;
-                    if sweeps[q] > 30 * n {
-                        failed[q] = true;
-                        m[q] = l;
+            for h in 0..H {
+                for q in 0..W {
+                    if m[h][q] > l {
+                        sweeps[h][q] += 1;
+                        if sweeps[h][q] > 30 * n {
+                            failed[h][q] = true;
+                            m[h][q] = l;
+                        }
                     }
                 }
             }
-            let active: [bool; W] = std::array::from_fn(|q| m[q] > l);
-            if !active.iter().any(|&x| x) {
+            let active: [[bool; W]; H] = std::array::from_fn(|h| std::array::from_fn(|q| m[h][q] > l));
+            if !active.iter().flatten().any(|&x| x) {
                 break;
             }
             // The implicit shift.
-            let g = d[l];
-            let el = e[l];
-            let pp: V<T, W> = std::array::from_fn(|q| (d[l + 1][q] - g[q]) / (T::of(2.0) * el[q]));
-            let r: V<T, W> = std::array::from_fn(|q| {
-                let r = (pp[q] * pp[q] + T::ONE).sqrt_();
-                if pp[q] < T::ZERO { -r } else { r }
-            });
-            let dl: V<T, W> = std::array::from_fn(|q| el[q] / (pp[q] + r[q]));
-            let dl1: V<T, W> = std::array::from_fn(|q| el[q] * (pp[q] + r[q]));
-            let h: V<T, W> = std::array::from_fn(|q| if active[q] { g[q] - dl[q] } else { T::ZERO });
-            d[l] = sel(active, dl, d[l]);
-            d[l + 1] = sel(active, dl1, d[l + 1]);
-            for x in d[l + 2..n].iter_mut() {
-                *x = zip2(*x, h, |x, h| x - h);
+            let mut dl1 = [zero; H];
+            for h in 0..H {
+                let g = d[l][h];
+                let el = e[l][h];
+                let pp: V<T, W> = std::array::from_fn(|q| (d[l + 1][h][q] - g[q]) / (T::of(2.0) * el[q]));
+                let r: V<T, W> = std::array::from_fn(|q| {
+                    let r = (pp[q] * pp[q] + T::ONE).sqrt_();
+                    if pp[q] < T::ZERO { -r } else { r }
+                });
+                let dl: V<T, W> = std::array::from_fn(|q| el[q] / (pp[q] + r[q]));
+                dl1[h] = std::array::from_fn(|q| el[q] * (pp[q] + r[q]));
+                let hv: V<T, W> = std::array::from_fn(|q| if active[h][q] { g[q] - dl[q] } else { T::ZERO });
+                d[l][h] = sel(active[h], dl, d[l][h]);
+                d[l + 1][h] = sel(active[h], dl1[h], d[l + 1][h]);
+                for x in d[l + 2..n].iter_mut() {
+                    x[h] = zip2(x[h], hv, |x, h| x - h);
+                }
+                f[h] = zip2(f[h], hv, |f, h| f + h);
             }
-            f = zip2(f, h, |f, h| f + h);
-            // The sweep i = m−1 … l, masked per lane.
-            let mut p: V<T, W> = std::array::from_fn(|q| d[m[q]][q]);
-            let (mut c, mut c2, mut c3) = (one, one, one);
-            let (mut s, mut s2) = (zero, zero);
+            // The sweep i = m−1 … l, masked per lane, both halves in one loop body.
+            let mut p: [V<T, W>; H] = std::array::from_fn(|h| std::array::from_fn(|q| d[m[h][q]][h][q]));
+            let (mut c, mut c2, mut c3) = ([one; H], [one; H], [one; H]);
+            let (mut s, mut s2) = ([zero; H], [zero; H]);
             let el1 = e[l + 1];
-            let mmax = *m.iter().max().expect("W ≥ 1");
+            let mmax = *m.iter().flatten().max().expect("W ≥ 1");
             for i in (l..mmax).rev() {
-                let act: [bool; W] = std::array::from_fn(|q| i < m[q]);
                 let ei = e[i];
                 let di = d[i];
-                let gg: V<T, W> = std::array::from_fn(|q| c[q] * ei[q]);
-                let hh: V<T, W> = std::array::from_fn(|q| c[q] * p[q]);
-                let rr: V<T, W> = std::array::from_fn(|q| (p[q] * p[q] + ei[q] * ei[q]).sqrt_());
-                let inv: V<T, W> = std::array::from_fn(|q| T::ONE / rr[q]);
-                let e1: V<T, W> = std::array::from_fn(|q| s[q] * rr[q]);
-                let sn: V<T, W> = std::array::from_fn(|q| ei[q] * inv[q]);
-                let cn: V<T, W> = std::array::from_fn(|q| p[q] * inv[q]);
-                let pn: V<T, W> = std::array::from_fn(|q| cn[q] * di[q] - sn[q] * gg[q]);
-                let d1: V<T, W> = std::array::from_fn(|q| hh[q] + sn[q] * (cn[q] * gg[q] + sn[q] * di[q]));
-                c3 = sel(act, c2, c3);
-                c2 = sel(act, c, c2);
-                s2 = sel(act, s, s2);
-                e[i + 1] = sel(act, e1, e[i + 1]);
-                d[i + 1] = sel(act, d1, d[i + 1]);
-                c = sel(act, cn, c);
-                s = sel(act, sn, s);
-                p = sel(act, pn, p);
-                rc[i] = c;
-                rs[i] = s;
+                for h in 0..H {
+                    let act: [bool; W] = std::array::from_fn(|q| i < m[h][q]);
+                    let (ei, di, c_, s_, p_) = (ei[h], di[h], c[h], s[h], p[h]);
+                    let gg: V<T, W> = std::array::from_fn(|q| c_[q] * ei[q]);
+                    let hh: V<T, W> = std::array::from_fn(|q| c_[q] * p_[q]);
+                    let rr: V<T, W> = std::array::from_fn(|q| (p_[q] * p_[q] + ei[q] * ei[q]).sqrt_());
+                    let inv: V<T, W> = std::array::from_fn(|q| T::ONE / rr[q]);
+                    let e1: V<T, W> = std::array::from_fn(|q| s_[q] * rr[q]);
+                    let sn: V<T, W> = std::array::from_fn(|q| ei[q] * inv[q]);
+                    let cn: V<T, W> = std::array::from_fn(|q| p_[q] * inv[q]);
+                    let pn: V<T, W> = std::array::from_fn(|q| cn[q] * di[q] - sn[q] * gg[q]);
+                    let d1: V<T, W> = std::array::from_fn(|q| hh[q] + sn[q] * (cn[q] * gg[q] + sn[q] * di[q]));
+                    c3[h] = sel(act, c2[h], c3[h]);
+                    c2[h] = sel(act, c_, c2[h]);
+                    s2[h] = sel(act, s_, s2[h]);
+                    e[i + 1][h] = sel(act, e1, e[i + 1][h]);
+                    d[i + 1][h] = sel(act, d1, d[i + 1][h]);
+                    c[h] = sel(act, cn, c_);
+                    s[h] = sel(act, sn, s_);
+                    p[h] = sel(act, pn, p_);
+                    if REC {
+                        rc[i][h] = c[h];
+                        rs[i][h] = s[h];
+                    }
+                }
             }
-            let pe: V<T, W> = std::array::from_fn(|q| -s[q] * s2[q] * c3[q] * el1[q] * e[l][q] / dl1[q]);
-            e[l] = sel(active, zip2(s, pe, |s, p| s * p), e[l]);
-            d[l] = sel(active, zip2(c, pe, |c, p| c * p), d[l]);
-            for (q, rot) in rots.iter_mut().enumerate() {
-                if !active[q] {
-                    continue;
-                }
-                rot.sweeps.push((l as u32, m[q] as u32));
-                for i in (l..m[q]).rev() {
-                    rot.cs.push((rc[i][q], rs[i][q]));
-                }
-                if !(e[l][q].abs_() > T::EPS * tst1[q]) {
-                    m[q] = l;
+            for h in 0..H {
+                let pe: V<T, W> = std::array::from_fn(|q| -s[h][q] * s2[h][q] * c3[h][q] * el1[h][q] * e[l][h][q] / dl1[h][q]);
+                e[l][h] = sel(active[h], zip2(s[h], pe, |s, p| s * p), e[l][h]);
+                d[l][h] = sel(active[h], zip2(c[h], pe, |c, p| c * p), d[l][h]);
+            }
+            for h in 0..H {
+                for q in 0..W {
+                    if !used(h, q) || !active[h][q] {
+                        continue;
+                    }
+                    if REC {
+                        let rot = &mut rots[h * W + q];
+                        rot.sweeps.push((l as u32, m[h][q] as u32));
+                        for i in (l..m[h][q]).rev() {
+                            rot.cs.push((rc[i][h][q], rs[i][h][q]));
+                        }
+                    }
+                    if !(e[l][h][q].abs_() > T::EPS * tst1[h][q]) {
+                        m[h][q] = l;
+                    }
                 }
             }
         }
-        d[l] = zip2(d[l], f, |x, f| x + f);
-        e[l] = zero;
+        for h in 0..H {
+            d[l][h] = zip2(d[l][h], f[h], |x, f| x + f);
+            e[l][h] = zero;
+        }
     }
-    for (q, fl) in failed.iter_mut().enumerate().take(count) {
-        if d.iter().any(|x| !x[q].f64().is_finite()) {
-            *fl = true;
+    for h in 0..H {
+        for q in 0..W {
+            if used(h, q) && d.iter().any(|x| !x[h][q].f64().is_finite()) {
+                failed[h][q] = true;
+            }
         }
     }
 }

@@ -15,7 +15,7 @@
 //! composed (`--conv collapsed`, the default) the host computes them itself from the images and
 //! the composed kernel ([`HostRun::forward_conv`], [`crate::hostconv`]), a group of samples at a
 //! time, and the backward returns the kernel's and bias's cotangents instead of `v̄`. The host
-//! pass ([`HostReupload::forward`]), a rayon task a group of 8 samples: the data Hamiltonians,
+//! pass ([`HostReupload::forward`]), a rayon task a group of 16 samples: the data Hamiltonians,
 //! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
 //! rounded once to the model's dtype; then the loop, a task a group of 4 samples, keeping
 //! `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
@@ -193,13 +193,14 @@ pub enum Cotangent<E> {
 }
 
 /// The smallest group the batched solver takes; smaller ones (a batch's last few samples, the
-/// small batches of tests and of the counted suite) go one at a time. A group of `c` costs
+/// small batches of tests and of the counted suite) go one at a time. A half-group of `c` costs
 /// ~3.8 ms of lockstep work (tridiagonalisation, QL recurrence: the same for 1 or 8 lanes) plus
-/// ~0.6 ms a lane, one at a time ~1.4 ms a matrix (bench/README.md): the lanes pay from 5.
+/// ~0.6 ms a lane, one at a time ~1.4 ms a matrix (measured before the recurrence ran without
+/// recording, bench/README.md): the lanes pay from 5.
 const BATCHED_FROM: usize = 5;
 
 /// A group of samples' eigendecompositions ([`crate::eigen_batch`], up to
-/// [`crate::eigen_batch::Real::LANES`] float64 matrices in the SIMD lanes at once): the data
+/// [`crate::eigen_batch::Real::GROUP`] float64 matrices, two lane vectors): the data
 /// Hamiltonians `(M + Mᵀ)/2` of their zero-padded features (`v`, `count·features`), `λ`, and `V`,
 /// `Vᵀ` rounded once to the model's dtype.
 fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &[F], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
@@ -221,7 +222,19 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
     } else {
         let mut out: Vec<crate::eigen_batch::GroupOut<'_>> =
             lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen_batch::GroupOut { lam, v_cols }).collect();
-        crate::eigen_batch::eigh_group::<f64>(n, |g, i, j| 0.5 * (m(g, i, j) + m(g, j, i)), &mut out);
+        crate::eigen_batch::eigh_group_rows::<f64>(
+            n,
+            |g, buf| {
+                let f = &v[g * features..(g + 1) * features];
+                let at = |k: usize| if k < features { f[k].into() } else { 0.0 };
+                for i in 0..n {
+                    for (j, x) in buf[i * n..=i * n + i].iter_mut().enumerate() {
+                        *x = 0.5 * (at(i * n + j) + at(j * n + i));
+                    }
+                }
+            },
+            &mut out,
+        );
     }
     // The solver's column-major V is Vᵀ row-major.
     for (o, x) in vt.iter_mut().zip(&cols) {
@@ -460,7 +473,7 @@ impl<E: Elem> HostReupload<E> {
         let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
         let (_, (u, extra)) = rayon::join(
             || {
-                let w = <f64 as crate::eigen_batch::Real>::LANES;
+                let w = <f64 as crate::eigen_batch::Real>::GROUP;
                 let tasks: Vec<_> = chunks(&mut lam, w * n).into_iter().zip(chunks(&mut vv, w * nn)).zip(chunks(&mut vt, w * nn)).enumerate().collect();
                 tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| match &src {
                     Source::Features(v) => decompose_group(n, features, &v[g * w * features..((g + 1) * w * features).min(v.len())], lam, vv, vt),

@@ -48,9 +48,9 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
             im.iter_mut().for_each(|v| *v = drift * r.normal());
         }
         let mut r = SplitMix64(13);
-        // 11 samples: a full group of 8 (the batched eigensolver, the grouped loop) and a
-        // partial one of 3 (decomposed one at a time).
-        let b = 11;
+        // 19 samples: a full group of 16 (the batched eigensolver, its two halves' recurrences
+        // interleaved; the grouped loop) and a partial one of 3 (decomposed one at a time).
+        let b = 19;
         let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
         let labels: Vec<usize> = (0..b).map(|i| (i * 7 + 1) % 10).collect();
         let mut prims = Primitives::named(embedding, "eigh", "collapsed").unwrap();

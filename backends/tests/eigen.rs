@@ -127,32 +127,36 @@ fn the_real_eigensolvers_have_small_residuals_and_agree_on_every_case() {
     assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }
 
-/// Groups of `T::LANES` matrices of one size: every hard case of the catalogue beside random
-/// matrices and a non-finite one in the same group, and a partial group of three.
+/// Groups of `T::GROUP` matrices of one size (two lane vectors, their QL recurrences
+/// interleaved): every hard case of the catalogue beside random matrices and a non-finite one in
+/// each half, a group whose second half has three, and a partial group of three.
 /// Each lane must meet the residual bounds in `T`'s precision and equal, bit for bit, the same
 /// matrix solved alone (the lanes are independent: a masked lane is never rotated); a lane with
 /// non-finite input is all NaN. Every failure is collected before the assertion.
 fn batched_groups<T: Real>(u: f64) -> Vec<String> {
     let mut failures = Vec::new();
     let mut r = SplitMix64(41);
-    let w = T::LANES;
+    let (w, half) = (T::GROUP, T::LANES);
     for (name, n, a) in catalogue() {
         let nn = n * n;
-        // Lane 0: the case; lane 1: non-finite (when the group has room); the rest random.
-        let mut mats: Vec<Vec<f64>> = vec![a.clone()];
+        // Lanes 0 and `half`: the case; lanes 1 and `half + 1`: non-finite; the rest random.
         let mut bad = a.clone();
         bad[nn - 1] = f64::NAN;
-        mats.push(bad);
+        let mut mats: Vec<Vec<f64>> = Vec::new();
         while mats.len() < w {
             let m: Vec<f64> = (0..nn).map(|_| r.normal()).collect();
-            mats.push((0..nn).map(|k| 0.5 * (m[k] + m[(k % n) * n + k / n])).collect());
+            mats.push(match mats.len() % half {
+                0 => a.clone(),
+                1 => bad.clone(),
+                _ => (0..nn).map(|k| 0.5 * (m[k] + m[(k % n) * n + k / n])).collect(),
+            });
         }
-        for count in [w, 3.min(w)] {
+        for count in [w, half + 3, 3] {
             let flat: Vec<f64> = mats[..count].concat();
             let (lam, cols) = eigh_real_batch_cols::<T>(n, &flat);
             for (lane, m) in mats[..count].iter().enumerate() {
                 let (l, c) = (&lam[lane * n..(lane + 1) * n], &cols[lane * nn..(lane + 1) * nn]);
-                if lane == 1 {
+                if lane % half == 1 {
                     if !l.iter().chain(c).all(|x| x.is_nan()) {
                         failures.push(format!("{name}, group of {count}: the non-finite lane is not all NaN"));
                     }
@@ -311,8 +315,9 @@ fn batched_eigensolver_takes_inverse_iteration_for_separated_spectra_and_the_rot
 
 /// The batched solver around its path boundary: rotated spectra in [−1, 1] with a cluster of five
 /// eigenvalues spaced `g·√ε` apart, `g` from below the inverse-iteration floor (`√ε‖T‖_∞`) to far
-/// above it, eight spacings in the lanes of one group, so both paths run side by side. Every lane
-/// must meet the residual bounds (`8·n·u`), and both paths must have been taken.
+/// above it, eight spacings twice (two rotations) in the lanes of one group of sixteen, so both
+/// paths run side by side in both halves. Every lane must meet the residual bounds (`8·n·u`),
+/// and both paths must have been taken.
 #[test]
 fn batched_eigensolver_is_accurate_on_both_sides_of_its_path_boundary() {
     let u = f64::EPSILON / 2.0;
@@ -321,7 +326,7 @@ fn batched_eigensolver_is_accurate_on_both_sides_of_its_path_boundary() {
     let mut failures = Vec::new();
     let (mut inverse, mut rotations) = (0, 0);
     for n in [6usize, 33, 128] {
-        let gs = [0.25, 1.0, 2.0, 4.0, 16.0, 1e3, 1e5, 1e7];
+        let gs = [0.25, 1.0, 2.0, 4.0, 16.0, 1e3, 1e5, 1e7].repeat(2);
         let mats: Vec<Vec<f64>> = gs
             .iter()
             .map(|&g| {
@@ -342,10 +347,10 @@ fn batched_eigensolver_is_accurate_on_both_sides_of_its_path_boundary() {
             })
             .map(|a| (0..n * n).map(|k| 0.5 * (a[k] + a[(k % n) * n + k / n])).collect())
             .collect();
-        let (mut lam, mut cols) = (vec![0.0; 8 * n], vec![0.0; 8 * n * n]);
+        let (mut lam, mut cols) = (vec![0.0; 16 * n], vec![0.0; 16 * n * n]);
         let mut out: Vec<GroupOut<'_>> = lam.chunks_mut(n).zip(cols.chunks_mut(n * n)).map(|(lam, v_cols)| GroupOut { lam, v_cols }).collect();
         let paths = eigh_group::<f64>(n, |l, i, j| mats[l][i * n + j], &mut out);
-        for (lane, (a, g)) in mats.iter().zip(gs).enumerate() {
+        for (lane, (a, g)) in mats.iter().zip(&gs).enumerate() {
             if paths[lane] { inverse += 1 } else { rotations += 1 }
             let mut v = vec![0.0; n * n];
             qcreep_backends::eigen::transpose_square(&cols[lane * n * n..(lane + 1) * n * n], &mut v, n);

@@ -79,6 +79,7 @@ pub const WORKLOADS: &[Workload] = &[
     Workload { name: "expm.su128.drifted", what: "SU(128) exp(iG), 1 generator with imaginary parameters (the general eigendecomposition, Newton refinement), forward + backward", kind: Kind::InProcess(su128_drifted) },
     Workload { name: "eigh.ql", what: "QL eigendecomposition of 8 data-shaped 128×128 symmetric matrices (host, f64)", kind: Kind::InProcess(eigh_batch) },
     Workload { name: "eigh.batched", what: "the same 8 matrices as one group of the batched (SIMD-lane) eigensolver (host, f64)", kind: Kind::InProcess(eigh_group) },
+    Workload { name: "eigh.batched.16", what: "16 matrices shaped like the model's data Hamiltonians, separated spectra, as one group of the batched eigensolver: two halves, recurrences interleaved, inverse iteration (host, f64)", kind: Kind::InProcess(eigh_group16) },
     Workload { name: "hostdru", what: "the level-2 re-upload loop on the host and its adjoint, batch 2", kind: Kind::InProcess(hostdru) },
     Workload { name: "collapsed.level0", what: "the collapsed level-0 map (one affine map), forward, batch 8", kind: Kind::InProcess(collapsed0) },
     Workload { name: "collapsed.level1", what: "the collapsed level-1 map (one affine map), forward, batch 8", kind: Kind::InProcess(collapsed1) },
@@ -231,6 +232,24 @@ fn eigh_group(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     Ok(Box::new(move || {
         let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
         (0..8).map(|g| lam[g * n + n - 1]).sum()
+    }))
+}
+
+/// 16 matrices as the level-2 step builds them, `(M + Mᵀ)/2` with the first 98 of 128 rows of
+/// `M` filled (the zero-padded features; unlike [`eigh_matrices`], whose zero block gives a
+/// 30-fold eigenvalue and so the rotation replay, these have separated spectra and take inverse
+/// iteration, the model's path), as one full group of `eigen_batch`: two halves of eight lanes.
+fn eigh_group16(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
+    let n = 128;
+    let flat: Vec<f64> = (0..16u64)
+        .flat_map(|s| {
+            let m: Vec<f64> = values(n * n, 200 + s, 3.0).into_iter().enumerate().map(|(k, x)| if k / n < 98 { x + 0.3 } else { 0.0 }).collect();
+            (0..n * n).map(move |k| 0.5 * (m[k] + m[(k % n) * n + k / n]))
+        })
+        .collect();
+    Ok(Box::new(move || {
+        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
+        (0..16).map(|g| lam[g * n + n - 1]).sum()
     }))
 }
 
