@@ -10,7 +10,11 @@
 //!    element by element with the samples in the innermost index (`a[i·n + j][lane]`), so the
 //!    Householder reduction `A ← H A H`, `H = I − τ v vᵀ` (LAPACK `dsytd2`, lower triangle only)
 //!    is plain lane-wise arithmetic: no horizontal reductions, every operation a
-//!    full vector, the lanes' different norms and signs by selects.
+//!    full vector, the lanes' different norms and signs by selects. One pass over the trailing
+//!    matrix a step: the rank-2 update of one step and the next step's product `A₂₂v` share it
+//!    (each entry updated where the product reads it; the next reflector is made from the
+//!    updated column first), with the product's order of operations kept, so the factors are
+//!    those of two passes bit for bit.
 //! 2. **Interleaved QL recurrence.** EISPACK `tql2` with Wilkinson shifts on the `W` tridiagonal
 //!    matrices in lockstep: the lanes share the deflation index `l` and run their sweeps
 //!    together (a lane that has converged at `l`, or whose sweep is shorter, is masked: its
@@ -428,79 +432,20 @@ fn reduce<T: Real, const W: usize, const F: bool>(n: usize, count: usize, rows: 
     let mut ys: Vec<Al<T, W>> = vec![Al(zero); n * n];
     let mut tau: Vec<V<T, W>> = vec![zero; n.saturating_sub(2)];
     let mut p: Vec<V<T, W>> = vec![zero; n];
-    for k in 0..n.saturating_sub(2) {
-        d[k] = a[k * n + k].0;
-        let head = a[(k + 1) * n + k].0;
-        let mut tail2 = zero;
-        for i in k + 2..n {
-            let x = a[i * n + k].0;
-            tail2 = std::array::from_fn(|q| x[q].fma_or::<F>(x[q], tail2[q]));
-        }
-        let ident: [bool; W] = std::array::from_fn(|q| !(tail2[q] > T::ZERO));
-        let norm: V<T, W> = std::array::from_fn(|q| (head[q] * head[q] + tail2[q]).sqrt_());
-        let sign: V<T, W> = std::array::from_fn(|q| if head[q] < T::ZERO { -T::ONE } else { T::ONE });
-        let hwb: V<T, W> = std::array::from_fn(|q| head[q] + sign[q] * norm[q]);
-        let inv: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / hwb[q] });
-        e[k] = std::array::from_fn(|q| if ident[q] { head[q] } else { -sign[q] * norm[q] });
-        // τ_faer = ‖v‖²/2 = (1 + ‖tail‖²/hwb²)/2; the LAPACK τ = 1/τ_faer (0 for the identity).
-        let tf: V<T, W> = std::array::from_fn(|q| (T::ONE + tail2[q] * inv[q] * inv[q]) * T::of(0.5));
-        let tl: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / tf[q] });
-        tau[k] = tl;
-        let col = &mut ys[k * n..(k + 1) * n];
-        col[k + 1] = Al(splat(T::ONE));
-        for i in k + 2..n {
-            col[i] = Al(zip2(a[i * n + k].0, inv, |x, s| x * s));
-        }
-        let v = &ys[k * n..(k + 1) * n];
-        // p = τ A₂₂ v from the lower triangle only (A₂₂ is symmetric; the upper one is never
-        // read or updated): row i's a_ij, j < i, adds a_ij v_j to p_i and a_ij v_i to p_j, four
-        // rows at a time (independent accumulators, one load and store of p_j per four).
+    let mut pn: Vec<V<T, W>> = vec![zero; n];
+    let m = n.saturating_sub(2);
+    // Each step's product `p = τ A₂₂ v` is accumulated in the pass that applies the previous
+    // step's update (one pass over the trailing matrix a step instead of two); the first has a
+    // pass of its own. The arithmetic and its order are those of a product after the update, so
+    // the factors are the same bit for bit.
+    if m > 0 {
+        make_reflector::<T, W, F>(n, &a, 0, &mut ys, &mut tau, &mut d, &mut e);
+        sym_product::<T, W, F>(n, &a, &ys[..n], 1, &mut p);
+    }
+    for k in 0..m {
         let lo = k + 1;
-        for x in p[lo..n].iter_mut() {
-            *x = zero;
-        }
-        let mut i = lo;
-        while i + 4 <= n {
-            let vi = [v[i].0, v[i + 1].0, v[i + 2].0, v[i + 3].0];
-            let mut acc = [zero; 4];
-            for j in lo..i {
-                let vj = v[j].0;
-                let mut pj = p[j];
-                for (r, ac) in acc.iter_mut().enumerate() {
-                    let x = a[(i + r) * n + j].0;
-                    *ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
-                    pj = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], pj[q]));
-                }
-                p[j] = pj;
-            }
-            // The 4 × 4 diagonal block, its lower triangle.
-            for r in 0..4 {
-                for c in 0..=r {
-                    let x = a[(i + r) * n + i + c].0;
-                    acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
-                    if c < r {
-                        acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
-                    }
-                }
-            }
-            for (r, ac) in acc.iter().enumerate() {
-                p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
-            }
-            i += 4;
-        }
-        while i < n {
-            let vi = v[i].0;
-            let mut ac = zero;
-            for j in lo..i {
-                let (x, vj) = (a[i * n + j].0, v[j].0);
-                ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
-                p[j] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], p[j][q]));
-            }
-            let x = a[i * n + i].0;
-            ac = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], ac[q]));
-            p[i] = zip2(p[i], ac, |x, y| x + y);
-            i += 1;
-        }
+        let tl = tau[k];
+        let v = &ys[k * n..(k + 1) * n];
         for x in p[lo..n].iter_mut() {
             *x = zip2(*x, tl, |x, t| x * t);
         }
@@ -513,14 +458,28 @@ fn reduce<T: Real, const W: usize, const F: bool>(n: usize, count: usize, rows: 
         for j in lo..n {
             p[j] = std::array::from_fn(|q| (-kap[q]).fma_or::<F>(v[j].0[q], p[j][q]));
         }
-        // A₂₂ −= v wᵀ + w vᵀ, its lower triangle.
+        if k + 1 == m {
+            // A₂₂ −= v wᵀ + w vᵀ, its lower triangle: the last update.
+            for i in lo..n {
+                let (vi, wi) = (v[i].0, p[i]);
+                let row = &mut a[i * n + lo..i * n + i + 1];
+                for (x, (vj, wj)) in row.iter_mut().zip(v[lo..n].iter().zip(&p[lo..n])) {
+                    x.0 = std::array::from_fn(|q| (-wi[q]).fma_or::<F>(vj.0[q], (-vi[q]).fma_or::<F>(wj[q], x.0[q])));
+                }
+            }
+            break;
+        }
+        // The update of column `lo` first: the next reflector is made from it.
+        let (vl, wl) = (v[lo].0, p[lo]);
         for i in lo..n {
             let (vi, wi) = (v[i].0, p[i]);
-            let row = &mut a[i * n + lo..i * n + i + 1];
-            for (x, (vj, wj)) in row.iter_mut().zip(v[lo..n].iter().zip(&p[lo..n])) {
-                x.0 = std::array::from_fn(|q| (-wi[q]).fma_or::<F>(vj.0[q], (-vi[q]).fma_or::<F>(wj[q], x.0[q])));
-            }
+            let x = &mut a[i * n + lo].0;
+            *x = std::array::from_fn(|q| (-wi[q]).fma_or::<F>(vl[q], (-vi[q]).fma_or::<F>(wl[q], x[q])));
         }
+        let (done, rest) = ys.split_at_mut((k + 1) * n);
+        make_reflector::<T, W, F>(n, &a, k + 1, rest, &mut tau, &mut d, &mut e);
+        fused_update_product::<T, W, F>(n, &mut a, &done[k * n..], &p, &rest[..n], lo + 1, &mut pn);
+        std::mem::swap(&mut p, &mut pn);
     }
     if n >= 2 {
         d[n - 2] = a[(n - 2) * n + n - 2].0;
@@ -528,6 +487,155 @@ fn reduce<T: Real, const W: usize, const F: bool>(n: usize, count: usize, rows: 
     }
     d[n - 1] = a[(n - 1) * n + n - 1].0;
     Reduced { scale, bad, d, e, ys, tau }
+}
+
+/// Householder reflector `k` of the tridiagonalisation from column `k` of `a` (rows `k+1..n`):
+/// `d[k]`, `e[k]`, `τ_k` into `tau[k]`, `v` into `ys` (reflector `k`'s column, `ys[i]` for
+/// `i ≥ k+1`, `v[k+1] = 1`; `ys` starts at reflector `k`).
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is true for NaN, on purpose
+fn make_reflector<T: Real, const W: usize, const F: bool>(n: usize, a: &[Al<T, W>], k: usize, ys: &mut [Al<T, W>], tau: &mut [V<T, W>], d: &mut [V<T, W>], e: &mut [V<T, W>]) {
+    let zero = splat::<T, W>(T::ZERO);
+    d[k] = a[k * n + k].0;
+    let head = a[(k + 1) * n + k].0;
+    let mut tail2 = zero;
+    for i in k + 2..n {
+        let x = a[i * n + k].0;
+        tail2 = std::array::from_fn(|q| x[q].fma_or::<F>(x[q], tail2[q]));
+    }
+    let ident: [bool; W] = std::array::from_fn(|q| !(tail2[q] > T::ZERO));
+    let norm: V<T, W> = std::array::from_fn(|q| (head[q] * head[q] + tail2[q]).sqrt_());
+    let sign: V<T, W> = std::array::from_fn(|q| if head[q] < T::ZERO { -T::ONE } else { T::ONE });
+    let hwb: V<T, W> = std::array::from_fn(|q| head[q] + sign[q] * norm[q]);
+    let inv: V<T, W> = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / hwb[q] });
+    e[k] = std::array::from_fn(|q| if ident[q] { head[q] } else { -sign[q] * norm[q] });
+    // τ_faer = ‖v‖²/2 = (1 + ‖tail‖²/hwb²)/2; the LAPACK τ = 1/τ_faer (0 for the identity).
+    let tf: V<T, W> = std::array::from_fn(|q| (T::ONE + tail2[q] * inv[q] * inv[q]) * T::of(0.5));
+    tau[k] = std::array::from_fn(|q| if ident[q] { T::ZERO } else { T::ONE / tf[q] });
+    let col = &mut ys[..n];
+    col[k + 1] = Al(splat(T::ONE));
+    for i in k + 2..n {
+        col[i] = Al(zip2(a[i * n + k].0, inv, |x, s| x * s));
+    }
+}
+
+/// `p[lo..n] = A[lo..n, lo..n] v` from the lower triangle only (`A` is symmetric; the upper one
+/// is never read or updated): row i's `a_ij`, `j < i`, adds `a_ij v_j` to `p_i` and `a_ij v_i`
+/// to `p_j`, four rows at a time (independent accumulators, one load and store of `p_j` per four).
+#[inline(always)]
+fn sym_product<T: Real, const W: usize, const F: bool>(n: usize, a: &[Al<T, W>], v: &[Al<T, W>], lo: usize, p: &mut [V<T, W>]) {
+    let zero = splat::<T, W>(T::ZERO);
+    for x in p[lo..n].iter_mut() {
+        *x = zero;
+    }
+    let mut i = lo;
+    while i + 4 <= n {
+        let vi = [v[i].0, v[i + 1].0, v[i + 2].0, v[i + 3].0];
+        let mut acc = [zero; 4];
+        for j in lo..i {
+            let vj = v[j].0;
+            let mut pj = p[j];
+            for (r, ac) in acc.iter_mut().enumerate() {
+                let x = a[(i + r) * n + j].0;
+                *ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+                pj = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], pj[q]));
+            }
+            p[j] = pj;
+        }
+        // The 4 × 4 diagonal block, its lower triangle.
+        for r in 0..4 {
+            for c in 0..=r {
+                let x = a[(i + r) * n + i + c].0;
+                acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
+                if c < r {
+                    acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
+                }
+            }
+        }
+        for (r, ac) in acc.iter().enumerate() {
+            p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
+        }
+        i += 4;
+    }
+    while i < n {
+        let vi = v[i].0;
+        let mut ac = zero;
+        for j in lo..i {
+            let (x, vj) = (a[i * n + j].0, v[j].0);
+            ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+            p[j] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], p[j][q]));
+        }
+        let x = a[i * n + i].0;
+        ac = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], ac[q]));
+        p[i] = zip2(p[i], ac, |x, y| x + y);
+        i += 1;
+    }
+}
+
+/// `A[lo..n, lo..n] −= u wᵀ + w uᵀ` (lower triangle, the update of the reflector `u` before)
+/// and, in the same pass, `p = A[lo..n, lo..n] v` of the updated entries for the next reflector
+/// `v`: [`sym_product`]'s loop, each entry updated where it is read.
+#[inline(always)]
+fn fused_update_product<T: Real, const W: usize, const F: bool>(n: usize, a: &mut [Al<T, W>], u: &[Al<T, W>], w: &[V<T, W>], v: &[Al<T, W>], lo: usize, p: &mut [V<T, W>]) {
+    let zero = splat::<T, W>(T::ZERO);
+    for x in p[lo..n].iter_mut() {
+        *x = zero;
+    }
+    let mut i = lo;
+    while i + 4 <= n {
+        let vi = [v[i].0, v[i + 1].0, v[i + 2].0, v[i + 3].0];
+        let ui = [u[i].0, u[i + 1].0, u[i + 2].0, u[i + 3].0];
+        let wi = [w[i], w[i + 1], w[i + 2], w[i + 3]];
+        let mut acc = [zero; 4];
+        for j in lo..i {
+            let (vj, uj, wj) = (v[j].0, u[j].0, w[j]);
+            let mut pj = p[j];
+            for (r, ac) in acc.iter_mut().enumerate() {
+                let y = &mut a[(i + r) * n + j].0;
+                let x: V<T, W> = std::array::from_fn(|q| (-wi[r][q]).fma_or::<F>(uj[q], (-ui[r][q]).fma_or::<F>(wj[q], y[q])));
+                *y = x;
+                *ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+                pj = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], pj[q]));
+            }
+            p[j] = pj;
+        }
+        // The 4 × 4 diagonal block, its lower triangle: updated, then read as `sym_product` does.
+        for r in 0..4 {
+            for c in 0..=r {
+                let y = &mut a[(i + r) * n + i + c].0;
+                *y = std::array::from_fn(|q| (-wi[r][q]).fma_or::<F>(ui[c][q], (-ui[r][q]).fma_or::<F>(wi[c][q], y[q])));
+            }
+        }
+        for r in 0..4 {
+            for c in 0..=r {
+                let x = a[(i + r) * n + i + c].0;
+                acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
+                if c < r {
+                    acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
+                }
+            }
+        }
+        for (r, ac) in acc.iter().enumerate() {
+            p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
+        }
+        i += 4;
+    }
+    while i < n {
+        let (vi, ui, wi) = (v[i].0, u[i].0, w[i]);
+        let mut ac = zero;
+        for j in lo..=i {
+            let (vj, uj, wj) = (v[j].0, u[j].0, w[j]);
+            let y = &mut a[i * n + j].0;
+            let x: V<T, W> = std::array::from_fn(|q| (-wi[q]).fma_or::<F>(uj[q], (-ui[q]).fma_or::<F>(wj[q], y[q])));
+            *y = x;
+            ac = std::array::from_fn(|q| x[q].fma_or::<F>(vj[q], ac[q]));
+            if j < i {
+                p[j] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], p[j][q]));
+            }
+        }
+        p[i] = zip2(p[i], ac, |x, y| x + y);
+        i += 1;
+    }
 }
 
 /// Steps 3–4 for a half-group: `d` the eigenvalues the recurrence left (unsorted), `r` the
