@@ -543,18 +543,7 @@ fn sym_product<T: Real, const W: usize, const F: bool>(n: usize, a: &[Al<T, W>],
             p[j] = pj;
         }
         // The 4 × 4 diagonal block, its lower triangle.
-        for r in 0..4 {
-            for c in 0..=r {
-                let x = a[(i + r) * n + i + c].0;
-                acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
-                if c < r {
-                    acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
-                }
-            }
-        }
-        for (r, ac) in acc.iter().enumerate() {
-            p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
-        }
+        diagonal_block::<T, W, F>(n, a, i, &vi, &mut acc, p);
         i += 4;
     }
     while i < n {
@@ -569,6 +558,24 @@ fn sym_product<T: Real, const W: usize, const F: bool>(n: usize, a: &[Al<T, W>],
         ac = std::array::from_fn(|q| x[q].fma_or::<F>(vi[q], ac[q]));
         p[i] = zip2(p[i], ac, |x, y| x + y);
         i += 1;
+    }
+}
+
+/// The end of a four-row block of [`sym_product`]: its 4 × 4 diagonal block's lower triangle
+/// (rows and columns `i..i+4`) into the rows' accumulators `acc`, then those into `p`.
+#[inline(always)]
+fn diagonal_block<T: Real, const W: usize, const F: bool>(n: usize, a: &[Al<T, W>], i: usize, vi: &[V<T, W>; 4], acc: &mut [V<T, W>; 4], p: &mut [V<T, W>]) {
+    for r in 0..4 {
+        for c in 0..=r {
+            let x = a[(i + r) * n + i + c].0;
+            acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
+            if c < r {
+                acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
+            }
+        }
+    }
+    for (r, ac) in acc.iter().enumerate() {
+        p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
     }
 }
 
@@ -606,18 +613,7 @@ fn fused_update_product<T: Real, const W: usize, const F: bool>(n: usize, a: &mu
                 *y = std::array::from_fn(|q| (-wi[r][q]).fma_or::<F>(ui[c][q], (-ui[r][q]).fma_or::<F>(wi[c][q], y[q])));
             }
         }
-        for r in 0..4 {
-            for c in 0..=r {
-                let x = a[(i + r) * n + i + c].0;
-                acc[r] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[c][q], acc[r][q]));
-                if c < r {
-                    acc[c] = std::array::from_fn(|q| x[q].fma_or::<F>(vi[r][q], acc[c][q]));
-                }
-            }
-        }
-        for (r, ac) in acc.iter().enumerate() {
-            p[i + r] = zip2(p[i + r], *ac, |x, y| x + y);
-        }
+        diagonal_block::<T, W, F>(n, a, i, &vi, &mut acc, p);
         i += 4;
     }
     while i < n {
