@@ -225,11 +225,9 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
         crate::eigen_batch::eigh_group_rows::<f64>(
             n,
             |g, buf| {
-                let f = &v[g * features..(g + 1) * features];
-                let at = |k: usize| if k < features { f[k].into() } else { 0.0 };
                 for i in 0..n {
                     for (j, x) in buf[i * n..=i * n + i].iter_mut().enumerate() {
-                        *x = 0.5 * (at(i * n + j) + at(j * n + i));
+                        *x = 0.5 * (m(g, i, j) + m(g, j, i));
                     }
                 }
             },
