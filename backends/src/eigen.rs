@@ -161,8 +161,8 @@ fn tql2(n: usize, d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> bool {
         #[inline(always)]
         fn with_simd<S: pulp::Simd>(self, _: S) -> bool {
             // Inlined into pulp's `#[target_feature]` entry point: the rotation loop is
-            // vectorised for the CPU's widest instruction set. Pulp's scalar fallback (valgrind's
-            // path) has no FMA enabled, where `mul_add` is a libm call: products and sums there.
+            // vectorised for the CPU's widest instruction set. Pulp's scalar fallback (a CPU
+            // without AVX2) has no FMA enabled, where `mul_add` is a libm call: products and sums there.
             if S::IS_SCALAR {
                 tql2_body::<false>(self.0, self.1, self.2, self.3)
             } else {

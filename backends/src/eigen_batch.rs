@@ -88,9 +88,9 @@ pub trait Real:
     fn abs_(self) -> Self;
     /// `self·b + c`, fused where the CPU has FMA (the dispatch enables it).
     fn fma(self, b: Self, c: Self) -> Self;
-    /// [`Real::fma`] where `F`, else `self·b + c` unfused: pulp's scalar fallback (no AVX2, or
-    /// under valgrind, whose CPUID fails pulp's checks) runs outside any `#[target_feature]`,
-    /// where `mul_add` is a libm call (a third of the counted `eigh.batched` instructions).
+    /// [`Real::fma`] where `F`, else `self·b + c` unfused: pulp's scalar fallback (a CPU
+    /// without AVX2 and FMA) runs outside any `#[target_feature]`, where `mul_add` is a libm
+    /// call (a third of the counted `eigh.batched` instructions when valgrind ran this path).
     #[inline(always)]
     fn fma_or<const F: bool>(self, b: Self, c: Self) -> Self {
         if F {

@@ -16,6 +16,10 @@
 //! alarm at the default threshold.
 //!
 //! Reports of different level, batch, device or dtype are not comparable (an error, exit 2).
+//! Reports of different machines are compared, with a warning in the verdict: the calibration
+//! kernel is a GEMM, and a step whose time is not GEMM's (level 2's eigensolver, which follows
+//! the vector width and the caches) does not scale with it across CPUs, so the normalised
+//! change there is a change of machine as much as of code.
 use crate::BenchError;
 use crate::step::BenchReport;
 use serde::Serialize;
@@ -42,6 +46,9 @@ pub struct Comparison {
     pub threshold_pct: f64,
     /// Raw and normalised change beyond the threshold, and separated.
     pub regression: bool,
+    /// `[BASE, NEW]` machines ([`crate::step::machine`]) where they differ: then neither change
+    /// measures the code alone.
+    pub machines: Option<[String; 2]>,
 }
 
 impl std::fmt::Display for Comparison {
@@ -54,7 +61,11 @@ impl std::fmt::Display for Comparison {
             if self.separated { "separated" } else { "overlap" },
             self.threshold_pct,
             if self.regression { "REGRESSION" } else { "ok" }
-        )
+        )?;
+        if let Some([b, n]) = &self.machines {
+            write!(f, "\nwarning: BASE ran on {b}, NEW on {n}: across machines the change is the machine's as much as the code's; compare runs of one machine")?;
+        }
+        Ok(())
     }
 }
 
@@ -81,7 +92,8 @@ pub fn compare(base: &BenchReport, new: &BenchReport, threshold_pct: f64) -> Res
     let change = 100.0 * ((new.min_s / new.calibration_s) / (base.min_s / base.calibration_s) - 1.0);
     let raw = 100.0 * (new.min_s / base.min_s - 1.0);
     let separated = new.p10_s > base.p90_s;
-    Ok(Comparison { change_pct: change, raw_change_pct: raw, separated, threshold_pct, regression: raw > threshold_pct && change > threshold_pct && separated })
+    let machines = (base.machine != new.machine).then(|| [base.machine.clone(), new.machine.clone()]);
+    Ok(Comparison { change_pct: change, raw_change_pct: raw, separated, threshold_pct, regression: raw > threshold_pct && change > threshold_pct && separated, machines })
 }
 
 /// Read a `qcreep.bench/1` file.

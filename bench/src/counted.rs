@@ -204,13 +204,13 @@ fn eigh_matrices(n: usize) -> Vec<Vec<f64>> {
 }
 
 /// 8 symmetric matrices shaped like the data Hamiltonians ([`eigh_matrices`]); with
-/// `extra_pass` the leading 48 × 48 block of the first is decomposed as well, about +2% of the
+/// `extra_pass` the leading 45 × 45 block of the first is decomposed as well, about +2% of the
 /// work (measured: `cli/tests/counted.rs` prints it), the deliberate slowdown the gate's test
 /// must flag.
 fn eigh_batch(extra_pass: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let n = 128;
     let mats = eigh_matrices(n);
-    let h = 48;
+    let h = 45;
     let block: Vec<f64> = (0..h * h).map(|k| mats[0][(k / h) * n + k % h]).collect();
     Ok(Box::new(move || {
         let mut acc = 0.0;

@@ -13,8 +13,10 @@ use std::time::Instant;
 
 /// The gate's threshold in percent. Three identical runs of the whole suite here
 /// (`qcreep bench count --repeat 3`, bench/README.md) repeated every count to within 0.002%,
-/// except `step.level2` at 0.113% ([`MEASURED_SPREAD_PCT`]); 0.5% stays 4× above the worst spread
-/// and flags the ~2% extra pass of `cli/tests/counted.rs` (measured +1.93%) nearly four times over.
+/// except `step.level2` at 0.113% ([`MEASURED_SPREAD_PCT`]; on the AVX2 path valgrind runs since
+/// 2026-12-17, every count within 0.001% except `expm.su4` 0.080%, `train.level2` 0.043% and
+/// `step.level2` 0.095%); 0.5% stays 4× above the worst spread
+/// and flags the ~2% extra pass of `cli/tests/counted.rs` (measured +1.92%) nearly four times over.
 pub const COUNT_THRESHOLD_PCT: f64 = 0.5;
 
 /// The largest run-to-run spread of any workload's count over identical runs here, in percent of
@@ -77,7 +79,8 @@ pub fn compare_counts(base: &CountsReport, new: &CountsReport, threshold_pct: f6
 }
 
 fn record(benchmark: String, revision: String, instructions: u64, wall_s: Option<f64>, calibration_s: Option<f64>, valgrind: &str, reason: Option<String>) -> PerfRecord {
-    PerfRecord { schema: PERF_SCHEMA.into(), benchmark, revision, recorded: today(), instructions, wall_s, calibration_s, valgrind: valgrind.into(), reason }
+    let machine = wall_s.map(|_| crate::step::machine());
+    PerfRecord { schema: PERF_SCHEMA.into(), benchmark, revision, recorded: today(), instructions, wall_s, calibration_s, valgrind: valgrind.into(), reason, machine }
 }
 
 /// Best native wall time of each workload of `counts` (in-process ones in this process, on the

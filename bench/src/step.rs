@@ -64,7 +64,7 @@ pub struct BenchReport {
     pub schema: String,
     /// Git revision.
     pub revision: String,
-    /// CPU model and core count.
+    /// CPU model, core count and vector extension ([`machine`]).
     pub machine: String,
     /// Replacement level.
     pub level: u8,
@@ -247,14 +247,34 @@ pub fn peak_rss_bytes() -> u64 {
         .unwrap_or(0)
 }
 
-/// The CPU model and core count.
+/// The CPU model, core count and widest vector instructions ("AMD EPYC, 2 cores, AVX2"). The
+/// vector width belongs in it: the batched eigensolver's lanes and the GEMM peak follow it, and a
+/// VM may name its CPU only "AMD EPYC" or "Intel Xeon" (the reference machine of
+/// `reports/baselines/` was an AVX-512 Xeon; bench/README.md has an AVX2 EPYC's numbers).
 pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
         .unwrap_or_else(|| std::env::consts::ARCH.to_string());
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    format!("{cpu}, {cores} cores")
+    match vector_isa() {
+        Some(isa) => format!("{cpu}, {cores} cores, {isa}"),
+        None => format!("{cpu}, {cores} cores"),
+    }
+}
+
+/// The widest x86 vector extension this CPU runs (`AVX-512`, `AVX2`), `None` elsewhere.
+pub fn vector_isa() -> Option<&'static str> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Some("AVX-512");
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Some("AVX2");
+        }
+    }
+    None
 }
 
 /// Time `cfg.warmup + cfg.steps` training steps; `progress(done, total)` after each.

@@ -49,6 +49,22 @@ fn repeated_runs_raise_no_false_alarm_and_a_slower_configuration_is_flagged() {
         }
     }
     assert!(alarms.is_empty(), "{} false alarms of 90 comparisons:\n{}", alarms.len(), alarms.join(""));
+    // The machine names its vector extension; a report of another machine is compared with a
+    // warning, one of the same machine without.
+    let machine = v["machine"].as_str().unwrap().to_string();
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        assert!(machine.ends_with(", AVX2") || machine.ends_with(", AVX-512"), "machine names the vector extension: {machine}");
+    }
+    let mut other = v.clone();
+    other["machine"] = serde_json::Value::from("Another CPU, 64 cores, AVX-512");
+    let other_p = d.join("other-machine.json");
+    std::fs::write(&other_p, serde_json::to_string(&other).unwrap()).unwrap();
+    let o = compare(&runs[1], &other_p);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains(&format!("warning: BASE ran on {machine}, NEW on Another CPU, 64 cores, AVX-512")), "the machines named: {text}");
+    let o = compare(&runs[1], &runs[0]);
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("warning"), "one machine: no warning");
     // The Taylor primitives at level 2 against the eigh ones (several times slower): flagged, exit 1.
     let fast = d.join("eigh.json");
     let slow = d.join("taylor.json");

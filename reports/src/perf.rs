@@ -13,8 +13,13 @@
 //!   "wall_s": f64 | null,           // best native wall time of the workload (noisy)
 //!   "calibration_s": f64 | null,    // the calibration GEMM timed beside it (`bench step`'s)
 //!   "valgrind": String,             // valgrind version that counted
-//!   "reason": String | null }       // why a change was accepted (an intended slowdown)
+//!   "reason": String | null,        // why a change was accepted (an intended slowdown)
+//!   "machine": String }             // CPU, cores and vector extension that ran the wall
+//!                                   // time (`bench step`'s); absent in records made before
+//!                                   // 2026-12-17 (an AVX-512 Xeon)
 //! ```
+//! Counts do not depend on the machine (valgrind's CPU is the same everywhere it runs); wall
+//! times do, so the report marks each record whose machine differs from the one before it.
 //! The file is rewritten atomically with the new lines appended, so an interrupted `record`
 //! leaves the old history whole.
 use crate::ReportError;
@@ -46,6 +51,9 @@ pub struct PerfRecord {
     pub valgrind: String,
     /// Why a flagged change was accepted.
     pub reason: Option<String>,
+    /// The machine of the wall time (`None` in records made before the field existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub machine: Option<String>,
 }
 
 /// Read a history file: every line a `qcreep.perf/1` record (blank lines skipped). A missing
@@ -138,6 +146,7 @@ pub fn markdown(history: &[PerfRecord], threshold_pct: f64, plots: Option<&str>)
         }
         s.push_str("| revision | recorded | instructions | change | wall s | wall / calibration | flag | reason |\n|---|---|---:|---:|---:|---:|---|---|\n");
         let mut prev: Option<u64> = None;
+        let mut prev_machine: Option<&str> = None;
         for r in rs {
             let (change, flag) = match prev {
                 Some(p) => {
@@ -146,7 +155,15 @@ pub fn markdown(history: &[PerfRecord], threshold_pct: f64, plots: Option<&str>)
                 }
                 None => ("—".into(), ""),
             };
-            let wall = r.wall_s.map(|w| format!("{w:.4}")).unwrap_or_else(|| "—".into());
+            let mut wall = r.wall_s.map(|w| format!("{w:.4}")).unwrap_or_else(|| "—".into());
+            // Wall times of different machines are not a change of the code: say where the
+            // machine changed (or first became known).
+            if let Some(m) = r.machine.as_deref() {
+                if prev_machine != Some(m) {
+                    wall.push_str(&format!(" (machine: {m})"));
+                }
+                prev_machine = Some(m);
+            }
             let norm = match (r.wall_s, r.calibration_s) {
                 (Some(w), Some(c)) if c > 0.0 => format!("{:.2}", w / c),
                 _ => "—".into(),
@@ -255,7 +272,7 @@ mod tests {
     use super::*;
 
     fn rec(b: &str, rev: &str, ir: u64) -> PerfRecord {
-        PerfRecord { schema: PERF_SCHEMA.into(), benchmark: b.into(), revision: rev.into(), recorded: "2026-12-16".into(), instructions: ir, wall_s: Some(0.01), calibration_s: Some(0.02), valgrind: "valgrind-3.19.0".into(), reason: None }
+        PerfRecord { schema: PERF_SCHEMA.into(), benchmark: b.into(), revision: rev.into(), recorded: "2026-12-16".into(), instructions: ir, wall_s: Some(0.01), calibration_s: Some(0.02), valgrind: "valgrind-3.19.0".into(), reason: None, machine: None }
     }
 
     #[test]
@@ -267,6 +284,15 @@ mod tests {
         assert_eq!(md.matches("| ▼ faster |").count(), 1, "{md}");
         assert!(md.find("## a").unwrap() < md.find("## b").unwrap());
         assert_eq!(last(&h, "a").unwrap().revision, "r4");
+        // A record without a machine (before the field) reads as one.
+        let line = r#"{"schema":"qcreep.perf/1","benchmark":"a","revision":"r0","recorded":"2026-12-16","instructions":5,"wall_s":null,"calibration_s":null,"valgrind":"v","reason":null}"#;
+        assert_eq!(parse_history(line, Path::new("h.jsonl")).unwrap()[0].machine, None);
+        // The machine is named where it changes, not on every record.
+        let on = |r: PerfRecord, m: &str| PerfRecord { machine: Some(m.into()), ..r };
+        let hm = vec![rec("a", "r1", 10), on(rec("a", "r2", 10), "X, 2 cores, AVX-512"), on(rec("a", "r3", 10), "X, 2 cores, AVX-512"), on(rec("a", "r4", 10), "Y, 2 cores, AVX2")];
+        let md = markdown(&hm, 1.0, None);
+        assert_eq!(md.matches("(machine: X, 2 cores, AVX-512)").count(), 1, "{md}");
+        assert!(md.contains("| r4 | 2026-12-16 | 10 | +0.00% | 0.0100 (machine: Y, 2 cores, AVX2) |"), "{md}");
         let svg = svg("a", &h, 1.0).unwrap();
         assert!(svg.contains("+3.0%") && svg.starts_with("<svg"), "the regression is labelled on the plot");
     }
