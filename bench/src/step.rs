@@ -248,7 +248,7 @@ pub fn peak_rss_bytes() -> u64 {
 }
 
 /// The CPU model, core count and widest vector instructions ("AMD EPYC, 2 cores, AVX2"). The
-/// vector width belongs in it: the batched eigensolver's lanes and the GEMM peak follow it, and a
+/// vector width belongs in it: the host kernels' speed and the GEMM peak follow it, and a
 /// VM may name its CPU only "AMD EPYC" or "Intel Xeon" (the reference machine of
 /// `reports/baselines/` was an AVX-512 Xeon; bench/README.md has an AVX2 EPYC's numbers).
 pub fn machine() -> String {
