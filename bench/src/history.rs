@@ -15,8 +15,8 @@ use std::time::Instant;
 /// (`qcreep bench count --repeat 3`, bench/README.md) repeated every count to within 0.002%,
 /// except `step.level2` at 0.113% ([`MEASURED_SPREAD_PCT`]; on the AVX2 path valgrind runs since
 /// 2026-12-17, every count within 0.001% except `expm.su4` 0.080%, `train.level2` 0.043% and
-/// `step.level2` 0.095%); 0.5% stays 4× above the worst spread
-/// and flags the ~2% extra pass of `cli/tests/counted.rs` (measured +1.92%) nearly four times over.
+/// `step.level2` 0.095%); 0.5% stays 4× above the worst spread and flags the ~2% extra pass of
+/// `cli/tests/counted.rs` (measured +1.92%) nearly four times over.
 pub const COUNT_THRESHOLD_PCT: f64 = 0.5;
 
 /// The largest run-to-run spread of any workload's count over identical runs here, in percent of

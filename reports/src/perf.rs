@@ -15,11 +15,12 @@
 //!   "valgrind": String,             // valgrind version that counted
 //!   "reason": String | null,        // why a change was accepted (an intended slowdown)
 //!   "machine": String }             // CPU, cores and vector extension that ran the wall
-//!                                   // time (`bench step`'s); absent in records made before
-//!                                   // 2026-12-17 (an AVX-512 Xeon)
+//!                                   // time (`bench step`'s); absent where `wall_s` is null
+//!                                   // and in records made before 2026-12-17 (an AVX-512 Xeon)
 //! ```
-//! Counts do not depend on the machine (valgrind's CPU is the same everywhere it runs); wall
-//! times do, so the report marks each record whose machine differs from the one before it.
+//! Counts depend on the machine only through the CPU valgrind presents: AVX2 at most (valgrind
+//! runs no AVX-512), so an AVX-512 Xeon and an AVX2 EPYC count the same code. Wall times depend
+//! on it, so the report marks each record whose machine differs from the one before it.
 //! The file is rewritten atomically with the new lines appended, so an interrupted `record`
 //! leaves the old history whole.
 use crate::ReportError;
