@@ -122,3 +122,16 @@ fn flex_is_built_with_the_chosen_speed_features() {
         assert!(f.contains(&want), "burn-flex features {f:?} lack {want}");
     }
 }
+
+/// burn-ndarray is a conformance device, not a speed one: its macerator kernels (`simd`) made it
+/// the largest crate of a cold build (495 s of one core on a 2-core EPYC), so the workspace asks
+/// `simd` of burn-flex alone and Burn's own `simd` stays off. Burn's `simd` would switch it back on
+/// for both.
+#[test]
+fn ndarray_is_built_without_its_simd_kernels() {
+    let bin = features(&["-p", "qcreep", "-e", "normal"]);
+    let nd = bin.iter().find(|k| k.starts_with("burn-ndarray ")).expect("burn-ndarray in the tree");
+    let f: Vec<&str> = nd.split('|').nth(1).unwrap_or("").split(',').collect();
+    assert!(!f.contains(&"simd"), "burn-ndarray features {f:?} include simd (Burn's `simd` feature is back in the workspace Cargo.toml?)");
+    assert!(f.contains(&"multi-threads"), "burn-ndarray features {f:?} lack multi-threads");
+}

@@ -682,14 +682,14 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
         let model = HybridNet::from_state(mc.level, &sd, &device, p, &opts)?;
         let xt = tensor(x.iter().copied().collect(), [b, c, 32, 32], &device, p);
         if grads {
-            let (_, _, want) = net.loss_and_grads(&x, &labels)?;
+            let want = crate::refcache::grads(&net, &x, &labels)?;
             let got = if mc.single_pass {
                 let (_, _, g) = backward_cross_entropy(model.forward(xt), &labels, &device, p);
                 model.grads_state(&g)
             } else {
                 model.loss_and_grads(xt, &labels, p).2
             };
-            for (k, w) in &want {
+            for (k, w) in want.iter() {
                 let gk = &got[k];
                 let (a, rl) = err_r(&gk.re, &w.re.iter().copied().collect::<Vec<_>>());
                 acc.push(a, rl, format!("case {case} (C = {c}), {k}"));
@@ -701,7 +701,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
                 }
             }
         } else {
-            let want = net.forward(&x)?.logits;
+            let want = crate::refcache::logits(&net, &x)?;
             let got = host(&model.forward(xt));
             let (a, rl) = err_r(&got, want.as_slice().expect("standard layout"));
             acc.push(a, rl, format!("case {case} (C = {c})"));

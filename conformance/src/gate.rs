@@ -67,7 +67,45 @@ fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
     }
 }
 
-/// Run the gate; `progress` is told about each result as it comes.
+/// Every dtype and check on one device, in catalogue order; each result also goes to `tx` as it
+/// lands.
+fn run_device(name: DeviceName, device: &burn::tensor::Device, checks: &[Check], cfg: &GateConfig, tx: &std::sync::mpsc::Sender<CheckResult>) -> Vec<CheckResult> {
+    let mut out = Vec::with_capacity(checks.len() * cfg.dtypes.len());
+    let mut emit = |r: CheckResult| {
+        // The receiver lives until every thread has ended, so a send cannot fail; were it to,
+        // the result is still in `out`.
+        let _ = tx.send(r.clone());
+        out.push(r);
+    };
+    for &p in &cfg.dtypes {
+        if !device.supports_dtype(p.dtype()) {
+            for c in checks {
+                emit(CheckResult {
+                    check: c.name.into(),
+                    family: c.family.into(),
+                    device: name.as_str().into(),
+                    dtype: p.name().into(),
+                    cases: 0,
+                    max_abs_err: f64::NAN,
+                    max_rel_err: f64::NAN,
+                    tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not run".into() },
+                    margin: None,
+                    passed: false,
+                    detail: format!("dtype {} is not supported on {}", p.name(), name.as_str()),
+                });
+            }
+            continue;
+        }
+        let ctx = Ctx { device_name: name, device: device.clone(), precision: p, cases: cfg.cases.max(1), seed: cfg.seed };
+        for c in checks {
+            emit(run_one(c, &ctx));
+        }
+    }
+    out
+}
+
+/// Run the gate: the devices side by side, one thread each; `progress` is told about each result
+/// as it comes (its index counts arrivals, across devices).
 pub fn run(cfg: &GateConfig, mut progress: impl FnMut(&CheckResult, usize, usize)) -> ConformanceReport {
     let checks: Vec<Check> = catalogue()
         .into_iter()
@@ -82,41 +120,56 @@ pub fn run(cfg: &GateConfig, mut progress: impl FnMut(&CheckResult, usize, usize
         }
     }
     let total = checks.len() * present.len() * cfg.dtypes.len();
-    let mut results = Vec::new();
-    // Silence panic output while checks run: panics are caught and reported as failures.
+    // Silence panic output while checks run: panics are caught and reported as failures. The hook
+    // is process-wide, so it is set once here around all the threads.
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    for (name, device) in &present {
-        for &p in &cfg.dtypes {
-            if !device.supports_dtype(p.dtype()) {
-                for c in &checks {
-                    let r = CheckResult {
-                        check: c.name.into(),
-                        family: c.family.into(),
+    // One thread per device: the devices share nothing but the host's cores (and the reference
+    // results, `crate::refcache`), and a device that leaves a core idle (flex's small kernels)
+    // leaves it to the others. Each device runs its dtypes and checks in order; results come back
+    // in the report in device order, whatever order they finish in, and `progress` hears of each
+    // as it lands (on this thread, so it needs no `Send`). A thread per dtype as well would add
+    // little on 2 cores: lavapipe's wgpu, the longest, kept 1.7 of them busy on its own (`top`
+    // during the gate's wgpu-only tail, 2026-12-17).
+    let (tx, rx) = std::sync::mpsc::channel::<CheckResult>();
+    let per_device: Vec<Vec<CheckResult>> = std::thread::scope(|s| {
+        let handles: Vec<_> = present
+            .iter()
+            .map(|(name, device)| {
+                let tx = tx.clone();
+                let checks = &checks;
+                let handle = s.spawn(move || run_device(*name, device, checks, cfg, &tx));
+                (*name, handle)
+            })
+            .collect();
+        drop(tx);
+        for (done, r) in rx.iter().enumerate() {
+            progress(&r, done + 1, total);
+        }
+        handles
+            .into_iter()
+            .map(|(name, h)| {
+                h.join().unwrap_or_else(|p| {
+                    vec![CheckResult {
+                        check: "gate.device_thread".into(),
+                        family: "gate".into(),
                         device: name.as_str().into(),
-                        dtype: p.name().into(),
+                        dtype: String::new(),
                         cases: 0,
                         max_abs_err: f64::NAN,
                         max_rel_err: f64::NAN,
-                        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not run".into() },
+                        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not reached".into() },
                         margin: None,
                         passed: false,
-                        detail: format!("dtype {} is not supported on {}", p.name(), name.as_str()),
-                    };
-                    progress(&r, results.len() + 1, total);
-                    results.push(r);
-                }
-                continue;
-            }
-            let ctx = Ctx { device_name: *name, device: device.clone(), precision: p, cases: cfg.cases.max(1), seed: cfg.seed };
-            for c in &checks {
-                let r = run_one(c, &ctx);
-                progress(&r, results.len() + 1, total);
-                results.push(r);
-            }
-        }
-    }
+                        detail: format!("the device's thread panicked outside a check (a bug): {}", panic_message(p)),
+                    }]
+                })
+            })
+            .collect()
+    });
     std::panic::set_hook(prev);
+    crate::refcache::clear();
+    let results: Vec<CheckResult> = per_device.into_iter().flatten().collect();
     ConformanceReport {
         schema: CONFORMANCE_SCHEMA.into(),
         revision: qcreep_reports::revision(),

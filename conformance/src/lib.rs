@@ -13,6 +13,7 @@ pub mod bridge;
 pub mod checks;
 pub mod diff;
 pub mod gate;
+mod refcache;
 pub mod tolerance;
 
 /// Errors of the conformance crate.
