@@ -27,22 +27,25 @@ fn panic_message(e: Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "panic".into())
 }
 
-fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
-    let dev = ctx.device_name.as_str().to_string();
-    let dtype = ctx.precision.name().to_string();
-    let failed = |detail: String| CheckResult {
-        check: check.name.into(),
-        family: check.family.into(),
-        device: dev.clone(),
-        dtype: dtype.clone(),
+/// A failed result with no measurement: `reason` stands in the tolerance, `detail` says why.
+fn unmeasured(check: &str, family: &str, device: DeviceName, dtype: &str, reason: &str, detail: String) -> CheckResult {
+    CheckResult {
+        check: check.into(),
+        family: family.into(),
+        device: device.as_str().into(),
+        dtype: dtype.into(),
         cases: 0,
         max_abs_err: f64::NAN,
         max_rel_err: f64::NAN,
-        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not reached".into() },
+        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: reason.into() },
         margin: None,
         passed: false,
         detail,
-    };
+    }
+}
+
+fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
+    let failed = |detail: String| unmeasured(check.name, check.family, ctx.device_name, ctx.precision.name(), "not reached", detail);
     let run = check.run;
     let ctx2 = ctx.clone();
     match std::panic::catch_unwind(move || run(&ctx2)) {
@@ -51,8 +54,8 @@ fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
             CheckResult {
                 check: check.name.into(),
                 family: check.family.into(),
-                device: dev,
-                dtype,
+                device: ctx.device_name.as_str().into(),
+                dtype: ctx.precision.name().into(),
                 cases: m.cases,
                 max_abs_err: m.abs,
                 max_rel_err: m.rel,
@@ -67,32 +70,17 @@ fn run_one(check: &Check, ctx: &Ctx) -> CheckResult {
     }
 }
 
-/// Every dtype and check on one device, in catalogue order; each result also goes to `tx` as it
-/// lands.
-fn run_device(name: DeviceName, device: &burn::tensor::Device, checks: &[Check], cfg: &GateConfig, tx: &std::sync::mpsc::Sender<CheckResult>) -> Vec<CheckResult> {
-    let mut out = Vec::with_capacity(checks.len() * cfg.dtypes.len());
-    let mut emit = |r: CheckResult| {
-        // The receiver lives until every thread has ended, so a send cannot fail; were it to,
-        // the result is still in `out`.
-        let _ = tx.send(r.clone());
-        out.push(r);
+/// Every dtype and check on one device, in catalogue order, each result sent to `tx` with the
+/// device's index `k` as it lands.
+fn run_device(k: usize, name: DeviceName, device: &burn::tensor::Device, checks: &[Check], cfg: &GateConfig, tx: &std::sync::mpsc::Sender<(usize, CheckResult)>) {
+    // The receiver lives until every thread has ended, so a send cannot fail.
+    let emit = |r: CheckResult| {
+        let _ = tx.send((k, r));
     };
     for &p in &cfg.dtypes {
         if !device.supports_dtype(p.dtype()) {
             for c in checks {
-                emit(CheckResult {
-                    check: c.name.into(),
-                    family: c.family.into(),
-                    device: name.as_str().into(),
-                    dtype: p.name().into(),
-                    cases: 0,
-                    max_abs_err: f64::NAN,
-                    max_rel_err: f64::NAN,
-                    tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not run".into() },
-                    margin: None,
-                    passed: false,
-                    detail: format!("dtype {} is not supported on {}", p.name(), name.as_str()),
-                });
+                emit(unmeasured(c.name, c.family, name, p.name(), "not run", format!("dtype {} is not supported on {}", p.name(), name.as_str())));
             }
             continue;
         }
@@ -101,7 +89,6 @@ fn run_device(name: DeviceName, device: &burn::tensor::Device, checks: &[Check],
             emit(run_one(c, &ctx));
         }
     }
-    out
 }
 
 /// Run the gate: the devices side by side, one thread each; `progress` is told about each result
@@ -131,41 +118,29 @@ pub fn run(cfg: &GateConfig, mut progress: impl FnMut(&CheckResult, usize, usize
     // as it lands (on this thread, so it needs no `Send`). A thread per dtype as well would add
     // little on 2 cores: lavapipe's wgpu, the longest, kept 1.7 of them busy on its own (`top`
     // during the gate's wgpu-only tail, 2026-12-17).
-    let (tx, rx) = std::sync::mpsc::channel::<CheckResult>();
-    let per_device: Vec<Vec<CheckResult>> = std::thread::scope(|s| {
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, CheckResult)>();
+    let mut per_device: Vec<Vec<CheckResult>> = vec![Vec::new(); present.len()];
+    std::thread::scope(|s| {
         let handles: Vec<_> = present
             .iter()
-            .map(|(name, device)| {
+            .enumerate()
+            .map(|(k, (name, device))| {
                 let tx = tx.clone();
                 let checks = &checks;
-                let handle = s.spawn(move || run_device(*name, device, checks, cfg, &tx));
-                (*name, handle)
+                s.spawn(move || run_device(k, *name, device, checks, cfg, &tx))
             })
             .collect();
         drop(tx);
-        for (done, r) in rx.iter().enumerate() {
+        for (done, (k, r)) in rx.iter().enumerate() {
             progress(&r, done + 1, total);
+            per_device[k].push(r);
         }
-        handles
-            .into_iter()
-            .map(|(name, h)| {
-                h.join().unwrap_or_else(|p| {
-                    vec![CheckResult {
-                        check: "gate.device_thread".into(),
-                        family: "gate".into(),
-                        device: name.as_str().into(),
-                        dtype: String::new(),
-                        cases: 0,
-                        max_abs_err: f64::NAN,
-                        max_rel_err: f64::NAN,
-                        tolerance: ToleranceJson { rel: 0.0, abs: 0.0, reason: "not reached".into() },
-                        margin: None,
-                        passed: false,
-                        detail: format!("the device's thread panicked outside a check (a bug): {}", panic_message(p)),
-                    }]
-                })
-            })
-            .collect()
+        for (k, h) in handles.into_iter().enumerate() {
+            if let Err(p) = h.join() {
+                let detail = format!("the device's thread panicked outside a check (a bug): {}", panic_message(p));
+                per_device[k].push(unmeasured("gate.device_thread", "gate", present[k].0, "", "not reached", detail));
+            }
+        }
     });
     std::panic::set_hook(prev);
     crate::refcache::clear();
