@@ -16,6 +16,8 @@
 //!   SIMD lanes); [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
 //! - [`nearly_normal`]: the general eigendecomposition of nearly normal generators (the
 //!   complex-parameter mode) by Newton refinement, beside faer's general solver;
+//! - [`hostaffine`]: levels 0 and 1 as the affine map they are, its loss gradient in closed form
+//!   on the host (the training step);
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
 //!   [`hostconv`]: the composed feature convolution per sample inside it;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
@@ -33,6 +35,7 @@ pub mod error;
 pub mod expm;
 pub mod factored;
 mod faer_evd;
+pub mod hostaffine;
 pub mod hostconv;
 pub mod hostdru;
 pub mod layers;

@@ -270,10 +270,41 @@ impl HybridNet {
                 // `Self::forward` on the features already made.
                 d.forward(feats)
             }
+            Head::Linear(l) if self.layer0.conv_path() == ConvPath::Collapsed && !x.is_tracked() => return self.loss_and_grads_affine(x, l, labels, p),
             Head::Linear(_) => self.forward(x),
         };
         let (loss, h, g) = crate::loss::backward_cross_entropy(logits, labels, &device, p);
         (loss, h, self.grads_state(&g))
+    }
+
+    /// [`Self::loss_and_grads`] of a model with a linear head (levels 0, 1) as the affine map it
+    /// is, on the host ([`crate::hostaffine`]): the composed kernel and bias made on the device
+    /// (tracked: level 1's are functions of θ), the logits, the loss and the closed-form gradients
+    /// of the head and of the composed kernel in float64, then one backward of
+    /// `⟨Kc, K̄c⟩ + ⟨β, β̄⟩` for the feature layers' parameters. The images never enter a graph.
+    fn loss_and_grads_affine(&self, x: Tensor<4>, head: &Linear, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
+        let [_, c, h, w] = x.dims();
+        let (kc, beta) = self.composed_affine();
+        let [c1, _, ks, _] = kc.dims();
+        let [k, _] = head.weight.dims();
+        let shape = crate::hostaffine::AffineShape { k, c1, c, h, w, ks };
+        let map = crate::hostaffine::HostAffine::new(shape, host(&head.weight.val()), &host(&head.bias.val()), host(&kc), host(&beta));
+        let images = host(&x);
+        let z = map.logits(&images);
+        let (loss, seed) = crate::loss::cross_entropy_host(&z, labels);
+        let g = map.backward(&images, &seed);
+        let device = x.device();
+        let kbar = tensor::<4>(&g.kernel, &[c1, c, ks, ks], &device, p);
+        let bbar = tensor::<1>(&g.bias, &[c1], &device, p);
+        let mut sd = if kc.is_tracked() || beta.is_tracked() {
+            let grads = ((kc * kbar).sum() + (beta * bbar).sum()).backward();
+            self.grads_state(&grads)
+        } else {
+            self.to_state().into_iter().map(|(name, a)| (name, HostArray { re: vec![0.0; a.re.len()], im: a.im.map(|im| vec![0.0; im.len()]), shape: a.shape })).collect()
+        };
+        sd.insert("layers.3.weight".into(), HostArray { shape: vec![k, g.head_weight.len() / k], re: g.head_weight, im: None });
+        sd.insert("layers.3.bias".into(), HostArray { shape: vec![k], re: g.head_bias, im: None });
+        (loss, z, sd)
     }
 
     /// [`Self::loss_and_grads`] with the re-upload loop on the host ([`crate::hostdru`]): the

@@ -55,3 +55,55 @@ fn collapsed_stack_equals_the_layers_in_value_and_gradient() {
     }
     assert!(failures.is_empty(), "collapsed ≠ layered:\n{}", failures.join("\n"));
 }
+
+/// The training step's levels 0 and 1 (`loss_and_grads`: the affine map and its loss gradient in
+/// closed form on the host, `qcreep_backends::hostaffine`) against one backward of the device's
+/// `forward_collapsed` through Burn's autodiff: loss, logits and every parameter's gradient
+/// (imaginary parts too at level 1 in complex mode), float64, relative 2-norm error, one and
+/// three input channels. Both sum the same products in other orders, so they agree to rounding.
+#[test]
+fn the_host_affine_step_equals_autodiff_of_the_collapsed_map() {
+    let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
+    let p = Precision::F64;
+    let mut failures = Vec::new();
+    let mut cases = 0;
+    for (level, c, dtype) in [(0u8, 1usize, ParamDtype::Real), (0, 3, ParamDtype::Real), (1, 1, ParamDtype::Real), (1, 3, ParamDtype::Complex)] {
+        let sd = init_params(level, c, dtype, Init::Torch, 21 + level as u64, p);
+        let mut r = SplitMix64(5);
+        let b = 6;
+        let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
+        let labels: Vec<usize> = (0..b).map(|i| (i * 7) % 10).collect();
+        let model = HybridNet::from_state(level, &sd, &device, p, &ModelOptions::default()).unwrap();
+        let xt = || Tensor::<4>::from_data(TensorData::new(x.clone(), [b, c, 32, 32]), (&device, p.dtype()));
+        let (loss_h, logits_h, gh) = model.loss_and_grads(xt(), &labels, p);
+        let (loss_d, logits_d, g) = backward_cross_entropy(model.forward(xt()), &labels, &device, p);
+        let gd = model.grads_state(&g);
+        let tag = format!("level {level}, C = {c}, {dtype:?}");
+        if (loss_h - loss_d).abs() > 1e-13 * loss_d.abs() {
+            failures.push(format!("{tag}: loss {loss_h} against {loss_d}"));
+        }
+        let e = rel(&logits_h, &logits_d);
+        if e > 1e-13 {
+            failures.push(format!("{tag}: logits ‖Δ‖₂/‖z‖₂ = {e:.2e}"));
+        }
+        assert_eq!(gh.keys().collect::<Vec<_>>(), gd.keys().collect::<Vec<_>>(), "{tag}: the same parameters");
+        for (k, want) in &gd {
+            let got = &gh[k];
+            assert_eq!(got.shape, want.shape, "{tag}: {k}");
+            let mut parts = vec![("re", &got.re, &want.re)];
+            if let (Some(a), Some(w)) = (&got.im, &want.im) {
+                parts.push(("im", a, w));
+            }
+            for (part, a, w) in parts {
+                cases += 1;
+                // The bias of a quanv layer has an imaginary part the model ignores: both zero.
+                let e = if w.iter().all(|v| *v == 0.0) { a.iter().fold(0.0f64, |m, v| m.max(v.abs())) } else { rel(a, w) };
+                if e > 1e-12 {
+                    failures.push(format!("{tag}: grad {k} ({part}) ‖Δ‖₂/‖g‖₂ = {e:.2e}"));
+                }
+            }
+        }
+    }
+    assert!(cases >= 24, "{cases} gradients compared");
+    assert!(failures.is_empty(), "host affine step ≠ autodiff of the collapsed map:\n{}", failures.join("\n"));
+}

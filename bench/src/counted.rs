@@ -15,16 +15,25 @@
 //!
 //! Under valgrind the CPU has no AVX-512, so `pulp` and `gemm` take their AVX2 paths: the counts
 //! describe the same code on every machine valgrind runs on, not the fastest path of this one.
+//! What else a child could learn of the host (the cache hierarchy gemm sizes its blocking from,
+//! the number of CPUs) is fixed by [`crate::present`]: every child runs in a mount namespace with
+//! two CPUs and a fixed hierarchy, and the report carries what a probe under valgrind saw there.
 //!
 //! # `qcreep.counts/1` (written atomically by `qcreep bench count --json FILE`)
 //! ```text
 //! { "schema": "qcreep.counts/1", "revision": String, "valgrind": String,
 //!   "extra_pass": bool,                          // the test-only slowdown switch was on
+//!   "presented": {                               // what the children saw (absent before
+//!       "mode": "fixed" | "host",                //   2026-12-21): crate::present::Presented
+//!       "cpu": String, "features": [String], "cpus": u64,
+//!       "gemm_019": [ { "level": u8, "bytes": u64, "ways": u64, "line": u64 } ],
+//!       "gemm_018": [ ... ] },                   // its signature keys the gate's comparisons
 //!   "workloads": [ { "name": String, "what": String,
 //!                    "instructions": u64,        // callgrind's Ir of the counted region
 //!                    "valgrind_seconds": f64 } ] } // wall time of the counted run, for sizing
 //! ```
 use crate::BenchError;
+use crate::present::{FIXED_CACHES, FIXED_CPUS, Presentation, Presented};
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_backends::PrecisionExt;
 use qcreep_backends::complex::CTensor;
@@ -401,6 +410,17 @@ pub struct CountsReport {
     pub extra_pass: bool,
     /// The workloads, in suite order.
     pub workloads: Vec<Counted>,
+    /// What the counted children saw of the CPU (`None` in reports made before it was probed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub presented: Option<Presented>,
+}
+
+impl CountsReport {
+    /// The presentation's signature (`None`: not probed, an older report), the key under which
+    /// counts are compared.
+    pub fn signature(&self) -> Option<String> {
+        self.presented.as_ref().map(Presented::signature)
+    }
 }
 
 /// `valgrind --version`, or an error saying that valgrind is needed.
@@ -416,9 +436,30 @@ pub fn parse_callgrind(text: &str, path: &Path) -> Result<u64, BenchError> {
     v.parse::<u64>().map_err(|_| BenchError::Format { path: path.display().to_string(), what: format!("summary: expected an instruction count, found {v:?}") })
 }
 
-/// Count one workload with `exe` (a `qcreep` binary) under callgrind; `scratch` holds the
-/// callgrind file and, for a whole-process workload, its dataset and run folder.
-pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool) -> Result<Counted, BenchError> {
+/// How a counting run presents the machine: the mode, the sysfs tree of [`Presentation::Fixed`]
+/// (written by [`Presenter::new`]), and the slot (a CPU) of each parallel job.
+pub struct Presenter {
+    /// Fixed or host.
+    pub mode: Presentation,
+    /// The tree bind-mounted over `/sys/devices/system/cpu` (fixed mode).
+    pub tree: PathBuf,
+}
+
+impl Presenter {
+    /// Write the fixed tree under `scratch` (in fixed mode).
+    pub fn new(mode: Presentation, scratch: &Path) -> Result<Self, BenchError> {
+        let tree = scratch.join("presented-cpu");
+        if mode == Presentation::Fixed {
+            crate::present::write_sysfs_tree(&tree, &FIXED_CACHES, FIXED_CPUS)?;
+        }
+        Ok(Self { mode, tree })
+    }
+}
+
+/// Count one workload with `exe` (a `qcreep` binary) under callgrind, presented as `presenter`
+/// says (on its `slot`-th CPU); `scratch` holds the callgrind file and, for a whole-process
+/// workload, its dataset and run folder.
+pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool, presenter: &Presenter, slot: usize) -> Result<Counted, BenchError> {
     let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
     std::fs::create_dir_all(scratch).map_err(|e| io(scratch, e))?;
     let out = scratch.join(format!("callgrind.{}.out", w.name));
@@ -437,8 +478,9 @@ pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool) -> Resu
             cmd.arg(exe).args(train_run(level, scratch, w.name)?);
         }
     }
+    crate::present::apply(&mut cmd, presenter.mode, &presenter.tree, slot)?;
     let t = Instant::now();
-    let o = cmd.output().map_err(|e| BenchError::Config { what: format!("valgrind could not be started: {e}") })?;
+    let o = cmd.output().map_err(|e| BenchError::Config { what: format!("valgrind could not be started: {}", crate::present::explain(presenter.mode, &e)) })?;
     let secs = t.elapsed().as_secs_f64();
     if !o.status.success() {
         let err = String::from_utf8_lossy(&o.stderr);
@@ -455,17 +497,24 @@ pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool) -> Resu
 }
 
 /// Count `workloads` with `exe`, `jobs` at a time (each is one single-threaded valgrind
-/// process); `progress(name, done, total)` after each.
-pub fn count_all(workloads: &[&Workload], exe: &Path, scratch: &Path, extra_pass: bool, jobs: usize, progress: &(dyn Fn(&str, usize, usize) + Sync)) -> Result<CountsReport, BenchError> {
+/// process, job `j` on the `j`-th CPU), presented in `mode`, after a probe of what that
+/// presentation shows (`probe_exe`, this binary: an older `exe` has no probe);
+/// `progress(name, done, total)` after each.
+#[allow(clippy::too_many_arguments)]
+pub fn count_all(workloads: &[&Workload], exe: &Path, probe_exe: &Path, scratch: &Path, extra_pass: bool, jobs: usize, mode: Presentation, progress: &(dyn Fn(&str, usize, usize) + Sync)) -> Result<CountsReport, BenchError> {
+    std::fs::create_dir_all(scratch).map_err(|e| BenchError::Io { path: scratch.display().to_string(), source: e })?;
+    let presenter = Presenter::new(mode, scratch)?;
+    let presented = crate::present::probe(probe_exe, mode, &presenter.tree)?;
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results: std::sync::Mutex<Vec<Option<Result<Counted, BenchError>>>> = std::sync::Mutex::new((0..workloads.len()).map(|_| None).collect());
     std::thread::scope(|s| {
-        for _ in 0..jobs.max(1).min(workloads.len().max(1)) {
-            s.spawn(|| loop {
+        for slot in 0..jobs.max(1).min(workloads.len().max(1)) {
+            let (next, done, results, presenter) = (&next, &done, &results, &presenter);
+            s.spawn(move || loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                 let Some(w) = workloads.get(i) else { break };
-                let r = count(w, exe, &scratch.join(format!("job-{i}")), extra_pass);
+                let r = count(w, exe, &scratch.join(format!("job-{i}")), extra_pass, presenter, slot);
                 results.lock().expect("no panic holds the lock")[i] = Some(r);
                 progress(w.name, done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1, workloads.len());
             });
@@ -475,7 +524,7 @@ pub fn count_all(workloads: &[&Workload], exe: &Path, scratch: &Path, extra_pass
     for r in results.into_inner().expect("no panic holds the lock") {
         out.push(r.expect("every workload ran")?);
     }
-    Ok(CountsReport { schema: COUNTS_SCHEMA.into(), revision: qcreep_reports::revision(), valgrind: valgrind_version()?, extra_pass, workloads: out })
+    Ok(CountsReport { schema: COUNTS_SCHEMA.into(), revision: qcreep_reports::revision(), valgrind: valgrind_version()?, extra_pass, workloads: out, presented: Some(presented) })
 }
 
 /// Read a `qcreep.counts/1` report.

@@ -5,24 +5,42 @@
 //! given (an intended slowdown is accepted by recording it, with the reason, in the same change).
 use crate::BenchError;
 use crate::counted::{CountsReport, Kind};
-use qcreep_reports::perf::{PERF_SCHEMA, PerfRecord, change_pct, last, today};
+use qcreep_reports::perf::{PERF_SCHEMA, PerfRecord, change_pct, last_under, today};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-/// The gate's threshold in percent. Three identical runs of the whole suite here
-/// (`qcreep bench count --repeat 3`, bench/README.md) repeated every count to within 0.002%,
-/// except `step.level2` at 0.113% ([`MEASURED_SPREAD_PCT`]; on the AVX2 path valgrind runs since
-/// 2026-12-17, every count within 0.001% except `expm.su4` 0.080%, `train.level2` 0.043% and
-/// `step.level2` 0.095%); 0.5% stays 4× above the worst spread and flags the ~2% extra pass of
+/// The gate's threshold in percent, for every workload whose identical runs repeat within a
+/// quarter of it ([`threshold_for`]). Identical runs of the whole suite under the fixed
+/// presentation (`qcreep bench count --repeat 3`, 2026-12-21, bench/README.md) repeated every count
+/// within 0.003% except `train.level2` (0.055%) and `step.level2` (0.099% over nine runs:
+/// [`spread_pct_of`]); 0.5% stays 5× above the worst spread and flags the ~2% extra pass of
 /// `cli/tests/counted.rs` (measured +1.92%) nearly four times over.
 pub const COUNT_THRESHOLD_PCT: f64 = 0.5;
 
-/// The largest run-to-run spread of any workload's count over identical runs here, in percent of
-/// the count (max − min over min): `step.level2`, whose autodiff graph is the largest. The
-/// gate's test measures the spread of one workload again.
-pub const MEASURED_SPREAD_PCT: f64 = 0.113;
+/// The largest run-to-run spread of any workload's count over identical runs, in percent of the
+/// count (max − min over min): `step.level2`, whose autodiff graph is the largest.
+pub const MEASURED_SPREAD_PCT: f64 = 0.099;
+
+/// The measured spread of identical runs of a workload under the fixed presentation, percent
+/// (`qcreep bench count --repeat 3`, and `--only step.level2 --repeat 6`, 2026-12-21); 0 for the
+/// workloads that repeated within 0.003%. Pinned to one CPU instead of two, `step.level2` spread
+/// 0.31% (`present::FIXED_CPUS`).
+pub fn spread_pct_of(name: &str) -> f64 {
+    match name {
+        "step.level2" => MEASURED_SPREAD_PCT,
+        "train.level2" => 0.055,
+        _ => 0.0,
+    }
+}
+
+/// The threshold applied to a workload: the gate's, or four times the workload's measured spread
+/// where that is larger (none is today: `step.level2` needs 0.40%), so that identical runs never
+/// alarm.
+pub fn threshold_for(name: &str, threshold_pct: f64) -> f64 {
+    threshold_pct.max(4.0 * spread_pct_of(name))
+}
 
 /// One workload's verdict.
 #[derive(Debug, Clone, Serialize)]
@@ -37,8 +55,13 @@ pub struct GateRow {
     pub new: u64,
     /// `new / base − 1` in percent.
     pub change_pct: Option<f64>,
+    /// The threshold applied to this workload ([`threshold_for`]), percent.
+    pub threshold_pct: f64,
     /// Beyond the threshold, slower.
     pub regression: bool,
+    /// No record under this run's presentation, but records under another: the counts are not
+    /// comparable (another cache hierarchy, CPU or CPU count), and the gate refuses.
+    pub incomparable: bool,
 }
 
 /// The gate over a whole counted run.
@@ -55,32 +78,66 @@ impl Gate {
     pub fn regression(&self) -> bool {
         self.rows.iter().any(|r| r.regression)
     }
+
+    /// Whether any workload has records only under another presentation (the gate cannot say).
+    pub fn incomparable(&self) -> bool {
+        self.rows.iter().any(|r| r.incomparable)
+    }
 }
 
-/// Compare counts with the last record of each workload in `history`.
+/// The exit code of a gate: 0 pass, 1 a regression, 2 counts that cannot be compared with the
+/// records (another presentation): a gate that cannot compare must not pass.
+pub fn exit_code(g: &Gate) -> u8 {
+    if g.regression() {
+        1
+    } else if g.incomparable() {
+        2
+    } else {
+        0
+    }
+}
+
+/// Compare counts with the last record of each workload in `history` counted under the same
+/// presentation (equal [`CountsReport::signature`]; records and reports before the signature
+/// existed have none, and compare only with each other).
 pub fn gate(counts: &CountsReport, history: &[PerfRecord], threshold_pct: f64) -> Gate {
+    let sig = counts.signature();
     let rows = counts
         .workloads
         .iter()
         .map(|w| {
-            let b = last(history, &w.name);
+            let b = last_under(history, &w.name, sig.as_deref());
+            let elsewhere = b.is_none() && history.iter().any(|r| r.benchmark == w.name);
             let change = b.map(|b| change_pct(b.instructions, w.instructions));
-            GateRow { name: w.name.clone(), base: b.map(|b| b.instructions), base_revision: b.map(|b| b.revision.clone()), new: w.instructions, change_pct: change, regression: change.is_some_and(|c| c > threshold_pct) }
+            let threshold = threshold_for(&w.name, threshold_pct);
+            GateRow {
+                threshold_pct: threshold,
+                name: w.name.clone(),
+                base: b.map(|b| b.instructions),
+                base_revision: b.map(|b| b.revision.clone()),
+                new: w.instructions,
+                change_pct: change,
+                regression: change.is_some_and(|c| c > threshold),
+                incomparable: elsewhere,
+            }
         })
         .collect();
     Gate { threshold_pct, rows }
 }
 
 /// Compare two counted runs workload by workload (`qcreep bench compare` on two `qcreep.counts/1`
-/// files): NEW against BASE as if BASE were the last record.
+/// files): NEW against BASE as if BASE were the last record; incomparable where their
+/// presentations differ.
 pub fn compare_counts(base: &CountsReport, new: &CountsReport, threshold_pct: f64) -> Gate {
-    let history: Vec<PerfRecord> = base.workloads.iter().map(|w| record(w.name.clone(), base.revision.clone(), w.instructions, None, None, &base.valgrind, None)).collect();
+    let sig = base.signature();
+    let history: Vec<PerfRecord> = base.workloads.iter().map(|w| record(w.name.clone(), base.revision.clone(), w.instructions, None, None, &base.valgrind, None, sig.clone())).collect();
     gate(new, &history, threshold_pct)
 }
 
-fn record(benchmark: String, revision: String, instructions: u64, wall_s: Option<f64>, calibration_s: Option<f64>, valgrind: &str, reason: Option<String>) -> PerfRecord {
+#[allow(clippy::too_many_arguments)]
+fn record(benchmark: String, revision: String, instructions: u64, wall_s: Option<f64>, calibration_s: Option<f64>, valgrind: &str, reason: Option<String>, presented: Option<String>) -> PerfRecord {
     let machine = wall_s.map(|_| crate::step::machine());
-    PerfRecord { schema: PERF_SCHEMA.into(), benchmark, revision, recorded: today(), instructions, wall_s, calibration_s, valgrind: valgrind.into(), reason, machine }
+    PerfRecord { schema: PERF_SCHEMA.into(), benchmark, revision, recorded: today(), instructions, wall_s, calibration_s, valgrind: valgrind.into(), reason, machine, presented }
 }
 
 /// Best native wall time of each workload of `counts` (in-process ones in this process, on the
@@ -119,7 +176,7 @@ pub fn records(counts: &CountsReport, walls: Option<(&BTreeMap<String, f64>, f64
         .iter()
         .map(|w| {
             let wall = walls.and_then(|(m, _)| m.get(&w.name).copied());
-            record(w.name.clone(), revision.unwrap_or(&counts.revision).to_string(), w.instructions, wall, walls.map(|(_, c)| c), &counts.valgrind, reason.map(str::to_string))
+            record(w.name.clone(), revision.unwrap_or(&counts.revision).to_string(), w.instructions, wall, walls.map(|(_, c)| c), &counts.valgrind, reason.map(str::to_string), counts.signature())
         })
         .collect()
 }
@@ -137,12 +194,50 @@ mod tests {
 
     fn counts(v: &[(&str, u64)]) -> CountsReport {
         let workloads = v.iter().map(|&(n, i)| Counted { name: n.into(), what: String::new(), instructions: i, valgrind_seconds: 1.0 }).collect();
-        CountsReport { schema: COUNTS_SCHEMA.into(), revision: "r1".into(), valgrind: "valgrind-3.19.0".into(), extra_pass: false, workloads }
+        CountsReport { schema: COUNTS_SCHEMA.into(), revision: "r1".into(), valgrind: "valgrind-3.19.0".into(), extra_pass: false, workloads, presented: None }
+    }
+
+    fn presented(l2: usize) -> crate::present::Presented {
+        let mut caches = crate::present::FIXED_CACHES.to_vec();
+        caches[1].bytes = l2;
+        crate::present::Presented { mode: crate::present::Presentation::Fixed, cpu: "GenuineIntel X".into(), features: vec!["avx2".into()], cpus: 1, gemm_019: caches.clone(), gemm_018: caches }
+    }
+
+    #[test]
+    fn counts_compare_only_under_the_same_presentation() {
+        let under = |l2: Option<usize>, v: &[(&str, u64)]| CountsReport { presented: l2.map(presented), ..counts(v) };
+        let fixed = under(Some(512 << 10), &[("a", 1_000_000)]);
+        let other = under(Some(1 << 20), &[("a", 1_000_000)]);
+        // The same counts under another hierarchy: refused, never passed, whatever the numbers.
+        let g = compare_counts(&fixed, &other, COUNT_THRESHOLD_PCT);
+        assert!(g.incomparable() && !g.regression() && g.rows[0].base.is_none(), "{g:?}");
+        assert_eq!(exit_code(&g), 2);
+        // Against a history with both: the record of its own presentation, not the later one.
+        let mut h = records(&under(Some(512 << 10), &[("a", 1_000_000)]), None, Some("fixed"), None);
+        h.extend(records(&under(Some(1 << 20), &[("a", 3_000_000)]), None, Some("other"), None));
+        h.extend(records(&under(None, &[("a", 5_000_000)]), None, Some("unprobed"), None));
+        let g = gate(&under(Some(512 << 10), &[("a", 1_020_000)]), &h, COUNT_THRESHOLD_PCT);
+        assert_eq!(g.rows[0].base_revision.as_deref(), Some("fixed"));
+        assert!(g.regression() && !g.incomparable() && exit_code(&g) == 1, "+2% against its own presentation: {g:?}");
+        let g = gate(&under(None, &[("a", 5_000_000)]), &h, COUNT_THRESHOLD_PCT);
+        assert_eq!(g.rows[0].base_revision.as_deref(), Some("unprobed"), "unprobed compares with unprobed only");
+        assert_eq!(exit_code(&g), 0);
+        // A workload with no record at all is new, not incomparable.
+        let g = gate(&under(Some(7), &[("b", 1)]), &h, COUNT_THRESHOLD_PCT);
+        assert!(!g.incomparable() && g.rows[0].base.is_none());
+        let g = gate(&under(Some(7), &[("a", 1)]), &h, COUNT_THRESHOLD_PCT);
+        assert!(g.incomparable(), "records of a only under other presentations");
     }
 
     #[test]
     fn the_threshold_sits_between_the_measured_spread_and_a_two_percent_change() {
-        assert!(COUNT_THRESHOLD_PCT >= 4.0 * MEASURED_SPREAD_PCT && COUNT_THRESHOLD_PCT <= 2.0 / 4.0);
+        for w in crate::counted::WORKLOADS {
+            let t = threshold_for(w.name, COUNT_THRESHOLD_PCT);
+            assert!(t >= 4.0 * spread_pct_of(w.name) && spread_pct_of(w.name) <= MEASURED_SPREAD_PCT, "{}", w.name);
+        }
+        assert!(threshold_for("eigh.ql", COUNT_THRESHOLD_PCT) <= 2.0 / 4.0, "the +2% extra pass is flagged four times over");
+        assert_eq!(threshold_for("step.level2", COUNT_THRESHOLD_PCT), COUNT_THRESHOLD_PCT.max(4.0 * MEASURED_SPREAD_PCT));
+        assert_eq!(threshold_for("some.workload", 0.01), 0.01, "a workload without a measured spread keeps the given threshold");
     }
 
     #[test]

@@ -4,6 +4,8 @@
 //!   (`qcreep.bench/1`);
 //! - [`compare`]: `qcreep bench compare`, the wall-time regression gate for noisy machines;
 //! - [`counted`]: the counted suite, instructions under callgrind (`qcreep bench count`);
+//! - [`present`]: what the counted workloads see of the CPU (two CPUs, a fixed cache hierarchy),
+//!   and the probe that reports it;
 //! - [`history`]: the counted gate against the committed history and its records
 //!   (`qcreep bench gate`, `record`; the history's schema and rendering are
 //!   `qcreep_reports::perf`);
@@ -19,7 +21,9 @@
 //!   `q = ⌈√m⌉` uses `q − 1` real powers, `⌊m/q⌋` complex-by-real Horner steps (2 real products
 //!   each) and 3 real products per squaring: `(q − 1 + 2⌊m/q⌋ + 3s)·2N³` per matrix.
 #![warn(missing_docs)]
-#![forbid(unsafe_code)]
+// `deny`, not `forbid`: `present` alone allows it (the counted children's mount namespace is set
+// up between fork and exec, `CommandExt::pre_exec`, which is unsafe by contract).
+#![deny(unsafe_code)]
 
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 
@@ -28,6 +32,7 @@ pub mod compare;
 pub mod counted;
 pub mod design;
 pub mod history;
+pub mod present;
 pub mod step;
 pub mod study;
 

@@ -157,11 +157,13 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   4 complex matrix products (`4·8N³`) forward and 4 backward. The `taylor` embedding instead
 ///   costs the series of [`crate::embedding_flop`] per sample, ×3.
 /// - Adam: ~10 FLOP per parameter.
-/// - `conv = "collapsed"` at levels 0 and 1 (`HybridNet::forward_collapsed`): instead of the
-///   convolutions and the head above, the head's 10 rows go back through the two adjoint
-///   convolutions (`2·10·784·16·9·32` and `2·10·900·32·9`), each ×3 with the backward (input and
-///   weight gradients), and the batch meets the result in one product `2·B·1024·10`, ×2 with the
-///   backward (weight side only; the images are not tracked).
+/// - `conv = "collapsed"` at levels 0 and 1 (the training step's affine map on the host,
+///   `qcreep_backends::hostaffine`): instead of the convolutions and the head above, the two
+///   feature kernels composed into one 5×5 kernel (`2·32·16·81`, ×3 with its backward), the head's
+///   10 rows pushed back through it (`2·10·16·25·784`) and met by the batch (`2·B·1024·10`);
+///   backward `2·B·1024·10` for the rows' gradient and twice the push-back (the head's and the
+///   composed kernel's gradients). 28.4 MFLOP at batch 200 with Adam, against 0.24 GFLOP for the
+///   device's layered push-back (`HybridNet::forward_collapsed`) it replaces in training.
 /// - `conv = "collapsed"` at level 2 (`HybridNet::features_composed`): the two feature layers as
 ///   one 5×5 convolution of the image, `2·B·28²·16·25·C` forward and once more for its weight
 ///   gradient (the images are not tracked, and the intermediate map does not exist), plus the
@@ -173,9 +175,10 @@ pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
     let convs = 3.0 * f2 + 2.0 * f1;
     let n = 128f64;
     if level < 2 && conv == "collapsed" {
-        let adjoint = 2.0 * 10.0 * 784.0 * 16.0 * 9.0 * 32.0 + 2.0 * 10.0 * 900.0 * 32.0 * 9.0;
+        let push_back = 2.0 * 10.0 * 16.0 * 25.0 * 784.0;
+        let compose = 2.0 * 32.0 * 16.0 * 81.0;
         let params = 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0;
-        return 3.0 * adjoint + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params;
+        return 3.0 * compose + 3.0 * push_back + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params;
     }
     let (head, params) = if level < 2 {
         (3.0 * 2.0 * b * 12544.0 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)

@@ -6,7 +6,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_bench::compare::{DEFAULT_THRESHOLD_PCT, compare, read_report};
 use qcreep_bench::counted::{COUNTS_SCHEMA, CountsReport, Kind, WORKLOADS, Workload, count_all, read_counts, run_one, scratch_dir, workload};
-use qcreep_bench::history::{COUNT_THRESHOLD_PCT, Gate, compare_counts, gate, records, spread_pct, wall_times};
+use qcreep_bench::history::{COUNT_THRESHOLD_PCT, Gate, compare_counts, exit_code, gate, records, spread_pct, wall_times};
+use qcreep_bench::present::Presentation;
 use qcreep_bench::step::{StepConfig, run as run_steps};
 use qcreep_reports::perf::{append_history, benchmarks, file_stem, markdown, read_history, svg};
 use std::path::{Path, PathBuf};
@@ -69,9 +70,15 @@ pub enum BenchCmd {
         /// Test-only slowdown: workloads that have one do a measured extra pass (`eigh.ql`: +2%).
         #[arg(long)]
         extra_pass: bool,
+        #[command(flatten)]
+        present: PresentArgs,
         /// Internal: run one in-process workload here (what valgrind runs).
         #[arg(long, hide = true)]
         run_one: Option<String>,
+        /// Internal: print what this process sees of the CPU as JSON (what the presentation
+        /// probe runs under valgrind), naming the presentation it runs under.
+        #[arg(long, hide = true, value_enum)]
+        probe: Option<PresentArg>,
     },
     /// The counted gate: count the suite (or read `--counts`) and exit 1 when a workload takes more
     /// instructions than its last record in the history beyond the threshold.
@@ -92,6 +99,8 @@ pub enum BenchCmd {
         /// Test-only slowdown (see `bench count`).
         #[arg(long)]
         extra_pass: bool,
+        #[command(flatten)]
+        present: PresentArgs,
     },
     /// Count the suite and time it, and append one record per workload to the history. A count
     /// beyond the gate's threshold above the last record is refused without `--reason`.
@@ -116,6 +125,8 @@ pub enum BenchCmd {
         reps: usize,
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        #[command(flatten)]
+        present: PresentArgs,
     },
     /// Render the history: `DIR/history.md` and one SVG trend plot per workload in `DIR/plots/`.
     Report {
@@ -124,6 +135,33 @@ pub enum BenchCmd {
         #[arg(long, default_value = "reports/perf")]
         out: PathBuf,
     },
+}
+
+/// How the counted children see the CPU (`qcreep_bench::present`).
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum PresentArg {
+    /// Two CPUs and a fixed cache hierarchy in a mount namespace per child: the same counts on
+    /// every host with two CPUs or more (needs root or unprivileged user namespaces).
+    Fixed,
+    /// The host's own CPUs and caches: counts compare only with this host's.
+    Host,
+}
+
+impl From<PresentArg> for Presentation {
+    fn from(p: PresentArg) -> Self {
+        match p {
+            PresentArg::Fixed => Presentation::Fixed,
+            PresentArg::Host => Presentation::Host,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct PresentArgs {
+    /// What the counted children see of the CPU: `fixed` (the default; host-independent counts)
+    /// or `host`.
+    #[arg(long = "present", value_enum, default_value = "fixed")]
+    mode: PresentArg,
 }
 
 fn selected(only: &[String]) -> Result<Vec<&'static Workload>> {
@@ -139,10 +177,10 @@ fn counted_bar(total: usize) -> ProgressBar {
     bar
 }
 
-fn count_suite(ws: &[&Workload], exe: &Path, extra_pass: bool, jobs: usize) -> Result<CountsReport> {
+fn count_suite(ws: &[&Workload], exe: &Path, extra_pass: bool, jobs: usize, mode: Presentation) -> Result<CountsReport> {
     let bar = counted_bar(ws.len());
     let scratch = scratch_dir();
-    let r = count_all(ws, exe, &scratch, extra_pass, jobs, &|name, done, _| {
+    let r = count_all(ws, exe, &std::env::current_exe()?, &scratch, extra_pass, jobs, mode, &|name, done, _| {
         bar.set_position(done as u64);
         bar.set_message(name.to_string());
     });
@@ -157,16 +195,32 @@ fn print_counts(r: &CountsReport) {
         println!("{:<18} {:>16} {:>10.1}  {}", w.name, w.instructions, w.valgrind_seconds, w.what);
     }
     println!("revision {}, {}{}", r.revision, r.valgrind, if r.extra_pass { ", extra pass ON (test-only slowdown)" } else { "" });
+    print_presented(r);
+}
+
+fn print_presented(r: &CountsReport) {
+    match &r.presented {
+        Some(p) => println!("presented ({}): {}", p.mode, p.signature()),
+        None => println!("presented: not probed (a report from before the presentation existed)"),
+    }
 }
 
 fn print_gate(g: &Gate) {
-    println!("{:<18} {:>16} {:>16} {:>9}  verdict (threshold {}%)", "workload", "recorded", "now", "change", g.threshold_pct);
+    println!("{:<18} {:>16} {:>16} {:>9} {:>9}  verdict", "workload", "recorded", "now", "change", "threshold");
     for r in &g.rows {
         let (base, change, verdict) = match (r.base, r.change_pct) {
-            (Some(b), Some(c)) => (b.to_string(), format!("{c:+.3}%"), if r.regression { "REGRESSION" } else if c < -g.threshold_pct { "faster (record it)" } else { "ok" }),
+            (Some(b), Some(c)) => (b.to_string(), format!("{c:+.3}%"), if r.regression { "REGRESSION" } else if c < -r.threshold_pct { "faster (record it)" } else { "ok" }),
+            _ if r.incomparable => ("—".into(), "—".into(), "INCOMPARABLE: records only under another presentation"),
             _ => ("—".into(), "—".into(), "new workload: no record, not gated (record it)"),
         };
-        println!("{:<18} {:>16} {:>16} {:>9}  {verdict}{}", r.name, base, r.new, change, r.base_revision.as_ref().map(|v| format!(" (vs {v})")).unwrap_or_default());
+        println!("{:<18} {:>16} {:>16} {:>9} {:>8}%  {verdict}{}", r.name, base, r.new, change, r.threshold_pct, r.base_revision.as_ref().map(|v| format!(" (vs {v})")).unwrap_or_default());
+    }
+    if g.incomparable() {
+        println!(
+            "error: counts are compared only under the same presentation (CPU, CPU count and the cache hierarchy gemm reads); \
+             these have no record under this one. Count with the default --present fixed, or record a baseline of the base \
+             revision under this presentation (`qcreep bench record`)"
+        );
     }
 }
 
@@ -211,16 +265,23 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
         BenchCmd::Compare { base, new, threshold } => {
             let is_counts = |p: &Path| std::fs::read_to_string(p).map(|t| t.contains(COUNTS_SCHEMA)).unwrap_or(false);
             if is_counts(&base) || is_counts(&new) {
-                let g = compare_counts(&read_counts(&base)?, &read_counts(&new)?, threshold.unwrap_or(COUNT_THRESHOLD_PCT));
+                let (b, n) = (read_counts(&base)?, read_counts(&new)?);
+                let g = compare_counts(&b, &n, threshold.unwrap_or(COUNT_THRESHOLD_PCT));
+                print_presented(&b);
+                print_presented(&n);
                 print_gate(&g);
-                return Ok(if g.regression() { ExitCode::from(1) } else { ExitCode::SUCCESS });
+                return Ok(ExitCode::from(exit_code(&g)));
             }
             let (b, n) = (read_report(&base)?, read_report(&new)?);
             let c = compare(&b, &n, threshold.unwrap_or(DEFAULT_THRESHOLD_PCT))?;
             println!("{} → {}: {c}", base.display(), new.display());
             Ok(if c.regression { ExitCode::from(1) } else { ExitCode::SUCCESS })
         }
-        BenchCmd::Count { only, repeat, jobs, json, extra_pass, run_one: one } => {
+        BenchCmd::Count { only, repeat, jobs, json, extra_pass, present, run_one: one, probe } => {
+            if let Some(mode) = probe {
+                println!("{}", serde_json::to_string(&qcreep_bench::present::observe(mode.into()))?);
+                return Ok(ExitCode::SUCCESS);
+            }
             if let Some(name) = one {
                 let (v, secs) = run_one(&name, extra_pass)?;
                 eprintln!("{name}: result {v:.6e}, {secs:.3} s");
@@ -236,7 +297,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                 if repeat > 1 {
                     eprintln!("repetition {}/{repeat}", i + 1);
                 }
-                runs.push(count_suite(&ws, &exe, extra_pass, jobs)?);
+                runs.push(count_suite(&ws, &exe, extra_pass, jobs, present.mode.into())?);
             }
             print_counts(&runs[0]);
             if repeat > 1 {
@@ -251,17 +312,18 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        BenchCmd::Gate { history, counts, threshold, jobs, only, extra_pass } => {
+        BenchCmd::Gate { history, counts, threshold, jobs, only, extra_pass, present } => {
             let h = read_history(&history)?;
             let c = match counts {
                 Some(p) => read_counts(&p)?,
-                None => count_suite(&selected(&only)?, &std::env::current_exe()?, extra_pass, jobs)?,
+                None => count_suite(&selected(&only)?, &std::env::current_exe()?, extra_pass, jobs, present.mode.into())?,
             };
             let g = gate(&c, &h, threshold);
+            print_presented(&c);
             print_gate(&g);
-            Ok(if g.regression() { ExitCode::from(1) } else { ExitCode::SUCCESS })
+            Ok(ExitCode::from(exit_code(&g)))
         }
-        BenchCmd::Record { history, reason, exe, revision, only, reps, jobs } => {
+        BenchCmd::Record { history, reason, exe, revision, only, reps, jobs, present } => {
             let h = read_history(&history)?;
             qcreep_reports::check_writable(&history)?;
             let own = std::env::current_exe()?;
@@ -274,11 +336,15 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                     bail!("--exe: name the revision it was built from with --revision");
                 }
             }
-            let c = count_suite(&ws, &exe, false, jobs)?;
+            let c = count_suite(&ws, &exe, false, jobs, present.mode.into())?;
             let g = gate(&c, &h, COUNT_THRESHOLD_PCT);
+            print_presented(&c);
             print_gate(&g);
+            if g.incomparable() {
+                eprintln!("note: recording a first baseline under this presentation; later counts under it are gated against these records");
+            }
             if g.regression() && reason.is_none() {
-                eprintln!("error: a workload is slower than its last record beyond {COUNT_THRESHOLD_PCT}%; record it only with --reason \"why this slowdown is intended\"");
+                eprintln!("error: a workload is slower than its last record beyond its threshold; record it only with --reason \"why this slowdown is intended\"");
                 return Ok(ExitCode::from(1));
             }
             let scratch = scratch_dir();

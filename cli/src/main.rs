@@ -1,7 +1,8 @@
 //! `qcreep` — the command line (see `CLI.md`). A thin layer over the library crates: argument
 //! parsing, file formats, exit codes. Bad input exits 2 with one line on stderr; a numerical or
 //! conformance failure exits 1.
-#![forbid(unsafe_code)]
+// `deny`, not `forbid`: `heap` alone allows it (glibc's `mallopt`, the binary's heap policy).
+#![deny(unsafe_code)]
 
 use qcreep_backends::PrecisionExt;
 use anyhow::{Context, Result, anyhow, bail};
@@ -18,6 +19,7 @@ use std::process::ExitCode;
 
 mod args;
 mod bench;
+mod heap;
 mod study;
 mod train;
 
@@ -508,6 +510,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
+    heap::retain();
     // Reports name the sources this binary was built from (cli/build.rs), not the working tree
     // it runs in.
     let rev = env!("QCREEP_BUILD_REVISION");

@@ -626,7 +626,8 @@ struct ModelCase {
     layered: bool,
     /// Gradients from one backward through `HybridNet::forward` (the embedding differentiated
     /// through its zero-valued Daleckii–Krein term) instead of the training path
-    /// `HybridNet::loss_and_grads` (at level 2, the deferred adjoint and two backward passes).
+    /// `HybridNet::loss_and_grads` (at level 2, the deferred adjoint and two backward passes; at
+    /// levels 0 and 1, the affine map's closed-form gradient on the host, `hostaffine`).
     single_pass: bool,
     /// Standard deviation of the imaginary parts of the DRU parameters `ω` (complex mode), instead
     /// of `random_params`' near-unitary 0.003: 0.3 is what long PyTorch-mode training drifts
@@ -797,6 +798,8 @@ model_checks! {
     grad_l1, 1, false, false, "eigh", false, false, None, true, 2;
     grad_l1s, 1, false, false, "eigh", true, false, None, true, 2;
     grad_l1c, 1, true, false, "eigh", false, false, None, true, 2;
+    grad_l0_single, 0, false, false, "eigh", false, true, None, true, 2;
+    grad_l1_single, 1, false, false, "eigh", false, true, None, true, 2;
     grad_l2, 2, false, false, "eigh", false, false, None, true, 2;
     grad_l2s, 2, false, false, "eigh", true, false, None, true, 2;
     grad_l2_single, 2, false, false, "eigh", false, true, None, true, 2;
@@ -861,6 +864,8 @@ pub fn catalogue() -> Vec<Check> {
         c("grad.level1", "grad", grad_l1),
         c("grad.level1.layered", "grad", grad_l1s),
         c("grad.level1.complex", "grad", grad_l1c),
+        c("grad.level0.single_pass", "grad", grad_l0_single),
+        c("grad.level1.single_pass", "grad", grad_l1_single),
         c("grad.level2", "grad", grad_l2),
         c("grad.level2.layered", "grad", grad_l2s),
         c("grad.level2.single_pass", "grad", grad_l2_single),

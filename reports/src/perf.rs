@@ -14,13 +14,20 @@
 //!   "calibration_s": f64 | null,    // the calibration GEMM timed beside it (`bench step`'s)
 //!   "valgrind": String,             // valgrind version that counted
 //!   "reason": String | null,        // why a change was accepted (an intended slowdown)
-//!   "machine": String }             // CPU, cores and vector extension that ran the wall
+//!   "machine": String,              // CPU, cores and vector extension that ran the wall
 //!                                   // time (`bench step`'s); absent where `wall_s` is null
 //!                                   // and in records made before 2026-12-17 (an AVX-512 Xeon)
+//!   "presented": String }           // the signature of what the counted children saw (CPUID,
+//!                                   // CPUs, the cache hierarchy gemm read: qcreep_bench::
+//!                                   // present); absent in records made before 2026-12-21
 //! ```
-//! Counts depend on the machine only through the CPU valgrind presents: AVX2 at most (valgrind
-//! runs no AVX-512), so an AVX-512 Xeon and an AVX2 EPYC count the same code. Wall times depend
-//! on it, so the report marks each record whose machine differs from the one before it.
+//! Counts depend on the machine through what the counted process can learn of it: valgrind's
+//! CPUID (AVX2 at most), and the cache hierarchy and CPU count, which gemm and faer read from
+//! sysfs to size their blocking. Since 2026-12-21 the suite presents one fixed CPU and
+//! hierarchy to every child, and each record carries that presentation's signature: the gate
+//! compares a count only with records of the same signature, and the report starts a new
+//! baseline where the signature changes. Wall times depend on the machine itself, so the report
+//! marks each record whose machine differs from the one before it.
 //! The file is rewritten atomically with the new lines appended, so an interrupted `record`
 //! leaves the old history whole.
 use crate::ReportError;
@@ -55,6 +62,9 @@ pub struct PerfRecord {
     /// The machine of the wall time (`None` in records made before the field existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub machine: Option<String>,
+    /// The signature of the presentation the count was made under (`None` before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub presented: Option<String>,
 }
 
 /// Read a history file: every line a `qcreep.perf/1` record (blank lines skipped). A missing
@@ -104,6 +114,12 @@ pub fn last<'a>(history: &'a [PerfRecord], benchmark: &str) -> Option<&'a PerfRe
     history.iter().rev().find(|r| r.benchmark == benchmark)
 }
 
+/// The last record of `benchmark` counted under the presentation of this signature (`None`:
+/// records without one, made before it existed).
+pub fn last_under<'a>(history: &'a [PerfRecord], benchmark: &str, presented: Option<&str>) -> Option<&'a PerfRecord> {
+    history.iter().rev().find(|r| r.benchmark == benchmark && r.presented.as_deref() == presented)
+}
+
 /// The benchmarks of a history, in the order they first appear.
 pub fn benchmarks(history: &[PerfRecord]) -> Vec<String> {
     crate::first_seen(history, |r| r.benchmark.clone())
@@ -148,7 +164,19 @@ pub fn markdown(history: &[PerfRecord], threshold_pct: f64, plots: Option<&str>)
         s.push_str("| revision | recorded | instructions | change | wall s | wall / calibration | flag | reason |\n|---|---|---:|---:|---:|---:|---|---|\n");
         let mut prev: Option<u64> = None;
         let mut prev_machine: Option<&str> = None;
+        let mut prev_presented: Option<Option<&str>> = None;
         for r in rs {
+            // Counts of another presentation are another baseline, not a change of the code.
+            let mut instructions = group_digits(r.instructions);
+            if prev_presented != Some(r.presented.as_deref()) {
+                if prev_presented.is_some() {
+                    prev = None;
+                }
+                if prev_presented.is_some() || r.presented.is_some() {
+                    instructions.push_str(&format!(" (new baseline, presented: {})", r.presented.as_deref().unwrap_or("the host, unprobed")));
+                }
+                prev_presented = Some(r.presented.as_deref());
+            }
             let (change, flag) = match prev {
                 Some(p) => {
                     let c = change_pct(p, r.instructions);
@@ -169,7 +197,7 @@ pub fn markdown(history: &[PerfRecord], threshold_pct: f64, plots: Option<&str>)
                 (Some(w), Some(c)) if c > 0.0 => format!("{:.2}", w / c),
                 _ => "—".into(),
             };
-            s.push_str(&format!("| {} | {} | {} | {change} | {wall} | {norm} | {flag} | {} |\n", r.revision, r.recorded, group_digits(r.instructions), r.reason.as_deref().unwrap_or("")));
+            s.push_str(&format!("| {} | {} | {instructions} | {change} | {wall} | {norm} | {flag} | {} |\n", r.revision, r.recorded, r.reason.as_deref().unwrap_or("")));
             prev = Some(r.instructions);
         }
         s.push('\n');
@@ -231,9 +259,25 @@ pub fn svg(benchmark: &str, history: &[PerfRecord], threshold_pct: f64) -> Resul
             .y_desc("instructions (millions)")
             .draw()
             .map_err(|e| e.to_string())?;
-        chart.draw_series(LineSeries::new(mi.iter().enumerate().map(|(i, &v)| (i as f64, v)), BLUE.stroke_width(2))).map_err(|e| e.to_string())?;
+        // One line per presentation: where it changes the counts start a new baseline (a grey
+        // rule, no line across it, no regression flagged across it).
+        let mut start = 0;
+        for i in 1..=n {
+            if i == n || rs[i].presented != rs[i - 1].presented {
+                chart.draw_series(LineSeries::new((start..i).map(|k| (k as f64, mi[k])), BLUE.stroke_width(2))).map_err(|e| e.to_string())?;
+                if i < n {
+                    let x = i as f64 - 0.5;
+                    chart.draw_series(LineSeries::new([(x, lo - pad), (x, hi + pad)], RGBColor(150, 150, 150).stroke_width(1))).map_err(|e| e.to_string())?;
+                    chart.draw_series(std::iter::once(Text::new("new baseline (presentation)", (x, hi + pad * 0.6), ("sans-serif", 12).into_font().color(&RGBColor(110, 110, 110))))).map_err(|e| e.to_string())?;
+                }
+                start = i;
+            }
+        }
         chart.draw_series(mi.iter().enumerate().map(|(i, &v)| Circle::new((i as f64, v), 4, BLUE.filled()))).map_err(|e| e.to_string())?;
         for i in 1..n {
+            if rs[i].presented != rs[i - 1].presented {
+                continue;
+            }
             let c = change_pct(rs[i - 1].instructions, rs[i].instructions);
             if c > threshold_pct {
                 chart.draw_series(std::iter::once(TriangleMarker::new((i as f64, mi[i]), 9, RED.filled()))).map_err(|e| e.to_string())?;
@@ -273,7 +317,7 @@ mod tests {
     use super::*;
 
     fn rec(b: &str, rev: &str, ir: u64) -> PerfRecord {
-        PerfRecord { schema: PERF_SCHEMA.into(), benchmark: b.into(), revision: rev.into(), recorded: "2026-12-16".into(), instructions: ir, wall_s: Some(0.01), calibration_s: Some(0.02), valgrind: "valgrind-3.19.0".into(), reason: None, machine: None }
+        PerfRecord { schema: PERF_SCHEMA.into(), benchmark: b.into(), revision: rev.into(), recorded: "2026-12-16".into(), instructions: ir, wall_s: Some(0.01), calibration_s: Some(0.02), valgrind: "valgrind-3.19.0".into(), reason: None, machine: None, presented: None }
     }
 
     #[test]
@@ -294,6 +338,15 @@ mod tests {
         let md = markdown(&hm, 1.0, None);
         assert_eq!(md.matches("(machine: X, 2 cores, AVX-512)").count(), 1, "{md}");
         assert!(md.contains("| r4 | 2026-12-16 | 10 | +0.00% | 0.0100 (machine: Y, 2 cores, AVX2) |"), "{md}");
+        // A new presentation starts a new baseline: no change, no flag across it.
+        let under = |r: PerfRecord, p: &str| PerfRecord { presented: Some(p.into()), ..r };
+        let hp = vec![rec("a", "r1", 10), under(rec("a", "r2", 30), "P"), under(rec("a", "r3", 31), "P")];
+        let md = markdown(&hp, 1.0, None);
+        assert!(md.contains("| r2 | 2026-12-16 | 30 (new baseline, presented: P) | — |"), "{md}");
+        assert!(md.contains("| r3 | 2026-12-16 | 31 | +3.33% |") && md.matches("▲ regression").count() == 1, "{md}");
+        assert!(!svg("a", &hp, 1.0).unwrap().contains("+200.0%"), "no flag across the baseline change");
+        assert_eq!(last_under(&hp, "a", None).unwrap().revision, "r1");
+        assert_eq!(last_under(&hp, "a", Some("P")).unwrap().revision, "r3");
         let svg = svg("a", &h, 1.0).unwrap();
         assert!(svg.contains("+3.0%") && svg.starts_with("<svg"), "the regression is labelled on the plot");
     }
