@@ -14,13 +14,14 @@ use std::time::Instant;
 /// The gate's threshold in percent, for every workload whose identical runs repeat within a
 /// quarter of it ([`threshold_for`]). Identical runs of the whole suite under the fixed
 /// presentation (`qcreep bench count --repeat 3`, 2026-12-21, bench/README.md) repeated every count
-/// within 0.003% except `train.level2` (0.055%) and `step.level2` (0.099% over nine runs:
-/// [`spread_pct_of`]); 0.5% stays 5× above the worst spread and flags the ~2% extra pass of
+/// within 0.003% except `step.level2` (0.099% over nine runs) and `train.level2` (0.22% over
+/// four: [`spread_pct_of`], which gets 0.88%); 0.5% flags the ~2% extra pass of
 /// `cli/tests/counted.rs` (measured +1.92%) nearly four times over.
 pub const COUNT_THRESHOLD_PCT: f64 = 0.5;
 
 /// The largest run-to-run spread of any workload's count over identical runs, in percent of the
-/// count (max − min over min): `step.level2`, whose autodiff graph is the largest.
+/// count (max − min over min), of the in-process workloads: `step.level2`, whose autodiff graph
+/// is the largest.
 pub const MEASURED_SPREAD_PCT: f64 = 0.099;
 
 /// The measured spread of identical runs of a workload under the fixed presentation, percent
@@ -30,14 +31,16 @@ pub const MEASURED_SPREAD_PCT: f64 = 0.099;
 pub fn spread_pct_of(name: &str) -> f64 {
     match name {
         "step.level2" => MEASURED_SPREAD_PCT,
-        "train.level2" => 0.055,
+        // 0.055% over three runs of the suite, then +0.216% in the next (`qcreep bench gate` right
+        // after `record`, 1bb2cd6): the whole process, under valgrind for ~60 s, has threads
+        // besides the counted one, whose share grows with the wall time.
+        "train.level2" => 0.22,
         _ => 0.0,
     }
 }
 
 /// The threshold applied to a workload: the gate's, or four times the workload's measured spread
-/// where that is larger (none is today: `step.level2` needs 0.40%), so that identical runs never
-/// alarm.
+/// where that is larger (`train.level2`: 0.88%), so that identical runs never alarm.
 pub fn threshold_for(name: &str, threshold_pct: f64) -> f64 {
     threshold_pct.max(4.0 * spread_pct_of(name))
 }
@@ -233,7 +236,7 @@ mod tests {
     fn the_threshold_sits_between_the_measured_spread_and_a_two_percent_change() {
         for w in crate::counted::WORKLOADS {
             let t = threshold_for(w.name, COUNT_THRESHOLD_PCT);
-            assert!(t >= 4.0 * spread_pct_of(w.name) && spread_pct_of(w.name) <= MEASURED_SPREAD_PCT, "{}", w.name);
+            assert!(t >= 4.0 * spread_pct_of(w.name), "{}", w.name);
         }
         assert!(threshold_for("eigh.ql", COUNT_THRESHOLD_PCT) <= 2.0 / 4.0, "the +2% extra pass is flagged four times over");
         assert_eq!(threshold_for("step.level2", COUNT_THRESHOLD_PCT), COUNT_THRESHOLD_PCT.max(4.0 * MEASURED_SPREAD_PCT));

@@ -205,7 +205,9 @@ fn print_presented(r: &CountsReport) {
     }
 }
 
-fn print_gate(g: &Gate) {
+/// The gate's table; `recording`: the rows are a record's (an incomparable row starts a baseline,
+/// no error).
+fn print_gate(g: &Gate, recording: bool) {
     println!("{:<18} {:>16} {:>16} {:>9} {:>9}  verdict", "workload", "recorded", "now", "change", "threshold");
     for r in &g.rows {
         let (base, change, verdict) = match (r.base, r.change_pct) {
@@ -215,7 +217,7 @@ fn print_gate(g: &Gate) {
         };
         println!("{:<18} {:>16} {:>16} {:>9} {:>8}%  {verdict}{}", r.name, base, r.new, change, r.threshold_pct, r.base_revision.as_ref().map(|v| format!(" (vs {v})")).unwrap_or_default());
     }
-    if g.incomparable() {
+    if g.incomparable() && !recording {
         println!(
             "error: counts are compared only under the same presentation (CPU, CPU count and the cache hierarchy gemm reads); \
              these have no record under this one. Count with the default --present fixed, or record a baseline of the base \
@@ -269,7 +271,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                 let g = compare_counts(&b, &n, threshold.unwrap_or(COUNT_THRESHOLD_PCT));
                 print_presented(&b);
                 print_presented(&n);
-                print_gate(&g);
+                print_gate(&g, false);
                 return Ok(ExitCode::from(exit_code(&g)));
             }
             let (b, n) = (read_report(&base)?, read_report(&new)?);
@@ -320,7 +322,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             };
             let g = gate(&c, &h, threshold);
             print_presented(&c);
-            print_gate(&g);
+            print_gate(&g, false);
             Ok(ExitCode::from(exit_code(&g)))
         }
         BenchCmd::Record { history, reason, exe, revision, only, reps, jobs, present } => {
@@ -339,7 +341,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             let c = count_suite(&ws, &exe, false, jobs, present.mode.into())?;
             let g = gate(&c, &h, COUNT_THRESHOLD_PCT);
             print_presented(&c);
-            print_gate(&g);
+            print_gate(&g, true);
             if g.incomparable() {
                 eprintln!("note: recording a first baseline under this presentation; later counts under it are gated against these records");
             }
