@@ -1,7 +1,8 @@
 //! `qcreep` — the command line (see `CLI.md`). A thin layer over the library crates: argument
 //! parsing, file formats, exit codes. Bad input exits 2 with one line on stderr; a numerical or
 //! conformance failure exits 1.
-// `deny`, not `forbid`: `heap` alone allows it (glibc's `mallopt`, the binary's heap policy).
+// `deny`, not `forbid`: `heap` (glibc's `mallopt`) and `headless` (setting an environment
+// variable before any thread exists) alone allow it.
 #![deny(unsafe_code)]
 
 use qcreep_backends::PrecisionExt;
@@ -19,6 +20,7 @@ use std::process::ExitCode;
 
 mod args;
 mod bench;
+mod headless;
 mod heap;
 mod study;
 mod train;
@@ -511,6 +513,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
 
 fn main() -> ExitCode {
     heap::retain();
+    headless::runtime_dir();
     // Reports name the sources this binary was built from (cli/build.rs), not the working tree
     // it runs in.
     let rev = env!("QCREEP_BUILD_REVISION");

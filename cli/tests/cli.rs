@@ -212,3 +212,23 @@ fn eval_that_overflows_float32_exits_1_naming_the_layer() {
     assert!(err.contains("overflowed float32") && err.contains("first layer with a non-finite output"), "{err}");
     assert!(!y32.exists(), "no output file");
 }
+
+/// A headless machine (no `XDG_RUNTIME_DIR`, as on CI or over ssh): probing the devices, wgpu's
+/// Vulkan stack included, prints no `error:` line. Before `cli/src/headless.rs` libwayland printed
+/// `error: XDG_RUNTIME_DIR is invalid or not set in the environment.` four times here. A folder the
+/// user names is kept.
+#[test]
+fn probing_the_devices_on_a_headless_machine_prints_no_error() {
+    for runtime in [None, Some("/nonexistent-qcreep-runtime")] {
+        let mut c = bin();
+        c.arg("devices").env_remove("XDG_RUNTIME_DIR").env_remove("WAYLAND_DISPLAY");
+        if let Some(r) = runtime {
+            c.env("XDG_RUNTIME_DIR", r);
+        }
+        let o = c.output().unwrap();
+        let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "{err}");
+        assert!(out.contains("wgpu"), "the listing names wgpu: {out}");
+        assert!(!err.contains("error") && !out.contains("error"), "XDG_RUNTIME_DIR {runtime:?}: {err}{out}");
+    }
+}
