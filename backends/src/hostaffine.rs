@@ -25,7 +25,7 @@
 //! `HybridNet::loss_and_grads` takes `Ā, ā` as the head's gradients and seeds autodiff with
 //! `⟨Kc, K̄c⟩ + ⟨β, β̄⟩`, which carries `K̄c, β̄` to both feature layers' parameters (level 0's
 //! kernels, level 1's θ). Checked against the device's autodiff of `forward_collapsed` and against
-//! the float64 reference (`backends/tests/hostaffine.rs`; conformance `grad.level{0,1}` against
+//! the float64 reference (`backends/tests/collapsed.rs::the_host_affine_step_equals_autodiff_of_the_collapsed_map`; conformance `grad.level{0,1}` against
 //! `grad.level{0,1}.single_pass` and `.layered`).
 //!
 //! Multiply–adds a step, `K = 10` outputs, `k = 5`: forward `K·C₁·C·k²·H′W′` (the push-back, 3.1 M

@@ -296,12 +296,9 @@ impl HybridNet {
         let device = x.device();
         let kbar = tensor::<4>(&g.kernel, &[c1, c, ks, ks], &device, p);
         let bbar = tensor::<1>(&g.bias, &[c1], &device, p);
-        let mut sd = if kc.is_tracked() || beta.is_tracked() {
-            let grads = ((kc * kbar).sum() + (beta * bbar).sum()).backward();
-            self.grads_state(&grads)
-        } else {
-            self.to_state().into_iter().map(|(name, a)| (name, HostArray { re: vec![0.0; a.re.len()], im: a.im.map(|im| vec![0.0; im.len()]), shape: a.shape })).collect()
-        };
+        // Untracked (no autodiff device): no pass, every feature gradient zero.
+        let grads = (kc.is_tracked() || beta.is_tracked()).then(|| ((kc * kbar).sum() + (beta * bbar).sum()).backward());
+        let mut sd = self.grads_state_sum(&grads.iter().collect::<Vec<_>>());
         sd.insert("layers.3.weight".into(), HostArray { shape: vec![k, g.head_weight.len() / k], re: g.head_weight, im: None });
         sd.insert("layers.3.bias".into(), HostArray { shape: vec![k], re: g.head_bias, im: None });
         (loss, z, sd)

@@ -436,8 +436,8 @@ pub fn parse_callgrind(text: &str, path: &Path) -> Result<u64, BenchError> {
     v.parse::<u64>().map_err(|_| BenchError::Format { path: path.display().to_string(), what: format!("summary: expected an instruction count, found {v:?}") })
 }
 
-/// How a counting run presents the machine: the mode, the sysfs tree of [`Presentation::Fixed`]
-/// (written by [`Presenter::new`]), and the slot (a CPU) of each parallel job.
+/// How a counting run presents the machine: the mode and the sysfs tree of
+/// [`Presentation::Fixed`] (written by [`Presenter::new`]).
 pub struct Presenter {
     /// Fixed or host.
     pub mode: Presentation,
@@ -457,7 +457,7 @@ impl Presenter {
 }
 
 /// Count one workload with `exe` (a `qcreep` binary) under callgrind, presented as `presenter`
-/// says (on its `slot`-th CPU); `scratch` holds the callgrind file and, for a whole-process
+/// says (on its `slot`-th group of CPUs, `present::apply`); `scratch` holds the callgrind file and, for a whole-process
 /// workload, its dataset and run folder.
 pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool, presenter: &Presenter, slot: usize) -> Result<Counted, BenchError> {
     let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
@@ -497,12 +497,11 @@ pub fn count(w: &Workload, exe: &Path, scratch: &Path, extra_pass: bool, present
 }
 
 /// Count `workloads` with `exe`, `jobs` at a time (each is one single-threaded valgrind
-/// process, job `j` on the `j`-th CPU), presented in `mode`, after a probe of what that
+/// process, job `j` on the `j`-th group of CPUs), presented in `mode`, after a probe of what that
 /// presentation shows (`probe_exe`, this binary: an older `exe` has no probe);
 /// `progress(name, done, total)` after each.
 #[allow(clippy::too_many_arguments)]
 pub fn count_all(workloads: &[&Workload], exe: &Path, probe_exe: &Path, scratch: &Path, extra_pass: bool, jobs: usize, mode: Presentation, progress: &(dyn Fn(&str, usize, usize) + Sync)) -> Result<CountsReport, BenchError> {
-    std::fs::create_dir_all(scratch).map_err(|e| BenchError::Io { path: scratch.display().to_string(), source: e })?;
     let presenter = Presenter::new(mode, scratch)?;
     let presented = crate::present::probe(probe_exe, mode, &presenter.tree)?;
     let next = std::sync::atomic::AtomicUsize::new(0);

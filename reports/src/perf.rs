@@ -109,11 +109,6 @@ pub fn append_history(path: &Path, records: &[PerfRecord]) -> Result<(), ReportE
     crate::write_atomic(path, text.as_bytes())
 }
 
-/// The last record of `benchmark` in a history.
-pub fn last<'a>(history: &'a [PerfRecord], benchmark: &str) -> Option<&'a PerfRecord> {
-    history.iter().rev().find(|r| r.benchmark == benchmark)
-}
-
 /// The last record of `benchmark` counted under the presentation of this signature (`None`:
 /// records without one, made before it existed).
 pub fn last_under<'a>(history: &'a [PerfRecord], benchmark: &str, presented: Option<&str>) -> Option<&'a PerfRecord> {
@@ -328,7 +323,7 @@ mod tests {
         assert_eq!(md.matches("| ▲ regression |").count(), 1, "{md}");
         assert_eq!(md.matches("| ▼ faster |").count(), 1, "{md}");
         assert!(md.find("## a").unwrap() < md.find("## b").unwrap());
-        assert_eq!(last(&h, "a").unwrap().revision, "r4");
+        assert_eq!(last_under(&h, "a", None).unwrap().revision, "r4");
         // A record without a machine (before the field) reads as one.
         let line = r#"{"schema":"qcreep.perf/1","benchmark":"a","revision":"r0","recorded":"2026-12-16","instructions":5,"wall_s":null,"calibration_s":null,"valgrind":"v","reason":null}"#;
         assert_eq!(parse_history(line, Path::new("h.jsonl")).unwrap()[0].machine, None);
