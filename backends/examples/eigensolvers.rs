@@ -6,7 +6,7 @@
 //! `cargo run -p qcreep-backends --example eigensolvers` (the dev profile compiles this crate at
 //! opt-level 3, like the model's own solver calls).
 use qcreep_backends::eigen::{eigh_real_faer, eigh_real_ql};
-use qcreep_backends::eigen_batch::eigh_real_batch_cols;
+use qcreep_backends::eigen::batched::eigh_real_batch_cols;
 use qcreep_params::rng::SplitMix64;
 use std::time::Instant;
 

@@ -14,7 +14,7 @@ use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::PrecisionExt;
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::eigen::eig_general;
-use qcreep_backends::nearly_normal::eig_nearly_normal;
+use qcreep_backends::eigen::nearly_normal::eig_nearly_normal;
 use qcreep_backends::pauli::{ButterflyWht, PauliTransform};
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_params::rng::SplitMix64;

@@ -3,13 +3,13 @@
 //! respect to the head and to the composed feature kernel.
 //!
 //! # Why
-//! There is no activation anywhere (SPEC §1), so the logits are `z = X·U₀ᵀ + o`, with `U₀` the
+//! There is no activation anywhere (docs/spec.md §1), so the logits are `z = X·U₀ᵀ + o`, with `U₀` the
 //! head's 10 rows pushed back through the composed 5×5 feature convolution
 //! ([`crate::model::HybridNet::composed_affine`]) and `o` the offsets the biases make. On the
 //! device, `HybridNet::forward_collapsed` pushes the rows back through both 3×3 layers one after
 //! the other and autodiff differentiates that: ~0.24 GFLOP a step (a `(10, 16, 28, 28)` row
-//! image through 16→32 channels), framework overhead on top, 25–38 ms at batch 200 on two
-//! cores. Through the composed kernel the same map needs a fiftieth of the multiply–adds, and
+//! image through 16→32 channels), framework overhead on top (timed: docs/performance.md, "Design numbers").
+//! Through the composed kernel the same map needs a fiftieth of the multiply–adds, and
 //! none of it needs a graph: this module computes it in float64 with faer's GEMMs.
 //!
 //! # What it computes

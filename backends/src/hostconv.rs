@@ -5,8 +5,7 @@
 //! # Why
 //! On the device the composed 5×5 convolution of a batch of 200 images is 125 MFLOP, but as
 //! im2col + GEMM it writes and reads the `(C·25, B·784)` column matrix, the `(C_1, B·784)` output
-//! and its transposed copy through a ~5 GB/s memory (~27 ms forward, ~13 ms for the kernel
-//! gradient, bench/README.md). The host pass needs the features only a group of samples at a
+//! and its transposed copy through memory (docs/performance.md, "Design numbers"). The host pass needs the features only a group of samples at a
 //! time, to build the data Hamiltonians, and returns only their cotangent: computed where they
 //! are used, one sample's image (4 KB) and feature map (100 KB in float64) stay in cache, and
 //! neither the features nor their cotangent ever exist as batch tensors.

@@ -5,7 +5,7 @@
 //! # Why
 //! The loop `ψ ← U_i V (e^{isΛ} ∘ (Vᵀ ψ))` reads each sample's `V` 20 times forward and 20 times
 //! backward. As batched device products every read streams `V` from memory (13 MB a batch of
-//! 200 in f32; ~2.4 ms a product here, 5 GB/s). Per sample on the host, `V` (64 KB in f32) and
+//! 200 in f32, docs/performance.md, "Design numbers"). Per sample on the host, `V` (64 KB in f32) and
 //! the `L` unitaries (1.3 MB) stay in cache for all 40 products, and the eigendecomposition that
 //! makes `V` is already there.
 //!
@@ -16,7 +16,7 @@
 //! the composed kernel ([`HostRun::forward_conv`], [`crate::hostconv`]), a group of samples at a
 //! time, and the backward returns the kernel's and bias's cotangents instead of `v̄`. The host
 //! pass ([`HostReupload::forward`]), a rayon task a group of 16 samples: the data Hamiltonians,
-//! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen_batch`]), `V`
+//! their float64 eigendecompositions in the SIMD lanes at once ([`crate::eigen::batched`]), `V`
 //! rounded once to the model's dtype; then the loop, a task a group of 4 samples, keeping
 //! `a_i = Vᵀψ_{i−1}` and `w_i = V z_i`. The final states go to the device and
 //! meet zero-valued leaves, so the loss's backward leaves `ψ̄_L` in their gradients.
@@ -193,14 +193,13 @@ pub enum Cotangent<E> {
 }
 
 /// The smallest group the batched solver takes; smaller ones (a batch's last few samples, the
-/// small batches of tests and of the counted suite) go one at a time. A half-group of `c` costs
-/// ~3.8 ms of lockstep work (tridiagonalisation, QL recurrence: the same for 1 or 8 lanes) plus
-/// ~0.6 ms a lane, one at a time ~1.4 ms a matrix (measured before the recurrence ran without
-/// recording, bench/README.md): the lanes pay from 5.
+/// small batches of tests and of the counted suite) go one at a time. A half-group costs a
+/// fixed lockstep part (tridiagonalisation, QL recurrence: the same for 1 or 8 lanes) plus a
+/// part a lane; against one matrix at a time the lanes pay from 5 (docs/performance.md, "Design numbers").
 const BATCHED_FROM: usize = 5;
 
-/// A group of samples' eigendecompositions ([`crate::eigen_batch`], up to
-/// [`crate::eigen_batch::Real::GROUP`] float64 matrices, two lane vectors): the data
+/// A group of samples' eigendecompositions ([`crate::eigen::batched`], up to
+/// [`crate::eigen::batched::Real::GROUP`] float64 matrices, two lane vectors): the data
 /// Hamiltonians `(M + Mᵀ)/2` of their zero-padded features (`v`, `count·features`), `λ`, and `V`,
 /// `Vᵀ` rounded once to the model's dtype.
 fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &[F], lam: &mut [f64], vv: &mut [E], vt: &mut [E]) {
@@ -220,9 +219,9 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
             cg.copy_from_slice(&c);
         }
     } else {
-        let mut out: Vec<crate::eigen_batch::GroupOut<'_>> =
-            lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen_batch::GroupOut { lam, v_cols }).collect();
-        crate::eigen_batch::eigh_group_rows::<f64>(
+        let mut out: Vec<crate::eigen::batched::GroupOut<'_>> =
+            lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen::batched::GroupOut { lam, v_cols }).collect();
+        crate::eigen::batched::eigh_group_rows::<f64>(
             n,
             |g, buf| {
                 for i in 0..n {
@@ -471,7 +470,7 @@ impl<E: Elem> HostReupload<E> {
         let (mut lam, mut vv, mut vt) = (vec![0.0; b * n], vec![E::of(0.0); b * nn], vec![E::of(0.0); b * nn]);
         let (_, (u, extra)) = rayon::join(
             || {
-                let w = <f64 as crate::eigen_batch::Real>::GROUP;
+                let w = <f64 as crate::eigen::batched::Real>::GROUP;
                 let tasks: Vec<_> = chunks(&mut lam, w * n).into_iter().zip(chunks(&mut vv, w * nn)).zip(chunks(&mut vt, w * nn)).enumerate().collect();
                 tasks.into_par_iter().for_each(|(g, ((lam, vv), vt))| match &src {
                     Source::Features(v) => decompose_group(n, features, &v[g * w * features..((g + 1) * w * features).min(v.len())], lam, vv, vt),
@@ -712,7 +711,7 @@ impl HostRun {
     pub fn forward<X: Send>(features: &Tensor<2>, unitaries: impl FnOnce() -> (CTensor<3>, X) + Send, qubits: usize, layers: usize, s: f64) -> (CTensor<2>, Self, (CTensor<3>, X)) {
         let [b, f] = features.dims();
         // The features read in their stored dtype (a float64 copy of the batch's 2.5 M entries
-        // cost ~10 ms, most of it page faults).
+        // costs page faults, docs/performance.md).
         let data = features.to_data();
         let widened: Vec<f64>;
         let v: Feats<'_> = match (data.as_slice::<f32>(), data.as_slice::<f64>()) {

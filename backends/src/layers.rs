@@ -16,13 +16,13 @@ use std::sync::Arc;
 /// How FlippedQuanv3x3 is evaluated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum QuanvPath {
-    /// An ordinary conv2d with the derived kernel `K[o,c,j,k] = Re(conj φ_j φ_k)/C_in` (SPEC §3).
+    /// An ordinary conv2d with the derived kernel `K[o,c,j,k] = Re(conj φ_j φ_k)/C_in` (docs/spec.md §3).
     Fast,
     /// The observable `O(x) = (M + Mᵀ)/2` built for every patch and `Re⟨φ|O|φ⟩` evaluated.
     Literal,
 }
 
-/// Which embedding and readout the DataReUploadingLinear follows (SPEC §5).
+/// Which embedding and readout the DataReUploadingLinear follows (docs/spec.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Convention {
     /// `W = expm(−i H_M/(2L))`, readout `⟨ψ|(P_k ⊗ I_8)|ψ⟩`.
@@ -31,14 +31,44 @@ pub enum Convention {
     Code,
 }
 
-impl Convention {
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Convention::Paper => "paper",
-            Convention::Code => "code",
+/// `name()`, `ALL`, `FromStr` and `Display` for an option enum, by the names users type and
+/// files hold (`metrics.json`, study files): one list, so the three cannot disagree.
+macro_rules! named_options {
+    ($ty:ident, $what:literal, [$($variant:ident => $name:literal),+ $(,)?]) => {
+        impl $ty {
+            /// Every option, in the order the help lists them.
+            pub const ALL: &'static [$ty] = &[$($ty::$variant),+];
+
+            /// The name users type and files hold.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name),+
+                }
+            }
         }
-    }
+
+        impl std::str::FromStr for $ty {
+            type Err = crate::BackendError;
+
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                Self::ALL.iter().copied().find(|o| o.name() == s).ok_or_else(|| {
+                    let names: Vec<&str> = Self::ALL.iter().map(|o| o.name()).collect();
+                    crate::BackendError::format($what, format!("expected one of {}, found {s:?}", names.join(", ")))
+                })
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
+named_options!(Convention, "convention", [Code => "code", Paper => "paper"]);
+
+impl Convention {
     /// `s` in `W = expm(i s H_M)`.
     pub fn embedding_scale(self, layers: usize) -> f64 {
         match self {
@@ -63,64 +93,73 @@ pub struct Primitives {
     pub conv: ConvPath,
 }
 
-/// The data embeddings by name (`--embedding`): `eigh` (host eigendecomposition, and the whole
-/// re-upload loop on the host with a hand-written adjoint, [`crate::hostdru`]; the default),
-/// `eigh-tensor` (the same factors, the loop in device tensors, the Daleckii–Krein adjoint
-/// deferred, [`crate::eigen`]) and `taylor` (device-resident Taylor series, float64 on the device
-/// for float32 models).
-pub const EMBEDDINGS: [&str; 3] = ["eigh", "eigh-tensor", "taylor"];
+/// The data embedding of the level-2 head (`--embedding`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Embedding {
+    /// Host eigendecomposition, and the whole re-upload loop on the host with a hand-written
+    /// adjoint ([`crate::hostdru`]; the default).
+    Eigh,
+    /// The same factors, the loop in device tensors, the Daleckii–Krein adjoint deferred
+    /// ([`crate::eigen`]).
+    EighTensor,
+    /// Device-resident Taylor series (float64 on the device for float32 models).
+    Taylor,
+}
 
-/// The SU(N) exponentials by name (`--expm`): `eigh` (a Hermitian eigendecomposition on the
-/// host for real parameters; for drifted complex ones a general eigendecomposition, by Newton
-/// refinement from the Hermitian part's eigenvectors and faer's general solver where that
-/// declines, and Taylor for nearly defective ones; the default), `eigh-faer` (the same with
-/// faer's general solver for every drifted generator, to diff and benchmark against) and
-/// `taylor`.
-pub const EXPMS: [&str; 3] = ["eigh", "eigh-faer", "taylor"];
+named_options!(Embedding, "embedding", [Eigh => "eigh", EighTensor => "eigh-tensor", Taylor => "taylor"]);
+
+/// The SU(N) exponential (`--expm`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Expm {
+    /// A Hermitian eigendecomposition on the host for real parameters; for drifted complex ones
+    /// a general eigendecomposition, by Newton refinement from the Hermitian part's eigenvectors
+    /// and faer's general solver where that declines, and Taylor for nearly defective ones (the
+    /// default).
+    Eigh,
+    /// The same with faer's general solver for every drifted generator, to diff and benchmark
+    /// against.
+    EighFaer,
+    /// The Taylor series with scaling and squaring.
+    Taylor,
+}
+
+named_options!(Expm, "expm", [Eigh => "eigh", EighFaer => "eigh-faer", Taylor => "taylor"]);
 
 impl Default for Primitives {
     fn default() -> Self {
-        Self::named(DEFAULT_EMBEDDING, DEFAULT_EXPM, DEFAULT_CONV).expect("the default names exist")
+        Self::new(DEFAULT_EMBEDDING, DEFAULT_EXPM, DEFAULT_CONV)
     }
 }
 
-/// The default data embedding (`--embedding`).
-pub const DEFAULT_EMBEDDING: &str = "eigh";
+/// The default data embedding.
+pub const DEFAULT_EMBEDDING: Embedding = Embedding::Eigh;
 
-/// The default SU(N) exponential (`--expm`).
-pub const DEFAULT_EXPM: &str = "eigh";
+/// The default SU(N) exponential.
+pub const DEFAULT_EXPM: Expm = Expm::Eigh;
 
 /// The default convolution path (chosen by `qcreep bench step`, see bench/README.md).
-pub const DEFAULT_CONV: &str = "collapsed";
+pub const DEFAULT_CONV: ConvPath = ConvPath::Collapsed;
 
 impl Primitives {
     /// The Taylor-series primitives everywhere (the device-resident path: wgpu, cuda).
     pub fn taylor() -> Self {
-        Self::named("taylor", "taylor", DEFAULT_CONV).expect("the names exist")
+        Self::new(Embedding::Taylor, Expm::Taylor, DEFAULT_CONV)
     }
 
-    /// The primitives by name (see [`EMBEDDINGS`], [`EXPMS`], [`CONVS`]).
-    pub fn named(embedding: &str, expm: &str, conv: &str) -> Result<Self, crate::BackendError> {
-        let conv = match conv {
-            "gemm" => ConvPath::Gemm,
-            "burn" => ConvPath::Burn,
-            "collapsed" => ConvPath::Collapsed,
-            c => return Err(crate::BackendError::format("--conv", format!("expected one of {}, found {c:?}", CONVS.join(", ")))),
-        };
+    /// The primitives these options name.
+    pub fn new(embedding: Embedding, expm: Expm, conv: ConvPath) -> Self {
         let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };
         let embed: Arc<dyn DataEmbedding> = match embedding {
-            "eigh" => Arc::new(crate::hostdru::EighHostLoop),
-            "eigh-tensor" => Arc::new(crate::eigen::EighEmbedding),
-            "taylor" => Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
-            e => return Err(crate::BackendError::format("--embedding", format!("expected one of {}, found {e:?}", EMBEDDINGS.join(", ")))),
+            Embedding::Eigh => Arc::new(crate::hostdru::EighHostLoop),
+            Embedding::EighTensor => Arc::new(crate::eigen::EighEmbedding),
+            Embedding::Taylor => Arc::new(TaylorRealEmbedding { precision: ExpPrecision::PromoteF64 }),
         };
         let expm: Arc<dyn MatrixExp> = match expm {
-            "eigh" => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::NewtonThenFaer }),
-            "eigh-faer" => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::Faer }),
-            "taylor" => Arc::new(taylor),
-            e => return Err(crate::BackendError::format("--expm", format!("expected one of {}, found {e:?}", EXPMS.join(", ")))),
+            Expm::Eigh => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::NewtonThenFaer }),
+            Expm::EighFaer => Arc::new(crate::eigen::EighExp { fallback: taylor, general: crate::eigen::GeneralEig::Faer }),
+            Expm::Taylor => Arc::new(taylor),
         };
-        Ok(Self { expm, pauli: Arc::new(ButterflyWht), embed, quanv: QuanvPath::Fast, conv })
+        Self { expm, pauli: Arc::new(ButterflyWht), embed, quanv: QuanvPath::Fast, conv }
     }
 }
 
@@ -144,8 +183,7 @@ pub enum ConvPath {
     Collapsed,
 }
 
-/// The convolution paths by name (`--conv`).
-pub const CONVS: [&str; 3] = ["collapsed", "burn", "gemm"];
+named_options!(ConvPath, "conv", [Collapsed => "collapsed", Burn => "burn", Gemm => "gemm"]);
 
 /// 3×3 cross-correlation, stride 1, no padding ([`conv_square`] with a 3×3 kernel).
 ///
@@ -159,9 +197,9 @@ pub fn conv3x3(path: ConvPath, x: Tensor<4>, w: Tensor<4>, bias: Tensor<1>) -> T
 ///
 /// An untracked input with at most 3 channels (the images entering the first layer, or the
 /// composed 5×5 feature stack of level 2: only the weight gradient is needed) goes through
-/// [`im2col_images`] under [`ConvPath::Collapsed`]: 19 ms against Burn's 48 ms for the first
-/// 3×3 layer's forward + weight gradient at batch 200 (flex, 1 → 32 channels, 32×32;
-/// bench/README.md).
+/// [`im2col_images`] under [`ConvPath::Collapsed`]: faster than Burn's conv2d for the first 3×3
+/// layer's forward + weight gradient at batch 200 (flex, 1 → 32 channels, 32×32; `qcreep bench
+/// step --conv burn` against the default, (docs/performance.md, "Design numbers")).
 ///
 /// # Shapes
 /// `x (B, C_in, H, W)`, `w (C_out, C_in, k, k)`, `bias (C_out)` → `(B, C_out, H−k+1, W−k+1)`.
@@ -251,7 +289,7 @@ impl Linear {
     }
 }
 
-/// FlippedQuanv3x3 (SPEC §3): `y[o] = (1/C_in) Σ_c Re⟨φ_oc|O(patch_c)|φ_oc⟩ + bias[o]`.
+/// FlippedQuanv3x3 (docs/spec.md §3): `y[o] = (1/C_in) Σ_c Re⟨φ_oc|O(patch_c)|φ_oc⟩ + bias[o]`.
 #[derive(Module, Debug)]
 pub struct FlippedQuanv3x3 {
     /// `Re θ`, `(C_out, C_in, 15)`.
@@ -368,7 +406,7 @@ impl FlippedQuanv3x3 {
     }
 }
 
-/// DataReUploadingLinear (SPEC §4): `ψ ← SU(2^n)(ω_i)·(W·ψ)`, `L` times, then the readout.
+/// DataReUploadingLinear (docs/spec.md §4): `ψ ← SU(2^n)(ω_i)·(W·ψ)`, `L` times, then the readout.
 #[derive(Module, Debug)]
 pub struct DataReUploadingLinear {
     /// `Re ω`, `(L, 4^n − 1)`.
@@ -415,7 +453,8 @@ impl DataReUploadingLinear {
     /// `ω̄` by the host adjoint of the Pauli transform ([`crate::pauli::generator_adjoint`],
     /// the adjoint of either [`crate::pauli::PauliTransform`]), then `⟨ω, ω̄⟩`, so that autodiff
     /// only runs back to the parameters themselves (its backward through the transform's gathers
-    /// and butterflies took ~12 ms a level-2 step). `None` when `ω` is not tracked.
+    /// and butterflies is a visible part of a level-2 step, (docs/performance.md, "Design numbers")). `None` when `ω` is not
+    /// tracked.
     ///
     /// # Shapes
     /// `ubar (L, 2^n, 2^n)` complex.

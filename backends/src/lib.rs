@@ -11,11 +11,10 @@
 //! - [`primitives`]: the interfaces of the quantum primitives ([`primitives::MatrixExp`],
 //!   [`primitives::DataEmbedding`]) and the embedded operator they hand to the layers;
 //! - [`expm`]: their Taylor implementations;
-//! - [`eigen`]: their eigendecomposition implementations (Daleckii–Krein backward) and the two
-//!   per-matrix host eigensolvers; [`eigen_batch`]: the batched one (several matrices in the
-//!   SIMD lanes); [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
-//! - [`nearly_normal`]: the general eigendecomposition of nearly normal generators (the
-//!   complex-parameter mode) by Newton refinement, beside faer's general solver;
+//! - [`eigen`]: the eigensolvers grouped by algorithm (the per-matrix QL, the batched solver in
+//!   the SIMD lanes, faer's, the nearly-normal Newton refinement of drifted complex generators)
+//!   and the primitives' eigendecomposition implementations on them (Daleckii–Krein backward);
+//!   [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
 //! - [`hostaffine`]: levels 0 and 1 as the affine map they are, its loss gradient in closed form
 //!   on the host (the training step);
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
@@ -30,18 +29,15 @@
 pub mod complex;
 pub mod device;
 pub mod eigen;
-pub mod eigen_batch;
 pub mod error;
 pub mod expm;
 pub mod factored;
-mod faer_evd;
 pub mod hostaffine;
 pub mod hostconv;
 pub mod hostdru;
 pub mod layers;
 pub mod loss;
 pub mod model;
-pub mod nearly_normal;
 pub mod pauli;
 pub mod primitives;
 

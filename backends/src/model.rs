@@ -1,4 +1,4 @@
-//! HybridNet (SPEC §1), levels 0, 1 and 2, as one Burn module written once for every device.
+//! HybridNet (docs/spec.md §1), levels 0, 1 and 2, as one Burn module written once for every device.
 use crate::layers::{Conv3x3, ConvPath, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
 use crate::BackendError;
 use crate::device::{Precision, PrecisionExt, host};
@@ -28,7 +28,7 @@ impl Feature {
     }
 
     /// The layer as the affine map it is: the 3×3 kernel (Conv2d's weight, or FlippedQuanv3x3's
-    /// derived kernel, SPEC §3) and the bias actually added.
+    /// derived kernel, docs/spec.md §3) and the bias actually added.
     ///
     /// # Shapes
     /// → `(C_out, C_in, 3, 3)`, `(C_out,)`.
@@ -182,7 +182,7 @@ impl HybridNet {
 
     /// Forward pass of a model with a linear head, as the one affine map it is.
     ///
-    /// There is no activation anywhere (SPEC §1), so with `F_l(x) = K_l ⋆ x + b_l` and the head
+    /// There is no activation anywhere (docs/spec.md §1), so with `F_l(x) = K_l ⋆ x + b_l` and the head
     /// `z = A·vec(F_1(F_0(x))) + a`,
     /// `z_k = ⟨F_0ᵀ F_1ᵀ A_k, x⟩ + a_k + ⟨A_k, b_1⟩ + ⟨F_1ᵀ A_k, b_0⟩`, where `A_k` is row `k`
     /// of the head seen as a `(C_1, H−4, W−4)` image and `F_lᵀ` is the adjoint convolution

@@ -1,4 +1,4 @@
-//! The generator `Σ_j θ_j G_j` on Burn tensors through the fast Pauli transform (SPEC §2),
+//! The generator `Σ_j θ_j G_j` on Burn tensors through the fast Pauli transform (docs/spec.md §2),
 //! never through a dense `(4^n − 1) × 2^n × 2^n` basis:
 //! `H[c ⊕ x, c] = Σ_z θ(x, z) · i^{|x∧z|} · (−1)^{|z∧c|}`, a length-`2^n` Walsh–Hadamard
 //! transform for each X-mask `x`.

@@ -10,7 +10,7 @@
 //!   ([`crate::factored::EigenEmbedded`]).
 //!
 //! The layers ([`crate::layers`]) hold the primitives as trait objects, chosen by name
-//! ([`crate::layers::Primitives::named`]).
+//! ([`crate::layers::Primitives::new`]).
 use crate::complex::CTensor;
 use crate::factored::EigenEmbedded;
 use burn::tensor::Tensor;

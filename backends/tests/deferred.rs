@@ -10,7 +10,7 @@ use qcreep_backends::PrecisionExt;
 use burn::tensor::{Tensor, TensorData};
 use qcreep_backends::Precision;
 use qcreep_backends::device::DeviceName;
-use qcreep_backends::layers::{ConvPath, Primitives};
+use qcreep_backends::layers::{ConvPath, Embedding, Expm, Primitives};
 use qcreep_backends::model::{HybridNet, ModelOptions};
 use qcreep_params::rng::SplitMix64;
 use qcreep_backends::loss::backward_cross_entropy;
@@ -40,7 +40,7 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
         (1, ParamDtype::Complex, ConvPath::Collapsed, 3e-3),
         (1, ParamDtype::Complex, ConvPath::Collapsed, 0.1),
     ];
-    for (embedding, (c, dtype, conv, drift)) in ["eigh", "eigh-tensor"].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
+    for (embedding, (c, dtype, conv, drift)) in [Embedding::Eigh, Embedding::EighTensor].into_iter().flat_map(|e| cases.map(|k| (e, k))) {
         let mut sd = init_params(2, c, dtype, Init::Torch, 5 + c as u64, p);
         if drift > 0.0 {
             let mut r = SplitMix64(29);
@@ -53,7 +53,7 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
         let b = 19;
         let x: Vec<f64> = (0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect();
         let labels: Vec<usize> = (0..b).map(|i| (i * 7 + 1) % 10).collect();
-        let mut prims = Primitives::named(embedding, "eigh", "collapsed").unwrap();
+        let mut prims = Primitives::new(embedding, Expm::Eigh, ConvPath::Collapsed);
         prims.conv = conv;
         let opts = ModelOptions { prims, ..Default::default() };
         let model = HybridNet::from_state(2, &sd, &device, p, &opts).unwrap();

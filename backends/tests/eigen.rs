@@ -3,7 +3,7 @@
 //! eigenvalues of the Newton refinement against faer's) and the divided differences against
 //! their definition.
 use qcreep_backends::eigen::{eigh_hermitian, eigh_real, eigh_real_faer, eigh_real_ql, phases_and_divided_differences};
-use qcreep_backends::eigen_batch::{eigh_group, eigh_real_batch_cols, eigh_real_batched, GroupOut, Real};
+use qcreep_backends::eigen::batched::{eigh_group, eigh_real_batch_cols, eigh_real_batched, GroupOut, Real};
 use qcreep_params::rng::SplitMix64;
 
 /// `(‖AV − VΛ‖_F/‖A‖_F, ‖VᵀV − I‖_F/√n)` (the residual absolute where `A = 0`).
@@ -415,7 +415,7 @@ fn drifted_catalogue() -> Vec<(String, usize, Vec<f64>, Vec<f64>, bool)> {
 fn nearly_normal_refinement_matches_the_general_solver_and_declines_far_from_normal() {
     use faer::c64;
     use qcreep_backends::eigen::eig_general;
-    use qcreep_backends::nearly_normal::eig_nearly_normal;
+    use qcreep_backends::eigen::nearly_normal::eig_nearly_normal;
     let mut failures = Vec::new();
     for (name, n, re, im, accept) in drifted_catalogue() {
         let got = eig_nearly_normal(n, &re, &im);

@@ -1,4 +1,4 @@
-//! The counted suite (issue 18): fixed small workloads over every hot path, counted in executed
+//! The counted suite: fixed small workloads over every hot path, counted in executed
 //! instructions under valgrind's callgrind instead of timed, so that a 1–2% change is visible on a
 //! shared, noisy machine. Wall time stays the gate for the gross cases ([`crate::compare`]); counts
 //! miss memory stalls and threading, so they complement it.
@@ -36,6 +36,7 @@ use crate::BenchError;
 use crate::present::{FIXED_CACHES, FIXED_CPUS, Presentation, Presented};
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_backends::PrecisionExt;
+use qcreep_params::FLAT_FEATURES;
 use qcreep_backends::complex::CTensor;
 use qcreep_backends::eigen::{EighExp, eigh_real_ql};
 use qcreep_backends::layers::{Convention, DataReUploadingLinear, Primitives};
@@ -239,7 +240,7 @@ fn eigh_group(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let n = 128;
     let flat: Vec<f64> = eigh_matrices(n).concat();
     Ok(Box::new(move || {
-        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
+        let (lam, _) = qcreep_backends::eigen::batched::eigh_real_batch_cols_f64(n, &flat);
         (0..8).map(|g| lam[g * n + n - 1]).sum()
     }))
 }
@@ -257,7 +258,7 @@ fn eigh_group16(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
         })
         .collect();
     Ok(Box::new(move || {
-        let (lam, _) = qcreep_backends::eigen_batch::eigh_real_batch_cols_f64(n, &flat);
+        let (lam, _) = qcreep_backends::eigen::batched::eigh_real_batch_cols_f64(n, &flat);
         (0..16).map(|g| lam[g * n + n - 1]).sum()
     }))
 }
@@ -274,7 +275,7 @@ fn hostdru(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
         convention: Convention::Code,
         prims: Primitives::default(),
     };
-    let v = tensor(values(2 * 12544, 3, 1.0), [2, 12544], &ad).require_grad();
+    let v = tensor(values(2 * FLAT_FEATURES, 3, 1.0), [2, FLAT_FEATURES], &ad).require_grad();
     Ok(Box::new(move || {
         let (psi, run, _) = qcreep_backends::hostdru::HostRun::forward(&v, || (layer.unitaries(), ()), 7, 10, 0.1);
         let (vbar, ubar) = run.backward(&psi, &v, |u| first(u.re.sum()));
@@ -528,7 +529,7 @@ pub fn count_all(workloads: &[&Workload], exe: &Path, probe_exe: &Path, scratch:
 
 /// Read a `qcreep.counts/1` report.
 pub fn read_counts(path: &Path) -> Result<CountsReport, BenchError> {
-    crate::read_versioned(path, COUNTS_SCHEMA, |r: &CountsReport| &r.schema)
+    Ok(qcreep_reports::read_versioned(path, COUNTS_SCHEMA, |r: &CountsReport| &r.schema)?)
 }
 
 /// A scratch folder for one counting run.

@@ -1,4 +1,4 @@
-//! The counted gate and the history's records (issue 18): `qcreep bench gate` compares a run of
+//! The counted gate and the history's records: `qcreep bench gate` compares a run of
 //! the counted suite ([`crate::counted`]) with the last committed record of each workload in the
 //! history (`reports/perf/history.jsonl`, `qcreep_reports::perf`); `qcreep bench record` appends
 //! this revision's counts with their wall times, and refuses a flagged slowdown unless a reason is

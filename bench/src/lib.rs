@@ -9,9 +9,7 @@
 //! - [`history`]: the counted gate against the committed history and its records
 //!   (`qcreep bench gate`, `record`; the history's schema and rendering are
 //!   `qcreep_reports::perf`);
-//! - [`design`]: the discrepancy study's anchors, one-factor variants and cells (issue 9);
-//! - [`study`]: `qcreep study`: running cells resumably, collecting, Slurm job arrays;
-//! - [`claim`]: claims on study cells, so that no cell is run by two processes at once;
+//! - [`tracker`]: the counted suite and the step bench in benchmark trackers' JSON;
 //! - criterion benches (`cargo bench -p qcreep-bench`) time the primitives that dominate a
 //!   training step, per device, with the device synchronised inside the timed closure (a host
 //!   read-back of one element).
@@ -27,14 +25,12 @@
 
 use qcreep_backends::expm::{TaylorPlan, plan, unit_roundoff};
 
-pub mod claim;
 pub mod compare;
 pub mod counted;
-pub mod design;
 pub mod history;
 pub mod present;
 pub mod step;
-pub mod study;
+pub mod tracker;
 
 /// Everything that can go wrong in a benchmark.
 #[derive(Debug, thiserror::Error)]
@@ -88,15 +84,4 @@ pub fn embedding_flop(n: usize, p: TaylorPlan) -> f64 {
 /// The plan for `‖sH‖₁ = norm` in float64 working precision.
 pub fn plan_f64(norm: f64) -> TaylorPlan {
     plan(norm, unit_roundoff(burn::tensor::DType::F64))
-}
-
-/// Read a versioned JSON file whose `schema` must be `schema` (study files, `qcreep.counts/1`).
-pub(crate) fn read_versioned<T: serde::de::DeserializeOwned>(p: &std::path::Path, schema: &str, schema_of: impl Fn(&T) -> &String) -> Result<T, BenchError> {
-    let path = p.display().to_string();
-    let text = std::fs::read_to_string(p).map_err(|e| BenchError::Io { path: path.clone(), source: e })?;
-    let v: T = serde_json::from_str(&text).map_err(|e| BenchError::Format { path: path.clone(), what: format!("not a {schema} file: {e}") })?;
-    if schema_of(&v) != schema {
-        return Err(BenchError::Format { path, what: format!("schema: expected {schema}, found {}", schema_of(&v)) });
-    }
-    Ok(v)
 }

@@ -25,6 +25,8 @@ use crate::BenchError;
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_data::datasets::Dataset;
 use qcreep_train::{ParamDtype, Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_backends::layers::{ConvPath, Embedding, Expm};
+use qcreep_params::FLAT_FEATURES;
 use qcreep_backends::{DeviceName, Precision};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -47,12 +49,12 @@ pub struct StepConfig {
     pub steps: usize,
     /// Untimed steps first.
     pub warmup: usize,
-    /// Data embedding name (`eigh`, `taylor`).
-    pub embedding: String,
-    /// SU(N) exponential name (`eigh`, `taylor`).
-    pub expm: String,
-    /// Convolution path (`gemm`, `burn`).
-    pub conv: String,
+    /// Data embedding.
+    pub embedding: Embedding,
+    /// SU(N) exponential.
+    pub expm: Expm,
+    /// Convolution path.
+    pub conv: ConvPath,
     /// Real or complex quantum parameters (complex: the authors' PyTorch mode).
     pub param_dtype: ParamDtype,
 }
@@ -168,29 +170,29 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   one 5×5 convolution of the image, `2·B·28²·16·25·C` forward and once more for its weight
 ///   gradient (the images are not tracked, and the intermediate map does not exist), plus the
 ///   kernel composition (`2·C·32·16·81`, negligible).
-pub fn step_flops(level: u8, batch: usize, embedding: &str, conv: &str) -> f64 {
+pub fn step_flops(level: u8, batch: usize, embedding: Embedding, conv: ConvPath) -> f64 {
     let b = batch as f64;
     let f1 = 2.0 * b * 900.0 * 32.0 * 9.0;
     let f2 = 2.0 * b * 784.0 * 16.0 * 9.0 * 32.0;
     let convs = 3.0 * f2 + 2.0 * f1;
     let n = 128f64;
-    if level < 2 && conv == "collapsed" {
+    if level < 2 && conv == ConvPath::Collapsed {
         let push_back = 2.0 * 10.0 * 16.0 * 25.0 * 784.0;
         let compose = 2.0 * 32.0 * 16.0 * 81.0;
         let params = 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0;
         return 3.0 * compose + 3.0 * push_back + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params;
     }
     let (head, params) = if level < 2 {
-        (3.0 * 2.0 * b * 12544.0 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)
+        (3.0 * 2.0 * b * FLAT_FEATURES as f64 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)
     } else {
         let per_sample = match embedding {
-            "taylor" => 3.0 * crate::embedding_flop(128, crate::plan_f64(10.0)),
+            Embedding::Taylor => 3.0 * crate::embedding_flop(128, crate::plan_f64(10.0)),
             _ => 13.0 * n.powi(3) + (2.0 * 2.0 * 2.0 * 2.0 + 2.0 * 2.0) * 10.0 * n * n,
         } + 3.0 * 10.0 * 4.0 * 2.0 * n * n;
         let su = 10.0 * (4.0 * 9.0 * n.powi(3) + 8.0 * 8.0 * n.powi(3));
         (b * per_sample + su, 163_830.0 + 10.0 + 32.0 * 15.0 + 512.0 * 15.0)
     };
-    let convs = if level == 2 && conv == "collapsed" { 2.0 * (2.0 * b * 784.0 * 16.0 * 25.0) + 2.0 * 32.0 * 16.0 * 81.0 } else { convs };
+    let convs = if level == 2 && conv == ConvPath::Collapsed { 2.0 * (2.0 * b * 784.0 * 16.0 * 25.0) + 2.0 * 32.0 * 16.0 * 81.0 } else { convs };
     convs + head + 10.0 * params
 }
 
@@ -290,9 +292,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     tc.batch = cfg.batch;
     tc.device = cfg.device.as_str().into();
     tc.dtype = cfg.precision.name().into();
-    tc.embedding = cfg.embedding.clone();
-    tc.expm = cfg.expm.clone();
-    tc.conv = cfg.conv.clone();
+    (tc.embedding, tc.expm, tc.conv) = (cfg.embedding, cfg.expm, cfg.conv);
     tc.param_dtype = cfg.param_dtype;
     let mut trainer = Trainer::new(tc, 1, device.clone())?;
     let data = synthetic(cfg.batch, 0);
@@ -313,7 +313,7 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     }
     let median = quantile(&times, 0.5);
     let fastest = quantile(&times, 0.0);
-    let flops = step_flops(cfg.level, cfg.batch, &cfg.embedding, &cfg.conv);
+    let flops = step_flops(cfg.level, cfg.batch, cfg.embedding, cfg.conv);
     let gemm_n = 1024;
     let peak = 2.0 * (gemm_n as f64).powi(3) / time_gemm(&device, gemm_n, 5) / 1e9;
     let cal = calibration(&device);
@@ -326,9 +326,9 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
         batch: cfg.batch,
         device: cfg.device.as_str().into(),
         dtype: cfg.precision.name().into(),
-        embedding: cfg.embedding.clone(),
-        expm: cfg.expm.clone(),
-        conv: cfg.conv.clone(),
+        embedding: cfg.embedding.name().into(),
+        expm: cfg.expm.name().into(),
+        conv: cfg.conv.name().into(),
         param_dtype: param_dtype_name(cfg.param_dtype).into(),
         steps: cfg.steps,
         warmup: cfg.warmup,

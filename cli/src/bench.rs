@@ -1,4 +1,4 @@
-//! `qcreep bench step`, `compare`, `count`, `gate`, `record` and `report` (CLI.md): argument
+//! `qcreep bench step`, `compare`, `count`, `gate`, `record` and `report` (docs/cli.md): argument
 //! handling, progress bars, tables, files. The timing, the counting and the gates are
 //! `qcreep_bench`; the history's schema and rendering are `qcreep_reports::perf`.
 use anyhow::{Result, bail};
@@ -9,6 +9,8 @@ use qcreep_bench::counted::{COUNTS_SCHEMA, CountsReport, Kind, WORKLOADS, Worklo
 use qcreep_bench::history::{COUNT_THRESHOLD_PCT, Gate, compare_counts, exit_code, gate, records, spread_pct, wall_times};
 use qcreep_bench::present::Presentation;
 use qcreep_bench::step::{StepConfig, run as run_steps};
+use qcreep_bench::tracker::{counts_metrics, step_metrics};
+use qcreep_reports::tracker::{TrackerFormat, render};
 use qcreep_reports::perf::{append_history, benchmarks, file_stem, markdown, read_history, svg};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -22,10 +24,10 @@ pub enum BenchCmd {
         level: u8,
         #[arg(long, default_value_t = 200)]
         batch: usize,
-        #[arg(long, default_value = "flex")]
-        device: String,
-        #[arg(long, default_value = "f32")]
-        dtype: String,
+        #[arg(long, default_value = "flex", value_parser = crate::args::device)]
+        device: DeviceName,
+        #[arg(long, default_value = "f32", value_parser = crate::args::dtype)]
+        dtype: Precision,
         /// Timed steps (the median and spread are over these).
         #[arg(long, default_value_t = 5)]
         steps: usize,
@@ -41,6 +43,8 @@ pub enum BenchCmd {
         /// Write the `qcreep.bench/1` report here.
         #[arg(long)]
         json: Option<PathBuf>,
+        #[command(flatten)]
+        tracker: TrackerArgs,
     },
     /// Exit 1 when NEW is slower than BASE beyond the threshold (normalised, see the docs).
     /// Exit 1 when NEW is slower than BASE beyond the threshold: two `qcreep.bench/1` reports
@@ -67,6 +71,8 @@ pub enum BenchCmd {
         /// Write the `qcreep.counts/1` report here (of the first repetition).
         #[arg(long)]
         json: Option<PathBuf>,
+        #[command(flatten)]
+        tracker: TrackerArgs,
         /// Test-only slowdown: workloads that have one do a measured extra pass (`eigh.ql`: +2%).
         #[arg(long)]
         extra_pass: bool,
@@ -164,6 +170,45 @@ pub struct PresentArgs {
     mode: PresentArg,
 }
 
+/// Which benchmark tracker's JSON `--tracker` writes.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum TrackerFormatArg {
+    /// github-action-benchmark, tool `customSmallerIsBetter`.
+    Github,
+    /// Bencher Metric Format (BMF).
+    Bencher,
+}
+
+impl From<TrackerFormatArg> for TrackerFormat {
+    fn from(f: TrackerFormatArg) -> Self {
+        match f {
+            TrackerFormatArg::Github => TrackerFormat::Github,
+            TrackerFormatArg::Bencher => TrackerFormat::Bencher,
+        }
+    }
+}
+
+/// `--tracker FILE [--tracker-format github|bencher]`.
+#[derive(clap::Args)]
+pub struct TrackerArgs {
+    /// Also write the results in a benchmark tracker's JSON here (docs/ci.md).
+    #[arg(long)]
+    tracker: Option<PathBuf>,
+    /// The tracker's format.
+    #[arg(long, value_enum, default_value = "github", requires = "tracker")]
+    tracker_format: TrackerFormatArg,
+}
+
+impl TrackerArgs {
+    fn check(&self) -> Result<()> {
+        Ok(if let Some(p) = &self.tracker { qcreep_reports::check_writable(p)? })
+    }
+
+    fn write(&self, metrics: &[qcreep_reports::tracker::Metric]) -> Result<()> {
+        Ok(if let Some(p) = &self.tracker { qcreep_reports::write_atomic(p, render(self.tracker_format.into(), metrics).as_bytes())? })
+    }
+}
+
 fn selected(only: &[String]) -> Result<Vec<&'static Workload>> {
     if only.is_empty() {
         return Ok(WORKLOADS.iter().collect());
@@ -228,14 +273,16 @@ fn print_gate(g: &Gate, recording: bool) {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
-        BenchCmd::Step { level, batch, device, dtype, steps, warmup, prims, param_dtype, json } => {
+        BenchCmd::Step { level, batch, device, dtype, steps, warmup, prims, param_dtype, json, tracker } => {
             if level > 2 {
                 bail!("--level: expected 0, 1 or 2, found {level}");
             }
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
-            let cfg = StepConfig { level, batch, device: DeviceName::parse(&device)?, precision: Precision::parse(&dtype)?, steps, warmup, embedding: prims.embedding, expm: prims.expm, conv: prims.conv, param_dtype: param_dtype.into() };
+            tracker.check()?;
+            let (embedding, expm, conv) = prims.options();
+            let cfg = StepConfig { level, batch, device, precision: dtype, steps, warmup, embedding, expm, conv, param_dtype: param_dtype.into() };
             let bar = ProgressBar::new((steps + warmup) as u64);
             bar.set_style(ProgressStyle::with_template("bench step [{bar:30}] {pos}/{len} steps {elapsed}").expect("template").progress_chars("=> "));
             let r = run_steps(&cfg, &mut |done, _| bar.set_position(done as u64));
@@ -262,6 +309,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             if let Some(p) = &json {
                 qcreep_reports::write_json(p, &r)?;
             }
+            tracker.write(&step_metrics(&r))?;
             Ok(ExitCode::SUCCESS)
         }
         BenchCmd::Compare { base, new, threshold } => {
@@ -279,7 +327,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             println!("{} → {}: {c}", base.display(), new.display());
             Ok(if c.regression { ExitCode::from(1) } else { ExitCode::SUCCESS })
         }
-        BenchCmd::Count { only, repeat, jobs, json, extra_pass, present, run_one: one, probe } => {
+        BenchCmd::Count { only, repeat, jobs, json, tracker, extra_pass, present, run_one: one, probe } => {
             if let Some(mode) = probe {
                 println!("{}", serde_json::to_string(&qcreep_bench::present::observe(mode.into()))?);
                 return Ok(ExitCode::SUCCESS);
@@ -292,6 +340,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             if let Some(p) = &json {
                 qcreep_reports::check_writable(p)?;
             }
+            tracker.check()?;
             let ws = selected(&only)?;
             let exe = std::env::current_exe()?;
             let mut runs = Vec::new();
@@ -312,6 +361,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             if let Some(p) = &json {
                 qcreep_reports::write_json(p, &runs[0])?;
             }
+            tracker.write(&counts_metrics(&runs[0]))?;
             Ok(ExitCode::SUCCESS)
         }
         BenchCmd::Gate { history, counts, threshold, jobs, only, extra_pass, present } => {

@@ -1,9 +1,10 @@
-//! `qcreep study` (CLI.md): the discrepancy study. Argument handling, the progress display and
-//! exit codes; running, collecting and the Slurm scripts are `qcreep_bench::study`.
+//! `qcreep study` (docs/cli.md): the discrepancy study. Argument handling, the progress display and
+//! exit codes; running, collecting and the Slurm scripts are `qcreep_study`.
 use anyhow::{Result, anyhow, bail};
+use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
-use qcreep_bench::claim::{self, Claimed};
-use qcreep_bench::study::{self, Data, StudyDir, StudySpec};
+use qcreep_study::claim::{self, Claimed};
+use qcreep_study::{self as study, Data, StudyDir, StudySpec};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -13,7 +14,7 @@ use std::process::ExitCode;
 pub struct StudyArgs {
     #[command(subcommand)]
     cmd: Option<StudyCmd>,
-    /// quick, paper, or a study file (TOML; see `qcreep_bench::study`). Optional with --cell,
+    /// quick, paper, or a study file (TOML; see `qcreep_study`). Optional with --cell,
     /// --emit and --resume on a folder that already holds a study.
     #[arg(long)]
     preset: Option<String>,
@@ -37,19 +38,19 @@ pub struct StudyArgs {
     #[arg(long)]
     cell: Option<usize>,
     /// Write a job-array script for this engine into --out/slurm and exit.
-    #[arg(long, value_parser = ["slurm"])]
-    emit: Option<String>,
+    #[arg(long, value_enum)]
+    emit: Option<EmitArg>,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
     #[arg(long)]
     data: Option<PathBuf>,
     /// Where the authors' per-epoch logs are (authors-torch/, authors-jax/); default
-    /// $QCREEP_FIXTURES, else ../shared/fixtures when it exists.
+    /// $QCREEP_FIXTURES, else the repository's own `fixtures/` (vendored) when it exists.
     #[arg(long)]
     fixtures: Option<PathBuf>,
     /// A claim on a cell from another host is stale when its heartbeat is older than this many
     /// seconds (a claim from this host is stale only when its process is gone). A cell claimed
     /// by a live process is skipped (or, with --cell, refused with exit status 3).
-    #[arg(long, default_value_t = qcreep_bench::claim::STALE_AFTER_S)]
+    #[arg(long, default_value_t = qcreep_study::claim::STALE_AFTER_S)]
     stale_after: u64,
     /// Run this many cells at a time on this machine: this process and N − 1 more
     /// `qcreep study --resume` workers on the same folder, each claiming its cells, each with the
@@ -60,6 +61,30 @@ pub struct StudyArgs {
     /// A worker started by --workers: write no reports at the end.
     #[arg(long, hide = true)]
     no_collect: bool,
+}
+
+/// `study --emit`: the cluster engines a job-array script is written for.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum EmitArg {
+    Slurm,
+}
+
+/// `study collect --x-axis`.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum XAxisArg {
+    Epochs,
+    Steps,
+    Images,
+}
+
+impl From<XAxisArg> for qcreep_reports::plot::XAxis {
+    fn from(a: XAxisArg) -> Self {
+        match a {
+            XAxisArg::Epochs => Self::Epochs,
+            XAxisArg::Steps => Self::Steps,
+            XAxisArg::Images => Self::Images,
+        }
+    }
 }
 
 #[derive(clap::Subcommand)]
@@ -77,13 +102,16 @@ enum StudyCmd {
         fixtures: Option<PathBuf>,
         /// The plots' x-axis: epochs, or optimizer steps or training images seen (the
         /// protocols' batches differ, 200 against 1000).
-        #[arg(long, default_value = "epochs", value_parser = ["epochs", "steps", "images"])]
-        x_axis: String,
+        #[arg(long, value_enum, default_value = "epochs")]
+        x_axis: XAxisArg,
     },
 }
 
 fn fixtures(arg: Option<PathBuf>) -> Option<PathBuf> {
-    arg.or_else(|| std::env::var_os("QCREEP_FIXTURES").map(PathBuf::from)).or_else(|| Some(PathBuf::from("../shared/fixtures")).filter(|p| p.is_dir()))
+    // The vendored logs of the checkout this binary was built from (`cargo run` and the tests
+    // run from a checkout; an installed binary without it takes --fixtures or the variable).
+    let vendored = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../fixtures"));
+    arg.or_else(|| std::env::var_os("QCREEP_FIXTURES").map(PathBuf::from)).or_else(|| Some(vendored).filter(|p| p.is_dir()))
 }
 
 fn load_spec(args: &StudyArgs, dir: &StudyDir) -> Result<StudySpec> {
@@ -130,10 +158,13 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
 
 pub fn study(args: StudyArgs) -> Result<ExitCode> {
     if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
-        let axis = qcreep_reports::plot::XAxis::parse(&x_axis).ok_or_else(|| anyhow!("--x-axis: expected epochs, steps or images, found {x_axis:?}"))?;
+        let axis = x_axis.into();
         let out = out.unwrap_or_else(|| dirs[0].clone());
         let command = format!("qcreep study collect {}", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" "));
-        let command = if axis == qcreep_reports::plot::XAxis::Epochs { command } else { format!("{command} --x-axis {x_axis}") };
+        let command = match x_axis {
+            XAxisArg::Epochs => command,
+            a => format!("{command} --x-axis {}", a.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()),
+        };
         let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command, axis)?;
         print_conclusion(&c, &out);
         if !c.report.missing.is_empty() {
@@ -154,7 +185,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         };
         let est = study::estimate(&spec, &done);
         for e in &est {
-            let from = if e.measured_cells > 0 { format!("rates from {} finished cells in {}", e.measured_cells, dir.root.display()) } else { "built-in rates (qcreep_bench::study::default_rate)".into() };
+            let from = if e.measured_cells > 0 { format!("rates from {} finished cells in {}", e.measured_cells, dir.root.display()) } else { "built-in rates (qcreep_study::default_rate)".into() };
             eprintln!("level {}: {} cells ({} finished), estimated CPU time {:.2} h in all, {:.2} h left ({from})", e.level, e.cells, e.done, e.cpu_hours, e.cpu_hours_left);
         }
         let (all, left): (f64, f64) = (est.iter().map(|e| e.cpu_hours).sum(), est.iter().map(|e| e.cpu_hours_left).sum());
@@ -239,7 +270,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     }
     let done = dir.finished()?;
     // Each cell weighs its expected CPU time (milliseconds; study::default_rate).
-    let weight = |c: &qcreep_bench::design::Cell| (1e3 * study::default_cost(&spec.config(c))).ceil() as u64;
+    let weight = |c: &qcreep_study::design::Cell| (1e3 * study::default_cost(&spec.config(c))).ceil() as u64;
     let total: u64 = cells.iter().map(weight).sum();
     let bar = ProgressBar::new(total);
     bar.set_style(ProgressStyle::with_template("[{elapsed_precise}] [{bar:30}] {percent:>3}% ETA {eta_precise}  {prefix}  {msg}").expect("template").progress_chars("=> "));
@@ -331,9 +362,9 @@ fn hms(s: f64) -> String {
 }
 
 /// A training fault exits 1; bad input or data exits 2.
-fn fault(e: qcreep_bench::BenchError) -> Result<ExitCode> {
+fn fault(e: qcreep_study::StudyError) -> Result<ExitCode> {
     match e {
-        qcreep_bench::BenchError::Train(b @ qcreep_train::TrainError::Fault { .. }) => {
+        qcreep_study::StudyError::Train(b @ qcreep_train::TrainError::Fault { .. }) => {
             eprintln!("qcreep: error: {b}");
             Ok(ExitCode::from(1))
         }

@@ -4,13 +4,13 @@ use anyhow::{Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use qcreep_data::npz::{NpyArray, Width, write_npz_as};
 use qcreep_train::{MetricsFile, ParamDtype, Protocol, RunFiles, SplitRecord, TRAIN_SCHEMA, TrainConfig, Trainer, read_checkpoint};
-use qcreep_backends::DeviceName;
+use qcreep_backends::{DeviceName, Precision};
 use qcreep_train::TrainError;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// `qcreep train` flags (CLI.md).
+/// `qcreep train` flags (docs/cli.md).
 #[derive(clap::Args)]
 pub struct TrainArgs {
     /// mnist, fashion-mnist or cifar10.
@@ -32,7 +32,7 @@ pub struct TrainArgs {
     #[arg(long)]
     eps: Option<f64>,
     /// Seed of the initialisation and the shuffles.
-    #[arg(long, default_value_t = 1701)]
+    #[arg(long, default_value_t = qcreep_params::DEFAULT_SEED)]
     seed: u64,
     /// real or complex quantum parameters (default: real).
     #[arg(long, value_enum, default_value = "real")]
@@ -54,12 +54,12 @@ pub struct TrainArgs {
     /// Seed of the --limit-train / --limit-test samples (default: --seed).
     #[arg(long)]
     subset_seed: Option<u64>,
-    #[arg(long, default_value = "flex")]
-    device: String,
+    #[arg(long, default_value = "flex", value_parser = crate::args::device)]
+    device: DeviceName,
     #[command(flatten)]
     prims: crate::args::PrimitiveArgs,
-    #[arg(long, default_value = "f32")]
-    dtype: String,
+    #[arg(long, default_value = "f32", value_parser = crate::args::dtype)]
+    dtype: Precision,
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
     #[arg(long)]
     data: Option<PathBuf>,
@@ -123,15 +123,13 @@ impl TrainArgs {
                 TimingArg::After => qcreep_train::AccTiming::After,
             };
         }
-        c.convention = qcreep_backends::layers::Convention::from(self.convention).name().into();
+        c.convention = self.convention.into();
         c.limit_train = self.limit_train;
         c.limit_test = self.limit_test;
         c.subset_seed = self.subset_seed;
-        c.device = self.device.clone();
-        c.dtype = self.dtype.clone();
-        c.embedding = self.prims.embedding.clone();
-        c.expm = self.prims.expm.clone();
-        c.conv = self.prims.conv.clone();
+        c.device = self.device.as_str().into();
+        c.dtype = self.dtype.name().into();
+        (c.embedding, c.expm, c.conv) = self.prims.options();
         c
     }
 }
@@ -266,14 +264,14 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
 
 /// `qcreep export`: the parameters of a training checkpoint in the P.npz layout (the authors'
 /// PyTorch `state_dict` names), float32/complex64 by default as PyTorch holds them.
-pub fn export(checkpoint: &Path, out: &Path, dtype: &str) -> Result<ExitCode> {
+pub fn export(checkpoint: &Path, out: &Path, dtype: Precision) -> Result<ExitCode> {
     qcreep_reports::check_writable(out)?;
     let path = if checkpoint.is_dir() { RunFiles::new(checkpoint).checkpoint } else { checkpoint.to_path_buf() };
     let width = match dtype {
-        "f32" => Width::F32,
-        "f64" => Width::F64,
-        d => bail!("--dtype: expected f32 or f64, found {d:?}"),
+        Precision::F32 => Width::F32,
+        Precision::F64 => Width::F64,
     };
+    let dtype = dtype.name();
     let (params, _, epoch, _) = read_checkpoint(&path, None)?;
     let level = qcreep_params::state::infer_level(&params);
     let arrays: BTreeMap<String, NpyArray> = params.into_iter().map(|(k, a)| (k, a.into())).collect();

@@ -1,4 +1,4 @@
-//! `qcreep bench step` and `qcreep bench compare` as CI calls them (issue 8): the report carries
+//! `qcreep bench step` and `qcreep bench compare` as CI calls them: the report carries
 //! what the schema promises, ten repeated runs of the same build raise no false alarm at the
 //! default threshold, and a genuinely slower configuration is flagged. Sizes are tiny: this
 //! checks the gate's logic and its robustness to noise, it times nothing that matters.

@@ -1,5 +1,5 @@
-//! The authors' published JAX/Equinox checkpoints (`../shared/fixtures/authors-jax/`, read in
-//! place) imported and scored on the real Fashion-MNIST test set (Debian `dataset-fashion-mnist`):
+//! The authors' published JAX/Equinox checkpoints (`fixtures/authors-jax/`, vendored with their
+//! MIT notice) imported and scored on the real Fashion-MNIST test set (Debian `dataset-fashion-mnist`):
 //! each must reproduce the last `test_acc` of its log to within 0.2 percentage points, and so must
 //! the two CIFAR-10 checkpoints on the real CIFAR-10 test set (`.ci/datasets`). Missing fixtures
 //! or a missing dataset fail this test: nothing is skipped. The level-2 checkpoints' readout
@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn fixtures() -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/authors-jax");
-    assert!(d.is_dir(), "fixtures not found at {} (CI copies shared/ beside the clone)", d.display());
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/authors-jax");
+    assert!(d.is_dir(), "fixtures not found at {} (they are part of the repository)", d.display());
     d
 }
 

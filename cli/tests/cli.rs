@@ -6,39 +6,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::bin;
+use common::{bin, real, write_inputs, write_params};
 
 fn tmpdir(name: &str) -> PathBuf {
     common::tmpdir(&format!("cli-{name}"))
-}
-
-fn write_params(path: &Path, level: u8, c: usize, complex: bool, seed: u64) {
-    let mut r = Rng(seed);
-    let p = qcreep_reference::model::random_params(level, c, complex, &mut || r.uniform());
-    let sd = bridge::to_state(&p);
-    let arrays: BTreeMap<String, NpyArray> = sd
-        .into_iter()
-        .map(|(k, a)| (k, NpyArray::from(a)))
-        .collect();
-    write_npz(path, &arrays).unwrap();
-}
-
-fn write_inputs(path: &Path, b: usize, c: usize, labels: Option<Vec<i64>>) {
-    let mut r = Rng(7);
-    let mut arrays = BTreeMap::new();
-    arrays.insert("images".to_string(), NpyArray { shape: vec![b, c, 32, 32], data: NpyData::Real((0..b * c * 1024).map(|_| 2.0 * r.uniform() - 1.0).collect()) });
-    if let Some(l) = labels {
-        arrays.insert("labels".to_string(), NpyArray { shape: vec![l.len()], data: NpyData::Int(l) });
-    }
-    write_npz(path, &arrays).unwrap();
-}
-
-fn real(a: &NpyArray) -> Vec<f64> {
-    match &a.data {
-        NpyData::Real(v) => v.clone(),
-        NpyData::Complex(re, _) => re.clone(),
-        NpyData::Int(v) => v.iter().map(|&x| x as f64).collect(),
-    }
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! The counted gate (issue 18), as CI runs it: the whole counted suite under callgrind against the
+//! The counted gate, as CI runs it: the whole counted suite under callgrind against the
 //! committed history (`reports/perf/history.jsonl`) raises no alarm; repeated identical counts of
 //! one workload stay within the measured spread and never alarm; a deliberate +2% (the `eigh.ql`
 //! workload's test-only extra pass, one more of its 50 eigendecompositions) is flagged; and the

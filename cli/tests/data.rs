@@ -1,4 +1,4 @@
-//! What a new user trips over with data (issue 10): the folder named by `--data` is used or
+//! What a new user trips over with data: the folder named by `--data` is used or
 //! refused, never silently replaced; the files read are printed and recorded; `--limit` is a
 //! seeded class-balanced sample, not the first N records; empty classes print "—" and null.
 use qcreep_data::npz::{NpyArray, write_npz};

@@ -1,4 +1,4 @@
-//! The README's two commands share one build (issues 10 and 16): every package of the plain
+//! The README's two commands share one build: every package of the plain
 //! binary build (`cargo build -p qcreep`, normal + build edges) has, in each build context (for
 //! the target, or for the host: build scripts, proc-macros and what they use), exactly the feature
 //! set it has in that context in the test build of the whole workspace (`cargo test --workspace`,
@@ -110,7 +110,7 @@ fn the_tree_parser_tells_host_from_target() {
     assert_eq!(get("a v1.0.0", Context::Target), vec![String::new()]);
 }
 
-/// Burn's CPU speed features are a measured decision (issue 10, bench/README.md), made explicit
+/// Burn's CPU speed features are a measured decision (bench/README.md), made explicit
 /// in the workspace Cargo.toml: flex is built with `rayon` and `simd`, gemm with its AVX-512
 /// kernels (`x86-v4`). `default-features = false` alone would leave all three off.
 #[test]

@@ -1,4 +1,4 @@
-//! The workspace's layout holds (issue 16): no two files of a crate import each other, directly
+//! The workspace's layout holds: no two files of a crate import each other, directly
 //! or around a loop, and the crate boundaries are the ones the README's layout table names —
 //! `reference`, `params` and `data` never depend on Burn, `reference` never on any other qcreep
 //! crate, and the model (`backends`) on no file-format, dataset, training or reference code.
@@ -87,14 +87,35 @@ fn names_module(src: &str, m: &str) -> bool {
 /// The module graph of one crate's `src/` (file name → the files it imports).
 fn module_graph(src_dir: &Path) -> BTreeMap<String, BTreeSet<String>> {
     let root = if src_dir.join("lib.rs").exists() { "lib.rs" } else { "main.rs" };
-    let mut files: Vec<String> = std::fs::read_dir(src_dir)
+    folder_graph(src_dir, root, &["crate::".to_string()])
+}
+
+/// The code of every `.rs` file under `dir`, comments left out.
+fn folder_code(dir: &Path) -> String {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).expect("module folder").filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    entries
+        .iter()
+        .map(|p| if p.is_dir() { folder_code(p) } else if p.extension().is_some_and(|e| e == "rs") { code(&std::fs::read_to_string(p).expect("source file")) } else { String::new() })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The module graph of one folder: its root file (`lib.rs`, `main.rs` or `mod.rs`), the sibling
+/// files beside it, and each sub-folder with a `mod.rs` as one node (all its files' code).
+/// `prefixes` are how a file names the folder's modules: `crate::` at the top of a crate,
+/// `crate::m::` and `super::` inside the folder of module `m`.
+fn folder_graph(dir: &Path, root: &str, prefixes: &[String]) -> BTreeMap<String, BTreeSet<String>> {
+    let mut files: Vec<String> = std::fs::read_dir(dir)
         .expect("src folder")
-        .filter_map(|e| e.ok()?.file_name().into_string().ok())
-        .filter(|f| f.ends_with(".rs"))
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "rs") || e.path().join("mod.rs").exists())
+        .filter_map(|e| e.file_name().into_string().ok())
         .collect();
     files.sort();
-    let modules: BTreeSet<String> = files.iter().filter(|f| *f != root).map(|f| f.trim_end_matches(".rs").to_string()).collect();
-    let root_src = code(&std::fs::read_to_string(src_dir.join(root)).expect("crate root"));
+    let module_of = |f: &str| f.trim_end_matches(".rs").to_string();
+    let modules: BTreeSet<String> = files.iter().filter(|f| *f != root).map(|f| module_of(f)).collect();
+    let root_src = code(&std::fs::read_to_string(dir.join(root)).expect("crate root"));
     // Root re-exports: `pub use m::X;` / `pub use m::{X, Y};` make `crate::X` mean module m.
     let mut reexports: BTreeMap<String, String> = BTreeMap::new();
     let mut facade = String::new();
@@ -118,13 +139,14 @@ fn module_graph(src_dir: &Path) -> BTreeMap<String, BTreeSet<String>> {
     }
     let mut graph = BTreeMap::new();
     for f in &files {
-        let name = if f == root { root.to_string() } else { f.trim_end_matches(".rs").to_string() };
+        let name = if f == root { root.to_string() } else { module_of(f) };
         let mut edges = BTreeSet::new();
         if f == root {
             edges.extend(modules.iter().filter(|m| names_module(&facade, m)).cloned());
         } else {
-            let src = code(&std::fs::read_to_string(src_dir.join(f)).expect("source file"));
-            for n in names_after(&src, "crate::") {
+            let path = dir.join(f);
+            let src = if path.is_dir() { folder_code(&path) } else { code(&std::fs::read_to_string(&path).expect("source file")) };
+            for n in prefixes.iter().flat_map(|p| names_after(&src, p)) {
                 edges.insert(if modules.contains(&n) {
                     n
                 } else {
@@ -136,6 +158,18 @@ fn module_graph(src_dir: &Path) -> BTreeMap<String, BTreeSet<String>> {
         graph.insert(name, edges);
     }
     graph
+}
+
+/// The graphs of the module folders under `dir` (`m/mod.rs`), depth first, named by path.
+fn nested_graphs(dir: &Path, path: &str, out: &mut Vec<(String, BTreeMap<String, BTreeSet<String>>)>) {
+    let mut subs: Vec<PathBuf> = std::fs::read_dir(dir).expect("src folder").filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("mod.rs").exists()).collect();
+    subs.sort();
+    for sub in subs {
+        let m = sub.file_name().and_then(|n| n.to_str()).expect("folder name").to_string();
+        let full = if path.is_empty() { m.clone() } else { format!("{path}::{m}") };
+        out.push((full.clone(), folder_graph(&sub, "mod.rs", &[format!("crate::{full}::"), "super::".to_string()])));
+        nested_graphs(&sub, &full, out);
+    }
 }
 
 /// Every loop of a directed graph (each reported once from its first node in DFS order).
@@ -173,9 +207,13 @@ fn no_two_files_import_each_other_in_any_crate() {
     let members = members();
     assert!(members.len() >= 9, "members: {members:?}");
     for m in &members {
-        let g = module_graph(&workspace().join(m).join("src"));
-        for c in cycles(&g) {
-            loops.push(format!("{m}/src: {}", c.join(" → ")));
+        let src = workspace().join(m).join("src");
+        let mut graphs = vec![(String::new(), module_graph(&src))];
+        nested_graphs(&src, "", &mut graphs);
+        for (folder, g) in &graphs {
+            for c in cycles(g) {
+                loops.push(format!("{m}/src{}{folder}: {}", if folder.is_empty() { "" } else { "/" }, c.join(" → ")));
+            }
         }
     }
     assert!(loops.is_empty(), "{} import loops:\n{}", loops.len(), loops.join("\n"));
@@ -205,6 +243,22 @@ fn the_loop_finder_finds_loops_and_only_loops() {
     assert_eq!(write(&[("lib.rs", root_items), ("a.rs", "use crate::Root;")]), vec!["a>lib.rs>a"]);
     let docs = "//! See [`crate::b`].\n/// [`crate::b::X`]\nuse crate::E; // crate::b\n";
     assert!(write(&[("lib.rs", lib), ("a.rs", docs), ("b.rs", "use crate::a::Y;"), ("c.rs", ""), ("error.rs", "use crate::E;")]).is_empty());
+    // A module folder: its files' loops are found inside it (through `super::` and through the
+    // folder's re-exports), and the folder is one node of the crate's graph.
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("m")).unwrap();
+    std::fs::write(dir.join("lib.rs"), "pub mod m;\npub mod z;\n").unwrap();
+    std::fs::write(dir.join("z.rs"), "use crate::m::Q;").unwrap();
+    std::fs::write(dir.join("m/mod.rs"), "pub mod p;\npub mod q;\npub use q::Q;\n").unwrap();
+    std::fs::write(dir.join("m/p.rs"), "use super::Q;").unwrap();
+    std::fs::write(dir.join("m/q.rs"), "use crate::m::p::X; use crate::z::Z;").unwrap();
+    let mut nested = Vec::new();
+    nested_graphs(&dir, "", &mut nested);
+    assert_eq!(nested.len(), 1);
+    let found: Vec<String> = cycles(&nested[0].1).into_iter().map(|c| c.join(">")).collect();
+    assert_eq!(found, vec!["p>q>p"], "{:?}", nested[0].1);
+    let top: Vec<String> = cycles(&module_graph(&dir)).into_iter().map(|c| c.join(">")).collect();
+    assert_eq!(top, vec!["m>z>m"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -237,7 +291,7 @@ fn crate_boundaries_are_the_layout_table() {
             }
         }
     };
-    let qcreep = ["qcreep-backends", "qcreep-data", "qcreep-train", "qcreep-conformance", "qcreep-bench", "qcreep-reports", "qcreep-params", "qcreep"];
+    let qcreep = ["qcreep-backends", "qcreep-data", "qcreep-train", "qcreep-conformance", "qcreep-bench", "qcreep-study", "qcreep-reports", "qcreep-params", "qcreep"];
     // The ground truth stands alone: no Burn, no qcreep crate.
     forbid("reference", &[&["burn"][..], &qcreep[..]].concat(), true);
     // Host-side parameters and the file formats: no Burn, not the model, not training.
@@ -246,10 +300,15 @@ fn crate_boundaries_are_the_layout_table() {
     // The model on Burn: no file format, dataset, training or reference code, not even in tests.
     forbid("backends", &["qcreep-data", "qcreep-train", "qcreep-reference", "qcreep-conformance", "qcreep-bench", "qcreep-reports", "zip", "flate2", "ureq", "tar", "sha2"], true);
     // Training builds on the model and the data, never on the reference (conformance does).
-    forbid("train", &["qcreep-reference", "qcreep-conformance", "qcreep-bench"], false);
+    forbid("train", &["qcreep-reference", "qcreep-conformance", "qcreep-bench", "qcreep-study"], false);
+    // The study trains and reports; it is neither a benchmark nor the conformance gate.
+    forbid("study", &["qcreep-reference", "qcreep-conformance", "qcreep-bench"], true);
+    forbid("bench", &["qcreep-study"], true);
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
     // And the split is real: the model crate has none of the moved modules.
     let src = workspace().join("backends/src");
     let moved: Vec<&str> = ["npz.rs", "data.rs", "datasets.rs", "fetch.rs", "interop.rs", "state.rs", "rng.rs", "train.rs", "drift.rs"].into_iter().filter(|f| src.join(f).exists()).collect();
     assert!(moved.is_empty(), "backends/src still holds {moved:?}");
+    let moved: Vec<&str> = ["study.rs", "design.rs", "claim.rs"].into_iter().filter(|f| workspace().join("bench/src").join(f).exists()).collect();
+    assert!(moved.is_empty(), "bench/src still holds the study's {moved:?}");
 }

@@ -13,10 +13,11 @@ use qcreep_backends::complex::CTensor;
 use qcreep_backends::expm::{self, TaylorExp, TaylorRealEmbedding};
 use qcreep_backends::primitives::{DataEmbedding, ExpPrecision, MatrixExp};
 use qcreep_backends::eigen::{EighEmbedding, EighExp};
-use qcreep_backends::layers::{ConvPath, DataReUploadingLinear, FlippedQuanv3x3, Primitives, QuanvPath, conv3x3};
+use qcreep_backends::layers::{ConvPath, DataReUploadingLinear, Embedding, Expm, FlippedQuanv3x3, Primitives, QuanvPath, conv3x3};
 use qcreep_backends::model::{HybridNet, ModelOptions};
 use qcreep_backends::pauli::{ButterflyWht, DenseHadamard, PauliTransform};
 use qcreep_backends::{DeviceName, Precision};
+use qcreep_params::FLAT_FEATURES;
 use qcreep_reference::{self as reference, C64, linalg, pauli};
 
 /// Where and how a check runs.
@@ -226,8 +227,8 @@ fn herm_data_hamiltonian(ctx: &Ctx) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, "herm.hm");
     let mut acc = Acc::new("H_M of a 12544-vector: max |H − Hᵀ| and max |H − H_ref|");
     for case in 0..ctx.cases {
-        let v: Vec<f64> = (0..12544).map(|_| ctx.precision.round(r.normal())).collect();
-        let h = DataReUploadingLinear::data_hamiltonian(tensor(v.clone(), [1, 12544], &ctx.device, ctx.precision), 7);
+        let v: Vec<f64> = (0..FLAT_FEATURES).map(|_| ctx.precision.round(r.normal())).collect();
+        let h = DataReUploadingLinear::data_hamiltonian(tensor(v.clone(), [1, FLAT_FEATURES], &ctx.device, ctx.precision), 7);
         let sym = host(&(h.clone() - h.clone().swap_dims(1, 2)).abs().max());
         let want = reference::layers::data_hamiltonian(ndarray::ArrayView1::from(&v), 7);
         let (a, rl) = err_r(&host(&h), want.as_slice().expect("standard layout"));
@@ -390,7 +391,7 @@ fn expm_inverse(ctx: &Ctx) -> Result<Measured, ConformanceError> {
 }
 
 fn goal_case(r: &mut Rng, p: Precision) -> Array2<f64> {
-    let v: Vec<f64> = (0..12544).map(|_| r.normal()).collect();
+    let v: Vec<f64> = (0..FLAT_FEATURES).map(|_| r.normal()).collect();
     let h = reference::layers::data_hamiltonian(ndarray::ArrayView1::from(&v), 7);
     let nrm = h.columns().into_iter().map(|c| c.iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max);
     // Scale so that ‖H/10‖₁ = 10, as for H_M in the paper's model.
@@ -595,8 +596,8 @@ fn readout_sum(ctx: &Ctx) -> Result<Measured, ConformanceError> {
             convention: if case % 2 == 0 { qcreep_backends::layers::Convention::Code } else { qcreep_backends::layers::Convention::Paper },
             prims: Primitives::default(),
         };
-        let v: Vec<f64> = (0..2 * 12544).map(|_| p.round(r.normal())).collect();
-        let psi = layer.state(tensor(v, [2, 12544], d, p));
+        let v: Vec<f64> = (0..2 * FLAT_FEATURES).map(|_| p.round(r.normal())).collect();
+        let psi = layer.state(tensor(v, [2, FLAT_FEATURES], d, p));
         let s = host(&psi.norm_sqr().sum_dim(1));
         let m = s.iter().map(|x| (x - 1.0).abs()).fold(0.0, f64::max);
         acc.push(m, m, format!("case {case}"));
@@ -611,15 +612,13 @@ struct ModelCase {
     level: u8,
     complex: bool,
     paper: bool,
-    /// The primitives, by `--embedding` name: `eigh` (the defaults: the re-upload loop and its
-    /// adjoint on the host), `eigh-tensor` (the loop in device tensors, the Daleckii–Krein
-    /// adjoint deferred) or `taylor` (the Taylor primitives everywhere, the device-resident
-    /// path).
-    embedding: &'static str,
-    /// The SU(N) exponential by `--expm` name (with `eigh` and `eigh-tensor`): the default `eigh`,
-    /// or `eigh-faer` (faer's general eigensolver for drifted generators instead of the Newton
-    /// refinement).
-    expm: &'static str,
+    /// The primitives: `Eigh` (the defaults: the re-upload loop and its adjoint on the host),
+    /// `EighTensor` (the loop in device tensors, the Daleckii–Krein adjoint deferred) or `Taylor`
+    /// (the Taylor primitives everywhere, the device-resident path).
+    embedding: Embedding,
+    /// The SU(N) exponential (with `Eigh` and `EighTensor`): the default `Eigh`, or `EighFaer`
+    /// (faer's general eigensolver for drifted generators instead of the Newton refinement).
+    expm: Expm,
     /// The layers one after the other (Burn's conv2d per image) instead of the default
     /// collapsed affine map of levels 0 and 1 and the composed 5×5 feature stack of level 2
     /// (`ConvPath::Collapsed`).
@@ -631,7 +630,7 @@ struct ModelCase {
     single_pass: bool,
     /// Standard deviation of the imaginary parts of the DRU parameters `ω` (complex mode), instead
     /// of `random_params`' near-unitary 0.003: 0.3 is what long PyTorch-mode training drifts
-    /// towards (issue 8), generators far from anti-Hermitian and SU(128) "unitaries" that grow
+    /// towards, generators far from anti-Hermitian and SU(128) "unitaries" that grow
     /// states by ~e^{19} a layer (logits ~1e189).
     drift: Option<f64>,
     /// Samples a case: 2, or 8 (a full group of the batched eigensolver in the level-2 host
@@ -642,8 +641,8 @@ struct ModelCase {
 fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, ConformanceError> {
     let mut r = rng(ctx, &format!("model{}{}{}{}", mc.level, mc.complex, mc.paper, grads));
     let mut prims = match mc.embedding {
-        "taylor" => Primitives::taylor(),
-        e => Primitives::named(e, mc.expm, qcreep_backends::layers::DEFAULT_CONV)?,
+        Embedding::Taylor => Primitives::taylor(),
+        e => Primitives::new(e, mc.expm, qcreep_backends::layers::DEFAULT_CONV),
     };
     if mc.layered {
         prims.conv = qcreep_backends::layers::ConvPath::Burn;
@@ -713,7 +712,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
 
 /// The tolerance of the conformance gate's whole-model cases (random parameters as
 /// `random_params` draws them, inputs uniform in [−1, 1]), within ~100× of the measured error
-/// (issue 8). With `u` the dtype's unit roundoff, `S = √27 + √288 + √12544` (the lengths of the
+///. With `u` the dtype's unit roundoff, `S = √27 + √288 + √12544` (the lengths of the
 /// three layers' sums, √ for rounding errors that add like a random walk), `L = 10` re-uploads and
 /// `N = 128`:
 /// - levels 0, 1, forward: `2·S·u` (the SU(4) states are eigendecompositions, exact to a few u);
@@ -736,7 +735,7 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
 fn model_case_tolerance(mc: &ModelCase, p: Precision, grads: bool) -> Tolerance {
     let u = unit(p);
     let u64_ = unit(Precision::F64);
-    let s = 27f64.sqrt() + 288f64.sqrt() + 12544f64.sqrt();
+    let s = 27f64.sqrt() + 288f64.sqrt() + (FLAT_FEATURES as f64).sqrt();
     let (l, n) = (10.0, 128f64);
     if mc.level < 2 {
         let fwd = 2.0 * s * u;
@@ -761,7 +760,7 @@ fn model_case_tolerance(mc: &ModelCase, p: Precision, grads: bool) -> Tolerance 
 pub fn model_tolerance(level: u8, p: Precision, grads: bool) -> Tolerance {
     let u = unit(p);
     let t = series_bound(p, 1450.0, 128);
-    let chain = 8.0 * ((27f64).sqrt() + (288f64).sqrt() + (12544f64).sqrt()) * u;
+    let chain = 8.0 * ((27f64).sqrt() + (288f64).sqrt() + (FLAT_FEATURES as f64).sqrt()) * u;
     let base = chain + if level == 2 { 20.0 * t.rel } else if level == 1 { 4.0 * series_bound(p, 60.0, 4).rel } else { 0.0 };
     if grads {
         Tolerance::new(8.0 * base, 0.0, "8× the forward tolerance: the backward pass runs the chain twice more and sums over the batch")
@@ -782,44 +781,44 @@ macro_rules! model_checks {
 
 // name, level, complex, paper convention, embedding, layered, single pass, drift, gradients, batch
 model_checks! {
-    fwd_l0, 0, false, false, "eigh", false, false, None, false, 2;
-    fwd_l0s, 0, false, false, "eigh", true, false, None, false, 2;
-    fwd_l1, 1, false, false, "eigh", false, false, None, false, 2;
-    fwd_l1s, 1, false, false, "eigh", true, false, None, false, 2;
-    fwd_l1c, 1, true, false, "eigh", false, false, None, false, 2;
-    fwd_l2, 2, false, false, "eigh", false, false, None, false, 2;
-    fwd_l2s, 2, false, false, "eigh", true, false, None, false, 2;
-    fwd_l2c, 2, true, false, "eigh", false, false, None, false, 2;
-    fwd_l2p, 2, false, true, "eigh", false, false, None, false, 2;
-    fwd_l2t, 2, false, false, "taylor", false, false, None, false, 2;
-    fwd_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, false, 2;
-    grad_l0, 0, false, false, "eigh", false, false, None, true, 2;
-    grad_l0s, 0, false, false, "eigh", true, false, None, true, 2;
-    grad_l1, 1, false, false, "eigh", false, false, None, true, 2;
-    grad_l1s, 1, false, false, "eigh", true, false, None, true, 2;
-    grad_l1c, 1, true, false, "eigh", false, false, None, true, 2;
-    grad_l0_single, 0, false, false, "eigh", false, true, None, true, 2;
-    grad_l1_single, 1, false, false, "eigh", false, true, None, true, 2;
-    grad_l2, 2, false, false, "eigh", false, false, None, true, 2;
-    grad_l2s, 2, false, false, "eigh", true, false, None, true, 2;
-    grad_l2_single, 2, false, false, "eigh", false, true, None, true, 2;
-    grad_l2c, 2, true, false, "eigh", false, false, None, true, 2;
-    grad_l2p, 2, false, true, "eigh", false, false, None, true, 2;
-    grad_l2t, 2, false, false, "taylor", false, false, None, true, 2;
-    grad_l2_tensor, 2, false, false, "eigh-tensor", false, false, None, true, 2;
-    grad_l2c_tensor, 2, true, false, "eigh-tensor", false, false, None, true, 2;
-    nonnormal_fwd, 2, true, false, "eigh", false, false, Some(0.3), false, 2;
-    nonnormal_grad, 2, true, false, "eigh", false, false, Some(0.3), true, 2;
-    nonnormal_grad_taylor, 2, true, false, "taylor", false, false, Some(0.3), true, 2;
-    grad_l2_batch8, 2, false, false, "eigh", false, false, None, true, 8;
-    nonnormal_grad_batch8, 2, true, false, "eigh", false, false, Some(0.3), true, 8;
+    fwd_l0, 0, false, false, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l0s, 0, false, false, Embedding::Eigh, true, false, None, false, 2;
+    fwd_l1, 1, false, false, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l1s, 1, false, false, Embedding::Eigh, true, false, None, false, 2;
+    fwd_l1c, 1, true, false, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l2, 2, false, false, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l2s, 2, false, false, Embedding::Eigh, true, false, None, false, 2;
+    fwd_l2c, 2, true, false, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l2p, 2, false, true, Embedding::Eigh, false, false, None, false, 2;
+    fwd_l2t, 2, false, false, Embedding::Taylor, false, false, None, false, 2;
+    fwd_l2_tensor, 2, false, false, Embedding::EighTensor, false, false, None, false, 2;
+    grad_l0, 0, false, false, Embedding::Eigh, false, false, None, true, 2;
+    grad_l0s, 0, false, false, Embedding::Eigh, true, false, None, true, 2;
+    grad_l1, 1, false, false, Embedding::Eigh, false, false, None, true, 2;
+    grad_l1s, 1, false, false, Embedding::Eigh, true, false, None, true, 2;
+    grad_l1c, 1, true, false, Embedding::Eigh, false, false, None, true, 2;
+    grad_l0_single, 0, false, false, Embedding::Eigh, false, true, None, true, 2;
+    grad_l1_single, 1, false, false, Embedding::Eigh, false, true, None, true, 2;
+    grad_l2, 2, false, false, Embedding::Eigh, false, false, None, true, 2;
+    grad_l2s, 2, false, false, Embedding::Eigh, true, false, None, true, 2;
+    grad_l2_single, 2, false, false, Embedding::Eigh, false, true, None, true, 2;
+    grad_l2c, 2, true, false, Embedding::Eigh, false, false, None, true, 2;
+    grad_l2p, 2, false, true, Embedding::Eigh, false, false, None, true, 2;
+    grad_l2t, 2, false, false, Embedding::Taylor, false, false, None, true, 2;
+    grad_l2_tensor, 2, false, false, Embedding::EighTensor, false, false, None, true, 2;
+    grad_l2c_tensor, 2, true, false, Embedding::EighTensor, false, false, None, true, 2;
+    nonnormal_fwd, 2, true, false, Embedding::Eigh, false, false, Some(0.3), false, 2;
+    nonnormal_grad, 2, true, false, Embedding::Eigh, false, false, Some(0.3), true, 2;
+    nonnormal_grad_taylor, 2, true, false, Embedding::Taylor, false, false, Some(0.3), true, 2;
+    grad_l2_batch8, 2, false, false, Embedding::Eigh, false, false, None, true, 8;
+    nonnormal_grad_batch8, 2, true, false, Embedding::Eigh, false, false, Some(0.3), true, 8;
 }
 
 /// `grad.level2.complex` with faer's general eigensolver for the drifted generators (`--expm
 /// eigh-faer`) instead of the Newton refinement: the same parameters and images (the same seed),
 /// so the two rows compare both solvers against the reference on one case.
 fn grad_l2c_faer(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, embedding: "eigh", expm: "eigh-faer", layered: false, single_pass: false, drift: None, batch: 2 }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, embedding: Embedding::Eigh, expm: Expm::EighFaer, layered: false, single_pass: false, drift: None, batch: 2 }, true)
 }
 
 /// Every check, in report order.

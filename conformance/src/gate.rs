@@ -16,8 +16,27 @@ pub struct GateConfig {
     pub cases: usize,
     /// Seed.
     pub seed: u64,
-    /// Only checks whose name contains this.
-    pub filter: Option<String>,
+    /// Only the checks this selects (all when `None`).
+    pub filter: Option<CheckFilter>,
+}
+
+/// Which checks of the catalogue a gate runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CheckFilter {
+    /// Those whose name contains this (`qcreep conform --filter`).
+    Contains(String),
+    /// The one with exactly this name (one check as one test, `tests/checks.rs`).
+    Exact(String),
+}
+
+impl CheckFilter {
+    /// Whether the check named `name` is selected.
+    pub fn matches(&self, name: &str) -> bool {
+        match self {
+            CheckFilter::Contains(s) => name.contains(s.as_str()),
+            CheckFilter::Exact(s) => name == s,
+        }
+    }
 }
 
 fn panic_message(e: Box<dyn std::any::Any + Send>) -> String {
@@ -96,7 +115,7 @@ fn run_device(k: usize, name: DeviceName, device: &burn::tensor::Device, checks:
 pub fn run(cfg: &GateConfig, mut progress: impl FnMut(&CheckResult, usize, usize)) -> ConformanceReport {
     let checks: Vec<Check> = catalogue()
         .into_iter()
-        .filter(|c| cfg.filter.as_ref().is_none_or(|f| c.name.contains(f.as_str())))
+        .filter(|c| cfg.filter.as_ref().is_none_or(|f| f.matches(c.name)))
         .collect();
     let mut missing = Vec::new();
     let mut present = Vec::new();

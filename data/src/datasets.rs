@@ -1,4 +1,4 @@
-//! Datasets, preprocessed exactly as SPEC §7: 28×28 images padded to 32×32 with raw pixel value 0
+//! Datasets, preprocessed exactly as docs/spec.md §7: 28×28 images padded to 32×32 with raw pixel value 0
 //! **before** normalisation, then `x/255`, then `(x − 0.5)/0.5`, so the border is −1; CIFAR-10 is
 //! not padded.
 //!
@@ -113,7 +113,7 @@ pub fn balanced_subset(labels: &[u8], n: Option<usize>, seed: u64) -> Vec<usize>
 /// The dataset names qcreep knows.
 pub const DATASETS: [&str; 3] = ["mnist", "fashion-mnist", "cifar10"];
 
-/// `(training, test)` images of a dataset in full (SPEC §7); `None` for an unknown name.
+/// `(training, test)` images of a dataset in full (docs/spec.md §7); `None` for an unknown name.
 pub fn full_size(name: &str) -> Option<(usize, usize)> {
     match name {
         "mnist" | "fashion-mnist" => Some((60_000, 10_000)),

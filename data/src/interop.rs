@@ -1,4 +1,4 @@
-//! Checkpoints of the authors' JAX/Equinox code (SPEC §8): an `.eqx` file is a plain
+//! Checkpoints of the authors' JAX/Equinox code (docs/spec.md §8): an `.eqx` file is a plain
 //! concatenation of `.npy` records — the level; for each conv/quanv layer its weight, its bias
 //! (`(C_out, 1, 1)` for Conv2d, `(C_out, 1)` for quanv) and, for quanv, five int64 scalars; then
 //! the head: Linear weight `(10, 12544)` and bias `(10,)`, or DRU `ω (10, 16383)`, bias `(10,)`
@@ -74,14 +74,14 @@ pub fn parse_eqx(bytes: &[u8], path: &Path) -> Result<(u8, StateDict), DataError
     if level == 2 {
         sd.insert("layers.3.params".into(), float(next("the DRU parameters")?, "DRU ω", &[10, 16383])?);
         sd.insert("layers.3.bias".into(), float(next("the DRU bias")?, "DRU bias", &[10])?);
-        for (k, want) in [("L", 10), ("in", 12544), ("out", 10), ("qubits", 7)] {
+        for (k, want) in [("L", 10), ("in", qcreep_params::FLAT_FEATURES as i64), ("out", 10), ("qubits", 7)] {
             let v = scalar(next(k)?, k)?;
             if v != want {
                 return Err(DataError::format(path.display(), format!("DRU {k}: expected {want}, found {v}")));
             }
         }
     } else {
-        sd.insert("layers.3.weight".into(), float(next("the linear weight")?, "linear weight", &[10, 12544])?);
+        sd.insert("layers.3.weight".into(), float(next("the linear weight")?, "linear weight", &[10, qcreep_params::FLAT_FEATURES])?);
         sd.insert("layers.3.bias".into(), float(next("the linear bias")?, "linear bias", &[10])?);
     }
     if let Some((i, _)) = it.next() {

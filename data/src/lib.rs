@@ -4,10 +4,10 @@
 //!
 //! - [`npz`]: `.npy` / `.npz` reading and writing (the authors' PyTorch `state_dict` as P.npz,
 //!   inputs, outputs, checkpoints), every header checked before anything is allocated from it;
-//! - [`datasets`]: MNIST / Fashion-MNIST IDX, CSV and CIFAR-10 readers, preprocessed as SPEC §7,
+//! - [`datasets`]: MNIST / Fashion-MNIST IDX, CSV and CIFAR-10 readers, preprocessed as docs/spec.md §7,
 //!   the dataset search path and the seeded class-balanced subsets;
 //! - [`fetch`]: `qcreep data fetch`, downloads pinned by SHA-256 (the only network code);
-//! - [`interop`]: the authors' Equinox checkpoints (SPEC §8) as a state dict.
+//! - [`interop`]: the authors' Equinox checkpoints (docs/spec.md §8) as a state dict.
 //!
 //! The parameters themselves (names, shapes, validation) are `qcreep-params`; the model that
 //! uses them is `qcreep-backends`.

@@ -1,4 +1,4 @@
-//! The initial parameters (SPEC §6), drawn from qcreep's random streams in the order of either
+//! The initial parameters (docs/spec.md §6), drawn from qcreep's random streams in the order of either
 //! code base: one sequential stream (PyTorch) or split keys per layer (the authors' Equinox code),
 //! in real or complex mode.
 use crate::precision::Precision;
@@ -6,7 +6,7 @@ use crate::rng::{Key, SplitMix64};
 use crate::state::{HostArray, StateDict, expected_keys};
 use serde::{Deserialize, Serialize};
 
-/// Which random stream initialises the parameters (same distributions, SPEC §6).
+/// Which random stream initialises the parameters (same distributions, docs/spec.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Init {
@@ -18,7 +18,7 @@ pub enum Init {
     Jax,
 }
 
-/// Real or complex quantum parameters (SPEC §6).
+/// Real or complex quantum parameters (docs/spec.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ParamDtype {
@@ -29,7 +29,7 @@ pub enum ParamDtype {
 }
 
 
-/// Initial parameters (SPEC §6): classical weights and biases U(−1/√fan_in, 1/√fan_in), quantum
+/// Initial parameters (docs/spec.md §6): classical weights and biases U(−1/√fan_in, 1/√fan_in), quantum
 /// θ, ω and biases N(0, 1); complex parameters start with zero imaginary parts. Rounded to `p`.
 pub fn init_params(level: u8, c: usize, dtype: ParamDtype, init: Init, seed: u64, p: Precision) -> StateDict {
     let specs = expected_keys(level, c);
@@ -53,7 +53,7 @@ pub fn init_params(level: u8, c: usize, dtype: ParamDtype, init: Init, seed: u64
             let fan_in: usize = match i / 2 {
                 0 => c * 9,
                 1 => 32 * 9,
-                _ => 12544,
+                _ => crate::FLAT_FEATURES,
             };
             let bound = 1.0 / (fan_in as f64).sqrt();
             (0..n).map(|_| p.round((2.0 * r.uniform() - 1.0) * bound)).collect()

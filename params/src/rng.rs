@@ -5,7 +5,7 @@
 //!   top 53 bits, standard normal by Box–Muller (one value per two uniforms).
 //! - [`Key`]: a splittable key in the manner of `jax.random`: `split(n)` derives `n` independent
 //!   child keys by hashing `(key, i)`; a stream is drawn from a key by seeding [`SplitMix64`] with it.
-//!   The *structure* follows the authors' JAX notebooks (SPEC §6); the bits are qcreep's own
+//!   The *structure* follows the authors' JAX notebooks (docs/spec.md §6); the bits are qcreep's own
 //!   (not threefry), so a JAX run's exact values are not reproduced.
 /// SplitMix64.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -85,7 +85,7 @@ mod tests {
 
     #[test]
     fn split_keys_are_distinct_and_normal_moments_are_right() {
-        let ks = Key(1701).split(15);
+        let ks = Key(crate::DEFAULT_SEED).split(15);
         for (i, a) in ks.iter().enumerate() {
             for b in &ks[i + 1..] {
                 assert_ne!(a, b);

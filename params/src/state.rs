@@ -1,4 +1,4 @@
-//! Host-side parameters keyed by the authors' PyTorch `state_dict` names (CLI.md), with the
+//! Host-side parameters keyed by the authors' PyTorch `state_dict` names (docs/cli.md), with the
 //! validation every importer goes through: missing and unknown keys, shapes, complex values
 //! where only real ones are allowed, NaN and Inf.
 use crate::ParamsError;
@@ -66,7 +66,7 @@ pub fn expected_keys(level: u8, c: usize) -> Vec<KeySpec> {
         v.push(k("layers.3.params", vec![10, 16383], true));
         v.push(k("layers.3.bias", vec![10], true));
     } else {
-        v.push(k("layers.3.weight", vec![10, 12544], false));
+        v.push(k("layers.3.weight", vec![10, crate::FLAT_FEATURES], false));
         v.push(k("layers.3.bias", vec![10], false));
     }
     v

@@ -1,7 +1,7 @@
 //! # qcreep-reference — float64 ground truth
 //!
 //! An independent float64 implementation of the HybridNet of *Let the Quantum Creep In*
-//! (see `SPEC.md`). It deliberately uses **different algorithms** from the Burn path, so that
+//! (see `docs/spec.md`). It deliberately uses **different algorithms** from the Burn path, so that
 //! agreement between the two means something:
 //!
 //! | quantity | Burn path (`qcreep-backends`) | this crate |
@@ -68,7 +68,7 @@ pub enum ReferenceError {
 /// Result alias for this crate.
 pub type Result<T> = std::result::Result<T, ReferenceError>;
 
-/// Which of the two published conventions to follow (SPEC §5).
+/// Which of the two published conventions to follow (docs/spec.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Convention {
     /// The paper: `W = expm(−i H_M t/2)`, `t = 1/L`, readout `⟨ψ|(P_k ⊗ I_8)|ψ⟩`.

@@ -1,6 +1,6 @@
 //! The HybridNet (levels 0, 1, 2) in float64, with a full reverse pass.
 //!
-//! Parameters are keyed by the authors' PyTorch `state_dict` names (CLI.md): `layers.0.weight`,
+//! Parameters are keyed by the authors' PyTorch `state_dict` names (docs/cli.md): `layers.0.weight`,
 //! `layers.0.bias`, `layers.1.weight`, `layers.1.bias`, `layers.3.weight` / `layers.3.params`,
 //! `layers.3.bias`.
 use crate::layers::{self, DruSample, Quantum, SuN};

@@ -1,4 +1,4 @@
-//! Pauli strings in SPEC §2 order and the generator `Σ_j θ_j G_j`, densely and by the fast
+//! Pauli strings in docs/spec.md §2 order and the generator `Σ_j θ_j G_j`, densely and by the fast
 //! `O(n·4^n)` Walsh–Hadamard construction, plus the adjoint of the fast construction.
 //!
 //! String `j` (0-based, `I…I` removed) is the base-4 number `j + 1` with digits `I=0, X=1, Y=2,

@@ -25,12 +25,14 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod junit;
 pub mod paper;
 pub mod perf;
 pub mod plot;
 pub mod reproduce;
 pub mod stats;
 pub mod study;
+pub mod tracker;
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -249,6 +251,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
         let _ = std::fs::remove_file(&tmp);
     }
     res.map_err(io)
+}
+
+/// Read a versioned JSON file whose `schema` must be `schema` (study files, `qcreep.counts/1`).
+pub fn read_versioned<T: serde::de::DeserializeOwned>(p: &Path, schema: &str, schema_of: impl Fn(&T) -> &String) -> Result<T, ReportError> {
+    let path = p.display().to_string();
+    let text = std::fs::read_to_string(p).map_err(|e| ReportError::Io { path: path.clone(), source: e })?;
+    let v: T = serde_json::from_str(&text).map_err(|e| ReportError::Format { path: path.clone(), what: format!("not a {schema} file: {e}") })?;
+    if schema_of(&v) != schema {
+        return Err(ReportError::Format { path, what: format!("schema: expected {schema}, found {}", schema_of(&v)) });
+    }
+    Ok(v)
 }
 
 /// Serialise to pretty JSON and write atomically.

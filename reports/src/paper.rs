@@ -3,7 +3,7 @@
 //! ## `qcreep.paper/1`
 //! ```text
 //! { "schema": "qcreep.paper/1",
-//!   "source": "shared/seed/<file>",          // the LaTeX the values were transcribed from
+//!   "source": "<file>",   // the paper's LaTeX file the values were transcribed from
 //!   "paper": "<citation>",
 //!   "tables": [ { "label": "tab:res-avg",     // the LaTeX \label
 //!                 "framework": "pytorch" | "jax",

@@ -1,4 +1,4 @@
-//! The performance history (issue 18): one record per benchmark and revision, appended by
+//! The performance history: one record per benchmark and revision, appended by
 //! `qcreep bench record` to a JSON-lines file (`reports/perf/history.jsonl`), rendered by
 //! `qcreep bench report` as markdown (value per revision, change against the previous record,
 //! flags) and one SVG trend plot per benchmark (plotters), regressions marked.

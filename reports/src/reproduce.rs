@@ -1,4 +1,4 @@
-//! Do qcreep's anchors reproduce the authors' own runs? (issue 17)
+//! Do qcreep's anchors reproduce the authors' own runs?
 //!
 //! An effect measured from the anchors says something about the authors' code only if the
 //! anchors behave like it. For every (dataset, level, anchor, epoch, metric) where the other side

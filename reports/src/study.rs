@@ -650,7 +650,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
     }
 }
 
-/// Per-epoch curves of the authors' own runs (`../shared/fixtures/authors-{torch,jax}`), mean
+/// Per-epoch curves of the authors' own runs (`fixtures/authors-{torch,jax}`), mean
 /// over their repetitions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AuthorLog {
@@ -774,7 +774,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     if !r.missing.is_empty() {
         s.push_str(&format!("**Incomplete: {} cells missing** (first: `{}`); numbers below use the finished cells only.\n\n", r.missing.len(), r.missing[0]));
     }
-    s.push_str("Anchors: **torch** = complex parameters, torch protocol (batch 200, lr 5e-4), torch init, train accuracy before the update, code convention; **jax** = real parameters, jax protocol (batch 1000, lr 5e-3), jax init, train accuracy after the update, code convention. A variant flips one factor of one anchor (SPEC §6).\n\n");
+    s.push_str("Anchors: **torch** = complex parameters, torch protocol (batch 200, lr 5e-4), torch init, train accuracy before the update, code convention; **jax** = real parameters, jax protocol (batch 1000, lr 5e-3), jax init, train accuracy after the update, code convention. A variant flips one factor of one anchor (docs/spec.md §6).\n\n");
     s.push_str("## Conclusion\n\n");
     for c in &r.conclusion {
         s.push_str(&format!("- {c}\n"));

@@ -1,24 +1,28 @@
 //! The transcription of the paper's result tables (`reports/paper/tables.json`) against the
-//! LaTeX source in `../shared/seed/`: every `tab:res-…` table, every row, every cell as printed,
+//! paper's LaTeX source (the folder `$QCREEP_PAPER_SOURCE` names; `.ci/run` gives it): every `tab:res-…` table, every row, every cell as printed,
 //! with its line. The file was written by a one-off script; `parse_latex` reads the tables
 //! again, independently.
 use qcreep_reports::paper::{PaperTables, parse_headers, parse_latex};
 
-fn seed() -> String {
-    // The manifest directory at run time (cargo test sets it): a test binary reused from a build
-    // of the same sources at another path (a shared target directory) still finds this checkout.
-    let manifest = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_string());
-    let root = format!("{manifest}/../../shared/");
+/// The paper's LaTeX is not part of this repository: `$QCREEP_PAPER_SOURCE` names the folder that
+/// holds it (the file `tables.json` names in `source`). Unset, the two tests that read it say so on
+/// stderr and check nothing; set (as `.ci/run` does), a missing or unreadable file fails them.
+fn seed() -> Option<String> {
+    let Some(dir) = std::env::var_os("QCREEP_PAPER_SOURCE") else {
+        eprintln!("NOT CHECKED: QCREEP_PAPER_SOURCE is not set, so the transcription is not compared with the paper's LaTeX (set it to the folder that holds the source)");
+        return None;
+    };
     let tables = PaperTables::bundled().expect("the bundled transcription parses");
-    let path = format!("{root}{}", tables.source.trim_start_matches("shared/"));
-    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e} (the paper's LaTeX must be present)"))
+    let path = std::path::Path::new(&dir).join(&tables.source);
+    Some(std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (QCREEP_PAPER_SOURCE names a folder without the paper's LaTeX)", path.display())))
 }
 
 #[test]
 fn transcription_matches_the_latex_cell_by_cell() {
+    let Some(latex) = seed() else { return };
     let tables = PaperTables::bundled().unwrap();
     assert_eq!(tables.schema, "qcreep.paper/1");
-    let parsed = parse_latex(&seed()).unwrap();
+    let parsed = parse_latex(&latex).unwrap();
     let mut failures = Vec::new();
     assert_eq!(parsed.len(), tables.tables.len(), "number of tab:res-… tables");
     for (label, line, rows) in &parsed {
@@ -51,7 +55,14 @@ fn transcription_matches_the_latex_cell_by_cell() {
         }
     }
     assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
-    // The cells the discrepancy study quotes (issue 9): level-2 MNIST test loss.
+}
+
+/// What holds of the transcription without the LaTeX beside it.
+#[test]
+fn the_transcription_holds_the_cells_the_study_quotes_and_percentages_in_range() {
+    let tables = PaperTables::bundled().unwrap();
+    assert_eq!(tables.schema, "qcreep.paper/1");
+    // The cells the discrepancy study quotes: level-2 MNIST test loss.
     assert_eq!(tables.value("tab:res-avg", "MNIST", "Test Loss", 2).map(|v| v.1), Some("0.125"));
     assert_eq!(tables.value("tab:res-avg-jax", "MNIST", "Test Loss", 2).map(|v| v.1), Some("1.69"));
     // Every average accuracy is a percentage in [0, 100].
@@ -64,9 +75,10 @@ fn transcription_matches_the_latex_cell_by_cell() {
 
 #[test]
 fn scales_and_difference_direction_match_the_headers() {
+    let Some(latex) = seed() else { return };
     let tables = PaperTables::bundled().unwrap();
     let mut failures = Vec::new();
-    for (label, scale, diff) in parse_headers(&seed()) {
+    for (label, scale, diff) in parse_headers(&latex) {
         let Some(t) = tables.table(&label) else { continue };
         if t.scale != scale {
             failures.push(format!("{label}: header scale {scale}, file {}", t.scale));

@@ -1,4 +1,4 @@
-//! Claims on study cells: one process runs a cell at a time (issue 17).
+//! Claims on study cells: one process runs a cell at a time.
 //!
 //! `submit.sh` resubmits every cell without a finished record, so a cell still running on a slow
 //! node would be started a second time into the same work folder. Before a process trains a cell
@@ -22,7 +22,7 @@
 //!
 //! A stale claim is taken over: it is renamed aside (only one process can rename a given file),
 //! checked to be the one read, and replaced by a fresh claim.
-use crate::BenchError;
+use crate::StudyError;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -131,8 +131,8 @@ pub fn path(root: &Path, index: usize) -> PathBuf {
 
 /// Claim cell `index` (identity `id`) of the study in `root`; `stale_after` is the limit for
 /// claims from other hosts (module docs).
-pub fn claim(root: &Path, index: usize, id: &str, stale_after: Duration) -> Result<Claimed, BenchError> {
-    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+pub fn claim(root: &Path, index: usize, id: &str, stale_after: Duration) -> Result<Claimed, StudyError> {
+    let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     let p = path(root, index);
     let dir = p.parent().expect("claims folder");
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;

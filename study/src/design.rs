@@ -1,8 +1,8 @@
-//! The discrepancy study's design (issue 9): the two anchors, the one-factor-at-a-time variants,
+//! The discrepancy study's design: the two anchors, the one-factor-at-a-time variants,
 //! and the cells they expand to. This module decides *what* is trained; running the cells,
 //! collecting and reporting are the study runner's job (not written yet).
 //!
-//! The factors are the real differences between the authors' PyTorch and JAX code (SPEC §6):
+//! The factors are the real differences between the authors' PyTorch and JAX code (docs/spec.md §6):
 //!
 //! | factor | torch anchor | jax anchor |
 //! |---|---|---|
@@ -23,6 +23,7 @@
 //! [`Block`]s, each a grid of its own with the design's epochs and samples: the `first-epoch`
 //! preset runs both anchors with 5 seeds on every dataset and the one-factor variants with 3 seeds
 //! on Fashion-MNIST only. A cell that two blocks name is planned once, where it first appears.
+use qcreep_backends::layers::Convention;
 use qcreep_train::{AccTiming, Init, ParamDtype, Protocol, TrainConfig};
 use serde::{Deserialize, Serialize};
 
@@ -41,15 +42,16 @@ pub struct Setting {
     /// When train accuracy is measured.
     pub train_acc: AccTiming,
     /// `code` or `paper`.
-    pub convention: String,
+    #[serde(with = "qcreep_train::config::by_name")]
+    pub convention: Convention,
 }
 
 impl Setting {
     /// The torch-faithful (`"torch"`) or jax-faithful (`"jax"`) anchor.
     pub fn anchor(name: &str) -> Option<Self> {
         match name {
-            "torch" => Some(Self { param_dtype: ParamDtype::Complex, protocol: Protocol::Torch, init: Init::Torch, train_acc: AccTiming::Before, convention: "code".into() }),
-            "jax" => Some(Self { param_dtype: ParamDtype::Real, protocol: Protocol::Jax, init: Init::Jax, train_acc: AccTiming::After, convention: "code".into() }),
+            "torch" => Some(Self { param_dtype: ParamDtype::Complex, protocol: Protocol::Torch, init: Init::Torch, train_acc: AccTiming::Before, convention: Convention::Code }),
+            "jax" => Some(Self { param_dtype: ParamDtype::Real, protocol: Protocol::Jax, init: Init::Jax, train_acc: AccTiming::After, convention: Convention::Code }),
             _ => None,
         }
     }
@@ -62,7 +64,7 @@ impl Setting {
             "protocol" => s.protocol = if s.protocol == Protocol::Torch { Protocol::Jax } else { Protocol::Torch },
             "init" => s.init = if s.init == Init::Torch { Init::Jax } else { Init::Torch },
             "train_acc" => s.train_acc = if s.train_acc == AccTiming::Before { AccTiming::After } else { AccTiming::Before },
-            "convention" => s.convention = if s.convention == "code" { "paper".into() } else { "code".into() },
+            "convention" => s.convention = if s.convention == Convention::Code { Convention::Paper } else { Convention::Code },
             _ => return None,
         }
         Some(s)
@@ -198,7 +200,7 @@ pub fn config(d: &Design, c: &Cell) -> TrainConfig {
     cfg.param_dtype = s.param_dtype;
     cfg.init = s.init;
     cfg.train_acc = s.train_acc;
-    cfg.convention = s.convention.clone();
+    cfg.convention = s.convention;
     cfg.limit_train = d.limit_train;
     cfg.limit_test = d.limit_test;
     cfg.subset_seed = Some(d.subset_seed);

@@ -1,5 +1,11 @@
-//! `qcreep study`: runs the discrepancy study's cells ([`crate::design`]), resumably, and
-//! collects them into `study.json`, `report.md` and SVG plots ([`qcreep_reports::study`]).
+//! # qcreep-study — the PyTorch-vs-JAX discrepancy study
+//!
+//! - [`design`]: the anchors (the settings of the authors' two code bases), the one-factor
+//!   variants (docs/spec.md §6) and the cells of a design;
+//! - this module: `qcreep study` — presets and study files, running cells resumably, collecting
+//!   them into `study.json`, `report.md` and SVG plots ([`qcreep_reports::study`]), cost
+//!   estimates and Slurm job arrays;
+//! - [`claim`]: claims on cells, so that no cell is run by two processes at once.
 //!
 //! # A study folder
 //! ```text
@@ -34,7 +40,13 @@
 //! dtype = "f32"                 # optional, default f32
 //! ```
 //! An unknown key, a wrong type or a bad value is an error that names it.
-use crate::BenchError;
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod claim;
+pub mod design;
+
+use qcreep_params::DEFAULT_SEED;
 use crate::design::{Block, Cell, Design, config, plan, variants};
 use qcreep_data::datasets::Dataset;
 use qcreep_train::{SplitRecord, Trainer};
@@ -95,7 +107,7 @@ impl StudySpec {
                 epochs: Some(3),
                 limit_train: Some(2000),
                 limit_test: Some(1000),
-                subset_seed: 1701,
+                subset_seed: DEFAULT_SEED,
                 variants: None,
                 blocks: Vec::new(),
             },
@@ -106,7 +118,7 @@ impl StudySpec {
                 epochs: Some(1),
                 limit_train: None,
                 limit_test: None,
-                subset_seed: 1701,
+                subset_seed: DEFAULT_SEED,
                 variants: Some(vec!["torch".into(), "jax".into()]),
                 blocks: vec![Block { datasets: vec!["fashion-mnist".into()], levels: vec![0, 1, 2], variants: one_factor_variants(), seeds: vec![1, 2, 3] }],
             },
@@ -117,7 +129,7 @@ impl StudySpec {
                 epochs: Some(3),
                 limit_train: None,
                 limit_test: None,
-                subset_seed: 1701,
+                subset_seed: DEFAULT_SEED,
                 variants: Some(["torch", "jax", "torch+param_dtype", "jax+param_dtype"].map(String::from).to_vec()),
                 blocks: vec![Block {
                     datasets: vec!["fashion-mnist".into()],
@@ -133,7 +145,7 @@ impl StudySpec {
                 epochs: None,
                 limit_train: None,
                 limit_test: None,
-                subset_seed: 1701,
+                subset_seed: DEFAULT_SEED,
                 variants: None,
                 blocks: Vec::new(),
             },
@@ -143,8 +155,8 @@ impl StudySpec {
     }
 
     /// Parse a study file (module docs); `path` names it in errors.
-    pub fn from_toml(text: &str, path: &str) -> Result<Self, BenchError> {
-        let bad = |what: String| BenchError::Format { path: path.into(), what };
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, StudyError> {
+        let bad = |what: String| StudyError::Format { path: path.into(), what };
         let f: StudyFile = toml::from_str(text).map_err(|e| bad(e.message().to_string() + &span(text, e.span())))?;
         let epochs = match f.epochs {
             Epochs::Fixed(n) => Some(n),
@@ -160,7 +172,7 @@ impl StudySpec {
                 epochs,
                 limit_train: f.limit_train,
                 limit_test: f.limit_test,
-                subset_seed: f.subset_seed.unwrap_or(1701),
+                subset_seed: f.subset_seed.unwrap_or(DEFAULT_SEED),
                 variants: f.variants,
                 blocks: f.blocks,
             },
@@ -168,15 +180,15 @@ impl StudySpec {
             dtype: f.dtype.unwrap_or_else(|| "f32".into()),
         };
         spec.validate().map_err(|e| match e {
-            BenchError::Config { what } => bad(what),
+            StudyError::Config { what } => bad(what),
             e => e,
         })?;
         Ok(spec)
     }
 
     /// Check every value (the error names the key).
-    pub fn validate(&self) -> Result<(), BenchError> {
-        let bad = |what: String| Err(BenchError::Config { what });
+    pub fn validate(&self) -> Result<(), StudyError> {
+        let bad = |what: String| Err(StudyError::Config { what });
         let d = &self.design;
         if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
             return bad(format!("name: expected letters, digits, '-', '_' or '.', found {:?}", self.name));
@@ -194,13 +206,13 @@ impl StudySpec {
         if d.variants.as_ref().is_some_and(|v| v.is_empty()) {
             return bad("variants: expected at least one".into());
         }
-        qcreep_backends::DeviceName::parse(&self.device).map_err(|e| BenchError::Config { what: format!("device: {e}") })?;
-        qcreep_backends::Precision::parse(&self.dtype).map_err(|e| BenchError::Config { what: format!("dtype: {e}") })?;
+        qcreep_backends::DeviceName::parse(&self.device).map_err(|e| StudyError::Config { what: format!("device: {e}") })?;
+        qcreep_backends::Precision::parse(&self.dtype).map_err(|e| StudyError::Config { what: format!("dtype: {e}") })?;
         for c in plan(d) {
             let mut cfg = config(d, &c);
             cfg.device = self.device.clone();
             cfg.dtype = self.dtype.clone();
-            cfg.validate().map_err(|e| BenchError::Config { what: format!("{}: {e}", c.id) })?;
+            cfg.validate().map_err(|e| StudyError::Config { what: format!("{}: {e}", c.id) })?;
         }
         Ok(())
     }
@@ -220,8 +232,8 @@ impl StudySpec {
 }
 
 /// Check one block's values; `at` prefixes the key in errors (`blocks[0].`).
-fn validate_block(b: &crate::design::Block, at: &str) -> Result<(), BenchError> {
-    let bad = |what: String| Err(BenchError::Config { what: format!("{at}{what}") });
+fn validate_block(b: &crate::design::Block, at: &str) -> Result<(), StudyError> {
+    let bad = |what: String| Err(StudyError::Config { what: format!("{at}{what}") });
     if b.datasets.is_empty() {
         return bad("datasets: expected at least one".into());
     }
@@ -339,24 +351,24 @@ impl StudyDir {
     }
 
     /// Read `design.json`, if any.
-    pub fn read_design(&self) -> Result<Option<DesignFile>, BenchError> {
+    pub fn read_design(&self) -> Result<Option<DesignFile>, StudyError> {
         let p = self.design();
         if !p.exists() {
             return Ok(None);
         }
-        Ok(Some(crate::read_versioned(&p, DESIGN_SCHEMA, |d: &DesignFile| &d.schema)?))
+        Ok(Some(qcreep_reports::read_versioned(&p, DESIGN_SCHEMA, |d: &DesignFile| &d.schema)?))
     }
 
     /// Create the folder for `spec` (or check that it holds the same study) and write
     /// `design.json`. Returns whether it already held results.
-    pub fn prepare(&self, spec: &StudySpec) -> Result<bool, BenchError> {
-        let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    pub fn prepare(&self, spec: &StudySpec) -> Result<bool, StudyError> {
+        let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
         for d in [self.root.clone(), self.root.join("cells"), self.root.join("work")] {
             std::fs::create_dir_all(&d).map_err(|e| io(&d, e))?;
         }
         if let Some(d) = self.read_design()? {
             if &d.spec != spec {
-                return Err(BenchError::Config { what: format!("{}: holds a different study ({}); choose another --out", self.design().display(), spec_difference(&d.spec, spec)) });
+                return Err(StudyError::Config { what: format!("{}: holds a different study ({}); choose another --out", self.design().display(), spec_difference(&d.spec, spec)) });
             }
         } else {
             let d = DesignFile { schema: DESIGN_SCHEMA.into(), spec: spec.clone(), cells: spec.plan() };
@@ -367,14 +379,14 @@ impl StudyDir {
     }
 
     /// The finished cells' records, by index.
-    pub fn finished(&self) -> Result<BTreeMap<usize, CellRecord>, BenchError> {
+    pub fn finished(&self) -> Result<BTreeMap<usize, CellRecord>, StudyError> {
         let dir = self.root.join("cells");
         let mut out = BTreeMap::new();
         let Ok(rd) = std::fs::read_dir(&dir) else { return Ok(out) };
         let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json") && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))).collect();
         paths.sort();
         for p in paths {
-            let c = crate::read_versioned(&p, CELL_SCHEMA, |c: &CellRecord| &c.schema)?;
+            let c = qcreep_reports::read_versioned(&p, CELL_SCHEMA, |c: &CellRecord| &c.schema)?;
             out.insert(c.index, c);
         }
         Ok(out)
@@ -412,7 +424,7 @@ impl Data {
         Self { root: root.map(Path::to_path_buf), sets: BTreeMap::new() }
     }
 
-    fn get(&mut self, name: &str) -> Result<(&Dataset, &Dataset), BenchError> {
+    fn get(&mut self, name: &str) -> Result<(&Dataset, &Dataset), StudyError> {
         for split in ["train", "test"] {
             let k = (name.to_string(), split.to_string());
             if !self.sets.contains_key(&k) {
@@ -461,7 +473,7 @@ fn drift_record(d: qcreep_train::drift::Drift) -> DriftRecord {
 
 /// Train one cell into `dir` (resuming from its last epoch checkpoint if there is one) and write
 /// its record atomically. Returns the record.
-pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, progress: &mut dyn FnMut(&CellProgress)) -> Result<CellRecord, BenchError> {
+pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, progress: &mut dyn FnMut(&CellProgress)) -> Result<CellRecord, StudyError> {
     let cfg = spec.config(cell);
     let (train, test) = data.get(&cell.dataset)?;
     let device = qcreep_backends::DeviceName::parse(&spec.device)?.probe()?;
@@ -469,7 +481,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
     let test_idx = cfg.test_subset(test);
     let drift_idx: Vec<usize> = test_idx.iter().copied().take(DRIFT_BATCH).collect();
     let work = dir.work(cell.index);
-    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     std::fs::create_dir_all(&work).map_err(|e| io(&work, e))?;
     let (ckpt, part_path) = (work.join("checkpoint.npz"), work.join("progress.json"));
     let start = std::time::Instant::now();
@@ -551,17 +563,17 @@ pub struct Collected {
 /// `out/study.json`, `out/report.md` and `out/plots/*.svg`. `fixtures`: where the authors'
 /// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere; `axis`: the plots' x-axis
 /// (epochs, optimizer steps or images seen).
-pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis) -> Result<Collected, BenchError> {
+pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis) -> Result<Collected, StudyError> {
     let mut spec: Option<(PathBuf, DesignFile)> = None;
     let mut cells: BTreeMap<usize, (PathBuf, CellRecord)> = BTreeMap::new();
     for d in dirs {
         let sd = StudyDir::new(d);
         let Some(df) = sd.read_design()? else {
-            return Err(BenchError::Config { what: format!("{}: no design.json (not a study folder)", d.display()) });
+            return Err(StudyError::Config { what: format!("{}: no design.json (not a study folder)", d.display()) });
         };
         if let Some((p, first)) = &spec {
             if first.spec != df.spec {
-                return Err(BenchError::Config { what: format!("{} and {} hold different studies ({})", p.display(), d.display(), spec_difference(&first.spec, &df.spec)) });
+                return Err(StudyError::Config { what: format!("{} and {} hold different studies ({})", p.display(), d.display(), spec_difference(&first.spec, &df.spec)) });
             }
         } else {
             spec = Some((d.clone(), df));
@@ -569,33 +581,33 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         for (i, c) in sd.finished()? {
             let plan_id = spec.as_ref().and_then(|s| s.1.cells.get(i).map(|c| c.id.clone()));
             if plan_id.as_deref() != Some(c.id.as_str()) {
-                return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {i} is {:?}, the plan says {:?}", c.id, plan_id.unwrap_or_default()) });
+                return Err(StudyError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {i} is {:?}, the plan says {:?}", c.id, plan_id.unwrap_or_default()) });
             }
             if let Some((p, prev)) = cells.get(&i) {
                 let strip = |c: &CellRecord| CellRecord { seconds: None, cpu_seconds: None, ..c.clone() };
                 if strip(prev) != strip(&c) {
-                    return Err(BenchError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {} differs from {}", c.id, p.display()) });
+                    return Err(StudyError::Format { path: sd.cell(i).display().to_string(), what: format!("cell {} differs from {}", c.id, p.display()) });
                 }
                 continue;
             }
             cells.insert(i, (sd.cell(i), c));
         }
     }
-    let (_, df) = spec.ok_or_else(|| BenchError::Config { what: "no study folder given".into() })?;
+    let (_, df) = spec.ok_or_else(|| StudyError::Config { what: "no study folder given".into() })?;
     let planned: Vec<String> = df.cells.iter().map(|c| c.id.clone()).collect();
     let mut design = serde_json::to_value(&df.spec.design).unwrap_or_default();
     design["device"] = df.spec.device.clone().into();
     design["dtype"] = df.spec.dtype.clone().into();
     let mut report = qcreep_reports::study::build(&df.spec.name, design, &planned, cells.into_values().map(|c| c.1).collect());
     let (logs, skipped_logs) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
-    let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| BenchError::Config { what: format!("the bundled paper tables: {e}") })?;
+    let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| StudyError::Config { what: format!("the bundled paper tables: {e}") })?;
     report.reproduction = qcreep_reports::reproduce::compare(&report, &logs, &paper);
     if let Some(line) = qcreep_reports::reproduce::summary(&report.reproduction) {
         // After the smoke-test line (if any), before the per-gap lines.
         let at = usize::from(qcreep_reports::study::smoke_test(&report.design).is_some());
         report.conclusion.insert(at, line);
     }
-    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
     let mut plots = Vec::new();
@@ -630,7 +642,7 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
         for m in qcreep_reports::study::METRICS {
             let title = format!("{ds}, level {level}: {} (mean ± std over seeds)", qcreep_reports::plot::label(m));
             let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
-            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &paired.iter().collect::<Vec<_>>(), &logs_here, axis, &size).map_err(|what| BenchError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
+            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &paired.iter().collect::<Vec<_>>(), &logs_here, axis, &size).map_err(|what| StudyError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
                 let name = format!("plots/{ds}-level{level}-{m}{}.svg", axis.suffix());
                 qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes())?;
                 plots.push(name);
@@ -644,9 +656,8 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
 }
 
 /// Slurm resources of one cell of `level`: `(cpus, memory MiB, time limit minutes)`. The time
-/// is 3× an estimate from this machine's measured step times (bench/README.md: about 0.1 ms
-/// (levels 0, 1) and 4 ms (level 2) of training per image and epoch on 2 cores, testing
-/// included) plus 15 minutes.
+/// is 3× an estimate from measured step times (training per image and epoch on 2 cores,
+/// testing included: docs/performance.md, "Design numbers") plus 15 minutes.
 pub fn slurm_resources(spec: &StudySpec, level: u8) -> (usize, usize, usize) {
     let d = &spec.design;
     let per_image = if level == 2 { 4e-3 } else { 1.2e-4 };
@@ -664,16 +675,16 @@ pub fn slurm_resources(spec: &StudySpec, level: u8) -> (usize, usize, usize) {
 /// cell, resources per level, an output file per task), `collect.sbatch` and `submit.sh`, which
 /// submits every cell without a finished record (so rerunning it resubmits failed ones) and a
 /// collect job that runs after them. Returns the files written.
-pub fn emit_slurm(spec: &StudySpec, dir: &StudyDir, exe: &Path) -> Result<Vec<PathBuf>, BenchError> {
+pub fn emit_slurm(spec: &StudySpec, dir: &StudyDir, exe: &Path) -> Result<Vec<PathBuf>, StudyError> {
     let sdir = dir.root.join("slurm");
-    let io = |p: &Path, e| BenchError::Io { path: p.display().to_string(), source: e };
+    let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     std::fs::create_dir_all(sdir.join("logs")).map_err(|e| io(&sdir, e))?;
     let root = std::fs::canonicalize(&dir.root).map_err(|e| io(&dir.root, e))?;
     let exe = std::fs::canonicalize(exe).map_err(|e| io(exe, e))?;
     let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
     let cells = spec.plan();
     let mut written = Vec::new();
-    let w = |p: &Path, s: &str| qcreep_reports::write_atomic(p, s.as_bytes()).map_err(BenchError::from);
+    let w = |p: &Path, s: &str| qcreep_reports::write_atomic(p, s.as_bytes()).map_err(StudyError::from);
     let mut levels_sh = String::new();
     for &level in &spec.design.levels {
         let (cpus, mem, minutes) = slurm_resources(spec, level);
@@ -763,7 +774,7 @@ pub fn default_rate(level: u8, param_dtype: &str, batch: usize) -> f64 {
         (1, true, true) => 4.6e-5,
         (1, false, false) => 1.4e-4,
         (1, false, true) => 6.7e-5,
-        // Level 2: complex parameters take the Taylor fallback once they drift (issue 18); the
+        // Level 2: complex parameters take the Taylor fallback once they drift; the
         // jax protocol scores each batch again after its update.
         (_, true, false) => 4.7e-3,
         (_, true, true) => 3.7e-3,
@@ -859,4 +870,43 @@ pub fn threads_per_worker(workers: usize) -> usize {
 /// keeps its size, which is what the `Err` says.
 pub fn set_threads(n: usize) -> Result<(), String> {
     rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| e.to_string())
+}
+
+/// Everything that can go wrong in a study.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// A bad option, study file or folder.
+    #[error("{what}")]
+    Config {
+        /// What is wrong.
+        what: String,
+    },
+    /// A file that could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A malformed study file.
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
+    /// From the model.
+    #[error(transparent)]
+    Backend(#[from] qcreep_backends::BackendError),
+    /// From training (configuration, a run, its checkpoint).
+    #[error(transparent)]
+    Train(#[from] qcreep_train::TrainError),
+    /// From reading a dataset or a file.
+    #[error(transparent)]
+    Data(#[from] qcreep_data::DataError),
+    /// Writing a report or reading a versioned file.
+    #[error(transparent)]
+    Report(#[from] qcreep_reports::ReportError),
 }

@@ -1,8 +1,8 @@
-//! The discrepancy study's design: anchors as SPEC §6 describes them, variants that differ from
+//! The discrepancy study's design: anchors as docs/spec.md §6 describes them, variants that differ from
 //! their anchor in exactly the named factor, and a plan whose cells are unique, ordered and
 //! deterministic, each with a valid training configuration.
 use qcreep_train::{AccTiming, Init, ParamDtype, Protocol};
-use qcreep_bench::design::{Design, FACTORS, Setting, config, plan, variants};
+use qcreep_study::design::{Design, FACTORS, Setting, config, plan, variants};
 
 /// The factors on which two settings differ.
 fn differences(a: &Setting, b: &Setting) -> Vec<&'static str> {
@@ -29,8 +29,8 @@ fn differences(a: &Setting, b: &Setting) -> Vec<&'static str> {
 fn anchors_and_one_factor_variants() {
     let torch = Setting::anchor("torch").unwrap();
     let jax = Setting::anchor("jax").unwrap();
-    assert_eq!((torch.param_dtype, torch.protocol, torch.init, torch.train_acc, torch.convention.as_str()), (ParamDtype::Complex, Protocol::Torch, Init::Torch, AccTiming::Before, "code"));
-    assert_eq!((jax.param_dtype, jax.protocol, jax.init, jax.train_acc, jax.convention.as_str()), (ParamDtype::Real, Protocol::Jax, Init::Jax, AccTiming::After, "code"));
+    assert_eq!((torch.param_dtype, torch.protocol, torch.init, torch.train_acc, torch.convention.name()), (ParamDtype::Complex, Protocol::Torch, Init::Torch, AccTiming::Before, "code"));
+    assert_eq!((jax.param_dtype, jax.protocol, jax.init, jax.train_acc, jax.convention.name()), (ParamDtype::Real, Protocol::Jax, Init::Jax, AccTiming::After, "code"));
     // The anchors differ in the four torch/jax factors, not in the convention.
     assert_eq!(differences(&torch, &jax), ["param_dtype", "protocol", "init", "train_acc"]);
     assert!(Setting::anchor("numpy").is_none() && torch.flipped("lr").is_none());
@@ -81,8 +81,8 @@ fn plan_cells_are_unique_ordered_deterministic_and_configured() {
             Protocol::Torch => (200, 5e-4),
             Protocol::Jax => (1000, 5e-3),
         };
-        let got = (cfg.batch, cfg.lr, cfg.epochs, cfg.seed, cfg.param_dtype, cfg.init, cfg.train_acc, cfg.convention.as_str(), cfg.limit_train, cfg.subset_seed);
-        let want = (batch, lr, 2, c.seed, s.param_dtype, s.init, s.train_acc, s.convention.as_str(), Some(3000), Some(1701));
+        let got = (cfg.batch, cfg.lr, cfg.epochs, cfg.seed, cfg.param_dtype, cfg.init, cfg.train_acc, cfg.convention.name(), cfg.limit_train, cfg.subset_seed);
+        let want = (batch, lr, 2, c.seed, s.param_dtype, s.init, s.train_acc, s.convention.name(), Some(3000), Some(1701));
         if got != want {
             failures.push(format!("{}: configuration {got:?}, expected {want:?}", c.id));
         }

@@ -2,7 +2,7 @@
 //! that names it, never a panic; the presets are valid; the Slurm scripts are valid shell and
 //! name every cell once.
 use proptest::prelude::*;
-use qcreep_bench::study::{StudyDir, StudySpec, emit_slurm};
+use qcreep_study::{StudyDir, StudySpec, emit_slurm};
 
 const GOOD: &str = r#"
 name = "mine"
@@ -33,7 +33,7 @@ fn presets_are_valid_and_sized_as_documented() {
     let cells = f.plan();
     assert_eq!(cells.len(), 3 * 3 * 2 * 5 + 3 * 10 * 3);
     assert_eq!((f.design.epochs, f.design.limit_train, f.design.limit_test), (Some(1), None, None));
-    let count = |pred: &dyn Fn(&qcreep_bench::design::Cell) -> bool| cells.iter().filter(|c| pred(c)).count();
+    let count = |pred: &dyn Fn(&qcreep_study::design::Cell) -> bool| cells.iter().filter(|c| pred(c)).count();
     assert_eq!(count(&|c| c.variant.factor.is_none()), 90, "anchors: 3 datasets × 3 levels × 2 × 5 seeds");
     assert_eq!(count(&|c| c.variant.factor.is_some() && c.dataset == "fashion-mnist" && c.seed <= 3), 90, "variants on Fashion-MNIST only, seeds 1–3");
     assert!(cells.iter().enumerate().all(|(i, c)| c.index == i), "indices are positions");

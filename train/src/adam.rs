@@ -1,4 +1,4 @@
-//! Adam on the host in float64, as `torch.optim.Adam` and `optax.adam` update (SPEC §6); real and
+//! Adam on the host in float64, as `torch.optim.Adam` and `optax.adam` update (docs/spec.md §6); real and
 //! imaginary parts of a complex parameter are two independent reals.
 use crate::config::TrainConfig;
 use qcreep_backends::Precision;

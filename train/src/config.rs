@@ -1,14 +1,14 @@
-//! The training configuration (SPEC §6): the paper's two protocols, the initialisation streams, the
+//! The training configuration (docs/spec.md §6): the paper's two protocols, the initialisation streams, the
 //! parameter dtype, when the train accuracy is read, and every knob of a run, with its checks.
 use crate::TrainError;
 use qcreep_backends::Precision;
 use qcreep_params::init::{Init, ParamDtype};
-use qcreep_backends::layers::Convention;
+use qcreep_backends::layers::{ConvPath, Convention, DEFAULT_CONV, DEFAULT_EMBEDDING, DEFAULT_EXPM, Embedding, Expm, Primitives};
 use qcreep_data::datasets::{Dataset, balanced_subset};
 use qcreep_params::ParamsError;
 use serde::{Deserialize, Serialize};
 
-/// The training protocols of the paper's two code bases (SPEC §6).
+/// The training protocols of the paper's two code bases (docs/spec.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Protocol {
@@ -67,7 +67,8 @@ pub struct TrainConfig {
     /// Initialisation stream.
     pub init: Init,
     /// `code` or `paper` (level-2 head).
-    pub convention: String,
+    #[serde(with = "by_name")]
+    pub convention: Convention,
     /// When the train accuracy is measured.
     pub train_acc: AccTiming,
     /// A seeded, class-balanced sample of N training images ([`balanced_subset`]; all when `None`).
@@ -81,27 +82,53 @@ pub struct TrainConfig {
     pub device: String,
     /// Model dtype (`f32`, `f64`).
     pub dtype: String,
-    /// Data embedding ([`qcreep_backends::layers::EMBEDDINGS`]).
-    #[serde(default = "default_embedding")]
-    pub embedding: String,
-    /// SU(N) exponential ([`qcreep_backends::layers::EXPMS`]).
-    #[serde(default = "default_expm")]
-    pub expm: String,
-    /// Convolution path ([`qcreep_backends::layers::CONVS`]).
-    #[serde(default = "default_conv")]
-    pub conv: String,
+    /// Data embedding of the level-2 head.
+    #[serde(default = "default_embedding", with = "by_name")]
+    pub embedding: Embedding,
+    /// SU(N) exponential.
+    #[serde(default = "default_expm", with = "by_name")]
+    pub expm: Expm,
+    /// Convolution path.
+    #[serde(default = "default_conv", with = "by_name")]
+    pub conv: ConvPath,
 }
 
-fn default_conv() -> String {
-    qcreep_backends::layers::DEFAULT_CONV.into()
+// Files written before these fields existed were trained with the defaults of their day, which
+// are today's.
+fn default_conv() -> ConvPath {
+    DEFAULT_CONV
 }
 
-fn default_embedding() -> String {
-    qcreep_backends::layers::DEFAULT_EMBEDDING.into()
+fn default_embedding() -> Embedding {
+    DEFAULT_EMBEDDING
 }
 
-fn default_expm() -> String {
-    qcreep_backends::layers::DEFAULT_EXPM.into()
+fn default_expm() -> Expm {
+    DEFAULT_EXPM
+}
+
+/// Serde of an option enum by the name users type (`FromStr` and `Display`), so that
+/// `metrics.json`, study files and cell records hold `"code"`, `"eigh-tensor"`, … as before the
+/// fields were typed, and an unknown name is an error that lists the known ones.
+pub mod by_name {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+    use std::fmt::Display;
+    use std::str::FromStr;
+
+    /// Write the option's name.
+    pub fn serialize<T: Display, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(v)
+    }
+
+    /// Read an option from its name.
+    pub fn deserialize<'de, T, D>(d: D) -> Result<T, D::Error>
+    where
+        T: FromStr,
+        T::Err: Display,
+        D: Deserializer<'de>,
+    {
+        String::deserialize(d)?.parse().map_err(D::Error::custom)
+    }
 }
 
 impl TrainConfig {
@@ -118,13 +145,13 @@ impl TrainConfig {
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
-            seed: 1701,
+            seed: qcreep_params::DEFAULT_SEED,
             param_dtype: ParamDtype::Real,
             init: match protocol {
                 Protocol::Torch => Init::Torch,
                 Protocol::Jax => Init::Jax,
             },
-            convention: "code".into(),
+            convention: Convention::Code,
             train_acc: match protocol {
                 Protocol::Torch => AccTiming::Before,
                 Protocol::Jax => AccTiming::After,
@@ -140,13 +167,9 @@ impl TrainConfig {
         }
     }
 
-    /// The convention.
-    pub fn convention(&self) -> Result<Convention, TrainError> {
-        match self.convention.as_str() {
-            "code" => Ok(Convention::Code),
-            "paper" => Ok(Convention::Paper),
-            c => Err(TrainError::format("convention", format!("expected code or paper, found {c:?}"))),
-        }
+    /// The quantum primitives of the run.
+    pub fn primitives(&self) -> Primitives {
+        Primitives::new(self.embedding, self.expm, self.conv)
     }
 
     /// The seed of the training and test subsets.
@@ -192,9 +215,7 @@ impl TrainConfig {
         if self.limit_train == Some(0) || self.limit_test == Some(0) {
             return bad("limit-train/--limit-test", "expected at least 1, found 0".into());
         }
-        self.convention()?;
         Precision::parse(&self.dtype)?;
-        qcreep_backends::layers::Primitives::named(&self.embedding, &self.expm, &self.conv)?;
         Ok(())
     }
 }

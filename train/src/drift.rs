@@ -1,4 +1,4 @@
-//! Unitarity and normalisation drift of a model (the discrepancy study, issue 9).
+//! Unitarity and normalisation drift of a model (the discrepancy study).
 //!
 //! With complex quantum parameters (the authors' PyTorch mode) the imaginary parts train, the
 //! generators `G = Σ θ_j P_j` stop being Hermitian, the "unitaries" `exp(iG)` stop being unitary

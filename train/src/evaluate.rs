@@ -1,5 +1,17 @@
 //! Scoring a model on a dataset: loss, accuracy and per-class counts, in batches, and at level 2
-//! the readout of the same pass ([`crate::readout`]).
+//! the readout of the same pass ([`crate::readout`]); the `qcreep.evaluate/1` report of it.
+//!
+//! # `qcreep.evaluate/1` (written atomically by `qcreep evaluate --json FILE`)
+//! ```text
+//! { "schema": "qcreep.evaluate/1", "revision": str, "device": str, "dtype": "f32" | "f64",
+//!   "params": str (the P.npz path), "level": 0 | 1 | 2,
+//!   "dataset": str, "split": "train" | "test", "images": usize,
+//!   "data": SplitRecord,                    // the files read, the sample and its seed
+//!   "loss": f64, "accuracy": f64 (a fraction),
+//!   "per_class_accuracy": [f64 | null; 10], // null: no image of that class in the sample
+//!   "per_class_images": [usize; 10],
+//!   "readout": ReadoutRecord | null }       // level 2: ‖ψ‖², the floor, the logits' spread
+//! ```
 use crate::TrainError;
 use qcreep_backends::{Precision, PrecisionExt};
 use qcreep_backends::device::host;
@@ -7,6 +19,63 @@ use qcreep_backends::loss::{argmax, cross_entropy_host};
 use qcreep_backends::model::{Head, HybridNet};
 use qcreep_data::datasets::Dataset;
 use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// Schema tag of [`EvaluateReport`].
+pub const EVALUATE_SCHEMA: &str = "qcreep.evaluate/1";
+
+/// `qcreep evaluate --json`: an [`Evaluation`] with what was scored, where and how.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateReport {
+    /// `qcreep.evaluate/1`.
+    pub schema: String,
+    /// Git revision of the binary.
+    pub revision: String,
+    /// Device name.
+    pub device: String,
+    /// Dtype name.
+    pub dtype: String,
+    /// The parameters file.
+    pub params: String,
+    /// Replacement level.
+    pub level: u8,
+    /// Dataset name.
+    pub dataset: String,
+    /// `train` or `test`.
+    pub split: String,
+    /// Images scored.
+    pub images: usize,
+    /// The files read and the sample.
+    pub data: crate::SplitRecord,
+    /// Mean cross-entropy.
+    pub loss: f64,
+    /// Fraction correct.
+    pub accuracy: f64,
+    /// Per class; `None` for a class with no image in the sample.
+    pub per_class_accuracy: [Option<f64>; 10],
+    /// Images per class.
+    pub per_class_images: [usize; 10],
+    /// Level 2: the readout.
+    pub readout: Option<crate::readout::Readout>,
+}
+
+/// What an evaluation was run on, for its report.
+pub struct Scored<'a> {
+    /// Device name.
+    pub device: &'a str,
+    /// Dtype name.
+    pub dtype: &'a str,
+    /// The parameters file.
+    pub params: String,
+    /// Replacement level.
+    pub level: u8,
+    /// Dataset name.
+    pub dataset: &'a str,
+    /// Split name.
+    pub split: &'a str,
+    /// The files read and the sample.
+    pub data: crate::SplitRecord,
+}
 
 /// Loss, accuracy and per-class counts of a model on a dataset.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +96,27 @@ impl Evaluation {
     /// The accuracy of each class; `None` for a class with no image in the sample.
     pub fn per_class_accuracy(&self) -> [Option<f64>; 10] {
         self.per_class.map(|(ok, all)| (all > 0).then(|| ok as f64 / all as f64))
+    }
+
+    /// The `qcreep.evaluate/1` report of this evaluation.
+    pub fn report(&self, what: Scored<'_>) -> EvaluateReport {
+        EvaluateReport {
+            schema: EVALUATE_SCHEMA.into(),
+            revision: qcreep_reports::revision(),
+            device: what.device.into(),
+            dtype: what.dtype.into(),
+            params: what.params,
+            level: what.level,
+            dataset: what.dataset.into(),
+            split: what.split.into(),
+            images: self.n,
+            data: what.data,
+            loss: self.loss,
+            accuracy: self.accuracy,
+            per_class_accuracy: self.per_class_accuracy(),
+            per_class_images: self.per_class.map(|(_, all)| all),
+            readout: self.readout.clone(),
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! # qcreep-train — training the HybridNet
 //!
-//! Adam under the paper's two protocols (SPEC §6), per-epoch metrics under the authors' names, a
+//! Adam under the paper's two protocols (docs/spec.md §6), per-epoch metrics under the authors' names, a
 //! checkpoint each epoch and an exact resume, and the drift metrics of the discrepancy study. The
 //! model is `qcreep-backends`; the datasets and the checkpoint's file format are `qcreep-data`; the
 //! parameters and the random streams are `qcreep-params`.
@@ -31,6 +31,6 @@ pub use adam::Adam;
 pub use config::{AccTiming, Protocol, TrainConfig};
 pub use qcreep_params::init::{Init, ParamDtype, init_params};
 pub use error::TrainError;
-pub use evaluate::{Evaluation, batch_tensor, evaluate};
+pub use evaluate::{EVALUATE_SCHEMA, EvaluateReport, Evaluation, Scored, batch_tensor, evaluate};
 pub use metrics::{Metrics, MetricsFile, RunFiles, SplitRecord, TRAIN_SCHEMA};
 pub use trainer::{Progress, Trainer, first_non_finite, read_checkpoint};

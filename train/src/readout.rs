@@ -1,8 +1,8 @@
 //! The level-2 readout over a set of images, and the cross-entropy floor that the state's norm
-//! puts under the loss (issue 17, the `horizon` preset).
+//! puts under the loss (the `horizon` preset).
 //!
 //! # The floor
-//! The head's logits are `z_k = p_k + b_k` (SPEC §4), with `p_k = |ψ_k|²` (`code` convention) or
+//! The head's logits are `z_k = p_k + b_k` (docs/spec.md §4), with `p_k = |ψ_k|²` (`code` convention) or
 //! `p_k = Σ_m |ψ_{8k+m}|²` (`paper`), k = 0..9. Either way `p_k ≥ 0` and `Σ_k p_k ≤ ‖ψ‖² =: r`
 //! (ten of the basis states or blocks, out of 128). For an image of label `y` the loss is
 //! `ℓ(p) = −z_y + log Σ_j e^{z_j}`. Its partial derivatives are `∂ℓ/∂p_j = σ_j > 0` for `j ≠ y`
@@ -13,7 +13,7 @@
 //!
 //! With real parameters the unitaries are unitary and `r = 1` for every image, so the mean of
 //! `f(b, y_i, 1)` over the test labels is a floor under the test loss that no training can pass
-//! without moving the biases: with `b = 0` it is `log(1 + 9/e) ≈ 1.4612` (SPEC §6's "≈1.46").
+//! without moving the biases: with `b = 0` it is `log(1 + 9/e) ≈ 1.4612` (docs/spec.md §6's "≈1.46").
 //! With complex parameters `r` is unbounded and the same bound with each image's own `r_i` still
 //! holds, but it falls as `‖ψ‖²` grows: the loss can go as low as the norm lets it.
 //!

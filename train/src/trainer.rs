@@ -1,4 +1,4 @@
-//! Training (SPEC §6): Adam with β = (0.9, 0.999), ε = 1e-8 under the paper's two protocols,
+//! Training (docs/spec.md §6): Adam with β = (0.9, 0.999), ε = 1e-8 under the paper's two protocols,
 //! per-epoch metrics with the authors' names, a checkpoint each epoch and an exact resume.
 //!
 //! # How a step runs
@@ -85,7 +85,7 @@ impl Trainer {
             return Err(qcreep_backends::BackendError::DtypeUnsupported { dtype: precision.name() }.into());
         }
         let params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
-        let opts = ModelOptions { convention: cfg.convention()?, prims: qcreep_backends::layers::Primitives::named(&cfg.embedding, &cfg.expm, &cfg.conv)? };
+        let opts = ModelOptions { convention: cfg.convention, prims: cfg.primitives() };
         Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), readout: None, precision, opts, device, cfg })
     }
 

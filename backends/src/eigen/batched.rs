@@ -23,9 +23,9 @@
 //!    matrices), whose recurrences run side by side in one loop body: each is one dependent
 //!    chain (square root, division, multiply-adds), and the second fills the first's latency.
 //!    Eigenvalues only: a half with a lane that takes step 4 runs the recurrence again,
-//!    recording the rotations (recording every time, the per-lane scatter of each `(c, s)` took
-//!    0.11 of 0.25 ms a matrix; phase timers in a scratch build of `cargo run -p
-//!    qcreep-backends --example eigensolvers`, bench/README.md).
+//!    recording the rotations (recording every time, the per-lane scatter of each `(c, s)` was
+//!    almost half the recurrence's time: phase timers in a scratch build of `cargo run -p
+//!    qcreep-backends --example eigensolvers`, docs/performance.md, "Design numbers").
 //! 3. **Eigenvectors by inverse iteration, interleaved** (every lane whose eigenvalues are all at
 //!    least `√ε‖T‖_∞` apart: the data Hamiltonians always are). Per eigenvalue `σ` (sorted
 //!    ascending per lane, so column `j` of every lane is its `j`-th eigenvector): `T − σI = PLU`
@@ -208,8 +208,8 @@ pub fn eigh_group<T: Real>(n: usize, entry: impl Fn(usize, usize, usize) -> f64,
 
 /// [`eigh_group`] with the matrices given a lane at a time: `rows(lane, buf)` writes matrix
 /// `lane`'s lower triangle into `buf` (`n·n`, row-major; the upper triangle is not read). One
-/// call a matrix instead of one a entry (the model's loader, 8 256 entries a matrix through
-/// two `dyn` calls each, took 0.05 of 0.7 ms a matrix).
+/// call a matrix instead of one an entry (the model's loader, 8 256 entries a matrix through
+/// two `dyn` calls each, was a measurable share of a matrix's time, (docs/performance.md, "Design numbers")).
 pub fn eigh_group_rows<T: Real>(n: usize, rows: impl Fn(usize, &mut [f64]), out: &mut [GroupOut<'_>]) -> Vec<bool> {
     let count = out.len();
     assert!(count <= T::GROUP, "a group holds at most {} matrices, not {count}", T::GROUP);
@@ -724,12 +724,9 @@ fn finish<T: Real, const W: usize, const F: bool>(n: usize, count: usize, r: Red
 /// leaves it leaning on the others by at most `ORTOL_N·n·ε = 8·n·u`, the residual bound the
 /// solvers are held to (`backends/tests/eigen.rs`). For `n = 128` the window is `0.00195‖T‖`.
 /// `‖T‖` counts the outliers: the model's data Hamiltonians have their bulk within ±11 and two
-/// eigenvalues at −81 and 51. Scratch measurements on eight of them (from `bench step --level
-/// 2`), `max |VᵀV − I|` and the inverse iteration's time a matrix, by window: none 2.4e-12;
-/// `1e-4‖T‖` 3.6e-13; `3e-4` 1.9e-13; `1e-3` 1.9e-14, 0.17–0.20 ms; `2e-3` 2.2e-15; `3e-3`
-/// 2.1e-15, 0.22 ms; `0.01` 2.1e-15, 0.35 ms (26 earlier eigenvectors within reach on
-/// average); the QL solver one matrix at a time 6.2e-15. A fixed `0.002‖T‖` left small
-/// matrices short of `8·n·u` (n = 6, a pair `1.5·10⁻³` apart: 1.3e-14 against 5.3e-15).
+/// eigenvalues at −81 and 51. The window was chosen from scratch measurements of `max |VᵀV − I|`
+/// and the inverse iteration's time on eight of them (from `bench step --level 2`), by window
+/// (docs/performance.md, "Design numbers"); a fixed `0.002‖T‖` left small matrices short of `8·n·u`.
 const ORTOL_N: f64 = 4.0;
 
 /// Solves per eigenvector: the first from a fixed start, the second from its normalised result.
@@ -1013,7 +1010,7 @@ fn apply_q<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], ta
 /// The block's columns (`blk`: `blk.len() / n` of them, at most [`QCOLS`], column-major) ←
 /// `H₀H₁⋯H_{kend−1}` times them, the last reflector first: dispatched to a const column count so
 /// the per-column accumulators live in registers (a loop over a runtime count kept them on the
-/// stack: 0.20 ms a matrix for `apply_q`).
+/// stack, (docs/performance.md, "Design numbers")).
 #[inline(always)]
 fn reflect_block<T: Real, const W: usize, const F: bool>(n: usize, ys: &[Al<T, W>], tau: &[V<T, W>], blk: &mut [Al<T, W>], kend: usize) {
     match blk.len() / n {
@@ -1086,9 +1083,8 @@ fn reflect_cols<T: Real, const W: usize, const F: bool, const C: usize>(n: usize
 /// body: the recurrence is one dependent chain of a square root, a division and four
 /// multiply-adds per rotation, so a second, independent chain fills the latency (one `2W`-lane
 /// array instead made LLVM spill or scalarise). Recording is the other cost: scattering every
-/// lane's `(c, s)` into its own list took 0.11 of 0.25 ms a matrix (`n = 128`, the model's
-/// data Hamiltonians, one half), so the solver runs without it, and again with it only for a
-/// half that has a lane to replay.
+/// lane's `(c, s)` into its own list was almost half the recurrence's time (the module docs), so
+/// the solver runs without it, and again with it only for a half that has a lane to replay.
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > tol)`: NaN counts as converged (and fails later)
 #[allow(clippy::needless_range_loop)] // `h` indexes several arrays of halves at once

@@ -62,7 +62,7 @@ pub fn eig_nearly_normal(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>;
     let one = c64::new(1.0, 0.0);
     let g = Mat::<c64>::from_fn(n, n, |i, j| c64::new(im[i * n + j], -re[i * n + j]));
     let h = Mat::<c64>::from_fn(n, n, |i, j| (g[(i, j)] + g[(j, i)].conj()) * 0.5);
-    let (q, _) = crate::faer_evd::evd(h.as_ref());
+    let (q, _) = crate::eigen::faer_evd::evd(h.as_ref());
     let mut t = Mat::<c64>::zeros(n, n);
     let mut b = Mat::<c64>::zeros(n, n);
     matmul(t.as_mut(), Accum::Replace, g.as_ref(), q.as_ref(), one, Par::Seq);
@@ -186,5 +186,5 @@ pub fn eig_nearly_normal(n: usize, re: &[f64], im: &[f64]) -> Option<([Vec<f64>;
     let w = v.partial_piv_lu().inverse();
     // λ(A) = i·λ(G).
     let lam: Vec<c64> = lam.iter().map(|l| c64::new(-l.im, l.re)).collect();
-    crate::faer_evd::general_output(&lam, v.as_ref(), w.as_ref())
+    crate::eigen::faer_evd::general_output(&lam, v.as_ref(), w.as_ref())
 }

@@ -7,7 +7,7 @@
 use super::{devices, full, sync, uniform};
 use burn::module::Param;
 use criterion::{BenchmarkId, Criterion, criterion_group};
-use qcreep_backends::layers::{Convention, DataReUploadingLinear, Primitives};
+use qcreep_backends::layers::{ConvPath, Convention, DataReUploadingLinear, Embedding, Expm, Primitives};
 
 fn layer(device: &burn::tensor::Device, prims: Primitives) -> DataReUploadingLinear {
     DataReUploadingLinear {
@@ -27,7 +27,7 @@ fn dru(c: &mut Criterion) {
     let batches: Vec<usize> = if full() { vec![8, 200] } else { vec![1] };
     for (dev, device) in devices("dru") {
         for &b in &batches {
-            let tensor = Primitives::named("eigh-tensor", "eigh", "collapsed").expect("the names exist");
+            let tensor = Primitives::new(Embedding::EighTensor, Expm::Eigh, ConvPath::Collapsed);
             for (name, prims) in [("eigh", Primitives::default()), ("eigh-tensor", tensor), ("taylor", Primitives::taylor())] {
                 if name == "taylor" && b > 8 {
                     continue;
