@@ -78,18 +78,18 @@ pub(crate) struct PrimitiveArgs {
     /// Data embedding of the level-2 head: eigh (host eigendecomposition, the re-upload loop on
     /// the host with a hand-written adjoint), eigh-tensor (the same factors, the loop in device
     /// tensors) or taylor (device-resident series).
-    #[arg(long, value_enum, default_value = "eigh")]
+    #[arg(long, value_enum, default_value = qcreep_backends::layers::DEFAULT_EMBEDDING.name())]
     embedding: EmbeddingArg,
     /// SU(N) exponential: eigh (Hermitian eigendecomposition; for drifted complex parameters a
     /// general one, Newton refinement then faer's solver, Taylor for nearly defective ones),
     /// eigh-faer (faer's general solver for every drifted generator) or taylor.
-    #[arg(long, value_enum, default_value = "eigh")]
+    #[arg(long, value_enum, default_value = qcreep_backends::layers::DEFAULT_EXPM.name())]
     expm: ExpmArg,
     /// 3×3 convolutions: collapsed (levels 0/1: the linear network as one affine map, the head
     /// pushed back through the adjoint convolutions; level 2: the two feature layers composed into
     /// one 5×5 convolution of the image), burn (the device's conv2d per image, layer by layer) or
     /// gemm (im2col + batched GEMM, layer by layer).
-    #[arg(long, value_enum, default_value = "collapsed")]
+    #[arg(long, value_enum, default_value = qcreep_backends::layers::DEFAULT_CONV.name())]
     conv: ConvArg,
 }
 

@@ -1,7 +1,6 @@
 //! `qcreep study` (docs/cli.md): the discrepancy study. Argument handling, the progress display and
 //! exit codes; running, collecting and the Slurm scripts are `qcreep_study`.
 use anyhow::{Result, anyhow, bail};
-use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
 use qcreep_study::claim::{self, Claimed};
 use qcreep_study::{self as study, Data, StudyDir, StudySpec};
@@ -158,13 +157,10 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
 
 pub fn study(args: StudyArgs) -> Result<ExitCode> {
     if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
-        let axis = x_axis.into();
+        let axis: qcreep_reports::plot::XAxis = x_axis.into();
         let out = out.unwrap_or_else(|| dirs[0].clone());
         let command = format!("qcreep study collect {}", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" "));
-        let command = match x_axis {
-            XAxisArg::Epochs => command,
-            a => format!("{command} --x-axis {}", a.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()),
-        };
+        let command = if x_axis == XAxisArg::Epochs { command } else { format!("{command} --x-axis {}", axis.name()) };
         let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command, axis)?;
         print_conclusion(&c, &out);
         if !c.report.missing.is_empty() {

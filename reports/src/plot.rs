@@ -85,13 +85,12 @@ pub enum XAxis {
 }
 
 impl XAxis {
-    /// Parse `epochs`, `steps` or `images`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "epochs" => Some(Self::Epochs),
-            "steps" => Some(Self::Steps),
-            "images" => Some(Self::Images),
-            _ => None,
+    /// The name `qcreep study collect --x-axis` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Epochs => "epochs",
+            Self::Steps => "steps",
+            Self::Images => "images",
         }
     }
     /// The axis label.
