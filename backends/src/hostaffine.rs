@@ -22,6 +22,14 @@
 //!   `K̄c[o, c, p, q] = Σ_{κ,y,x} A[κ, o, y, x]·Ū₀[κ, c, y+p, x+q]`,
 //!   `β̄[o] = Σ_κ ā[κ]·Σ_{y,x} A[κ, o, y, x]`.
 //!
+//! # From the host parameters
+//! [`HostModel`] takes the whole level-0/1 step to the host: the feature layers' kernels (Conv2d's
+//! weights, or FlippedQuanv3x3's derived kernels by [`crate::hostquanv`]), their composition
+//! ([`compose`], adjoint [`compose_adjoint`]), the map and its gradients, and every parameter's
+//! gradient by state-dict name. The trainer calls it with its host parameters, so nothing goes
+//! to a device; `HybridNet::loss_and_grads` calls it too (after reading the parameters back) for
+//! real parameters, and otherwise (complex θ, `--expm taylor`) keeps the path below.
+//!
 //! `HybridNet::loss_and_grads` takes `Ā, ā` as the head's gradients and seeds autodiff with
 //! `⟨Kc, K̄c⟩ + ⟨β, β̄⟩`, which carries `K̄c, β̄` to both feature layers' parameters (level 0's
 //! kernels, level 1's θ). Checked against the device's autodiff of `forward_collapsed` and against
@@ -34,6 +42,7 @@
 //! ~120 M multiply–adds for the device's layered push-back and its backward.
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+use qcreep_params::state::{HostArray, StateDict};
 
 /// The affine map's shapes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,6 +192,192 @@ impl HostAffine {
         }
         let bias: Vec<f64> = (0..s.c1).map(|o| (0..s.k).map(|k| head_bias[k] * self.a_sums[k * s.c1 + o]).sum()).collect();
         AffineGrads { head_weight, head_bias, kernel, bias }
+    }
+}
+
+/// The two feature layers' 3×3 kernels as the one 5×5 kernel they compose to, on the host: the
+/// float64 twin of [`crate::model::HybridNet::composed_affine`].
+/// `K[o, c, a+i, b+j] = Σ_m K₁[o, m, i, j]·K₀[m, c, a, b]`, `β[o] = b₁[o] + Σ_{m,i,j} K₁[o, m, i, j]·b₀[m]`;
+/// `K₀ (C₀, C, 3, 3)`, `K₁ (C₁, C₀, 3, 3)` → `K (C₁, C, 5, 5)`, `β (C₁)`. `C₁·C₀·C·81`
+/// multiply–adds (41k at `C = 1`).
+pub fn compose(k0: &[f64], b0: &[f64], k1: &[f64], b1: &[f64], dims: [usize; 3]) -> (Vec<f64>, Vec<f64>) {
+    let [c, c0, c1] = dims;
+    let mut k = vec![0.0; c1 * c * 25];
+    for o in 0..c1 {
+        for m in 0..c0 {
+            let w1 = &k1[(o * c0 + m) * 9..(o * c0 + m + 1) * 9];
+            for ch in 0..c {
+                let w0 = &k0[(m * c + ch) * 9..(m * c + ch + 1) * 9];
+                let out = &mut k[(o * c + ch) * 25..(o * c + ch + 1) * 25];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let s = w1[i * 3 + j];
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                out[(a + i) * 5 + b + j] += s * w0[a * 3 + b];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let beta = (0..c1).map(|o| b1[o] + (0..c0).map(|m| k1[(o * c0 + m) * 9..(o * c0 + m + 1) * 9].iter().sum::<f64>() * b0[m]).sum::<f64>()).collect();
+    (k, beta)
+}
+
+/// The gradients of the layers' kernels and biases for the cotangents `(K̄, β̄)` of
+/// [`compose`]: `K̄₀[m, c, a, b] = Σ_{o,i,j} K̄[o, c, a+i, b+j]·K₁[o, m, i, j]`,
+/// `K̄₁[o, m, i, j] = Σ_{c,a,b} K̄[o, c, a+i, b+j]·K₀[m, c, a, b] + β̄[o]·b₀[m]`, `b̄₁ = β̄`,
+/// `b̄₀[m] = Σ_o β̄[o]·Σ_{i,j} K₁[o, m, i, j]`. Returns `(K̄₀, b̄₀, K̄₁, b̄₁)`.
+pub fn compose_adjoint(k0: &[f64], b0: &[f64], k1: &[f64], kbar: &[f64], bbar: &[f64], dims: [usize; 3]) -> [Vec<f64>; 4] {
+    let [c, c0, c1] = dims;
+    let (mut g0, mut g1) = (vec![0.0; c0 * c * 9], vec![0.0; c1 * c0 * 9]);
+    for o in 0..c1 {
+        for m in 0..c0 {
+            let w1 = &k1[(o * c0 + m) * 9..(o * c0 + m + 1) * 9];
+            let mut acc1 = [0.0; 9];
+            for ch in 0..c {
+                let w0 = &k0[(m * c + ch) * 9..(m * c + ch + 1) * 9];
+                let kb = &kbar[(o * c + ch) * 25..(o * c + ch + 1) * 25];
+                let acc0 = &mut g0[(m * c + ch) * 9..(m * c + ch + 1) * 9];
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let s = w1[i * 3 + j];
+                        let mut t = 0.0;
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                let v = kb[(a + i) * 5 + b + j];
+                                t += v * w0[a * 3 + b];
+                                acc0[a * 3 + b] += v * s;
+                            }
+                        }
+                        acc1[i * 3 + j] += t;
+                    }
+                }
+            }
+            let out = &mut g1[(o * c0 + m) * 9..(o * c0 + m + 1) * 9];
+            for (d, v) in out.iter_mut().zip(acc1) {
+                *d = v + bbar[o] * b0[m];
+            }
+        }
+    }
+    let gb0 = (0..c0).map(|m| (0..c1).map(|o| bbar[o] * k1[(o * c0 + m) * 9..(o * c0 + m + 1) * 9].iter().sum::<f64>()).sum()).collect();
+    [g0, gb0, g1, bbar.to_vec()]
+}
+
+/// A feature layer's parameters on the host, as the step needs them.
+enum HostLayer {
+    /// Conv2d (levels 0): the kernel is the parameter.
+    Conv { kernel: Vec<f64>, shape: Vec<usize> },
+    /// FlippedQuanv3x3 (level 1), real θ: the derived kernel and its factors.
+    Quanv(crate::hostquanv::DerivedKernels),
+}
+
+impl HostLayer {
+    /// The layer under `layers.{l}` of `params`; `None` for complex parameters (the device path
+    /// handles those) or a missing key.
+    fn of(params: &StateDict, l: usize, level: u8) -> Option<(Self, Vec<f64>)> {
+        let (w, b) = (params.get(&format!("layers.{l}.weight"))?, params.get(&format!("layers.{l}.bias"))?);
+        if w.im.is_some() || b.im.is_some() {
+            return None;
+        }
+        let layer = if level == 0 {
+            HostLayer::Conv { kernel: w.re.clone(), shape: w.shape.clone() }
+        } else {
+            let [co, ci, _] = w.shape[..] else { return None };
+            HostLayer::Quanv(crate::hostquanv::DerivedKernels::new(&w.re, co, ci))
+        };
+        Some((layer, b.re.clone()))
+    }
+    fn kernel(&self) -> &[f64] {
+        match self {
+            HostLayer::Conv { kernel, .. } => kernel,
+            HostLayer::Quanv(d) => &d.kernel,
+        }
+    }
+    /// `(C_out, C_in)`.
+    fn channels(&self) -> (usize, usize) {
+        match self {
+            HostLayer::Conv { shape, .. } => (shape[0], shape[1]),
+            HostLayer::Quanv(d) => (d.co, d.ci),
+        }
+    }
+    /// The parameter's gradient for the kernel's cotangent.
+    fn weight_grad(&self, kbar: Vec<f64>) -> HostArray {
+        match self {
+            HostLayer::Conv { shape, .. } => HostArray { shape: shape.clone(), re: kbar, im: None },
+            HostLayer::Quanv(d) => HostArray { shape: vec![d.co, d.ci, crate::hostquanv::GENERATORS], re: d.adjoint(&kbar), im: None },
+        }
+    }
+    /// The bias parameter's shape (`(C_out,)` for conv2d, `(C_out, 1)` for quanv).
+    fn bias_shape(&self) -> Vec<usize> {
+        match self {
+            HostLayer::Conv { shape, .. } => vec![shape[0]],
+            HostLayer::Quanv(d) => vec![d.co, 1],
+        }
+    }
+}
+
+/// A level-0/1 model from its host parameters, entirely on the host: both feature layers
+/// ([`crate::hostquanv`] at level 1), their composition ([`compose`]) and the affine map.
+pub struct HostModel {
+    layers: [HostLayer; 2],
+    biases: [Vec<f64>; 2],
+    /// The affine map.
+    pub map: HostAffine,
+    /// The model's dtype, to which the logits are rounded.
+    precision: crate::Precision,
+}
+
+impl HostModel {
+    /// The model of `params` (a validated state dict of `level` ≤ 1, already rounded to
+    /// `precision`) for images `(C, H, W)`; `None` where the host path does not apply: level 2,
+    /// complex parameters. The arithmetic is float64; the logits are rounded to `precision`, so
+    /// that what overflows the model's dtype on a device (a float32 logit past 3.4e38) is
+    /// infinite here too.
+    pub fn new(level: u8, params: &StateDict, image: [usize; 3], precision: crate::Precision) -> Option<Self> {
+        if level > 1 {
+            return None;
+        }
+        let [c, h, w] = image;
+        let (l0, b0) = HostLayer::of(params, 0, level)?;
+        let (l1, b1) = HostLayer::of(params, 1, level)?;
+        let ((c0, _), (c1, _)) = (l0.channels(), l1.channels());
+        let (kc, beta) = compose(l0.kernel(), &b0, l1.kernel(), &b1, [c, c0, c1]);
+        let (hw, hb) = (params.get("layers.3.weight")?, params.get("layers.3.bias")?);
+        let shape = AffineShape { k: hw.shape[0], c1, c, h, w, ks: 5 };
+        if hw.re.len() != shape.k * c1 * (h - 4) * (w - 4) {
+            return None;
+        }
+        let map = HostAffine::new(shape, hw.re.clone(), &hb.re, kc, beta);
+        Some(Self { layers: [l0, l1], biases: [b0, b1], map, precision })
+    }
+
+    /// The logits `(B, K)` of `images (B, C·H·W)`, rounded to the model's dtype.
+    pub fn logits(&self, images: &[f64]) -> Vec<f64> {
+        let mut z = self.map.logits(images);
+        z.iter_mut().for_each(|v| *v = self.precision.round(*v));
+        z
+    }
+
+    /// The loss, the logits and every parameter's gradient by state-dict name for `images (B, C·H·W)`.
+    pub fn loss_and_grads(&self, images: &[f64], labels: &[usize]) -> (f64, Vec<f64>, StateDict) {
+        let z = self.logits(images);
+        let (loss, seed) = crate::loss::cross_entropy_host(&z, labels);
+        let g = self.map.backward(images, &seed);
+        let s = self.map.shape;
+        let c0 = self.layers[0].channels().0;
+        let [k0b, b0b, k1b, b1b] = compose_adjoint(self.layers[0].kernel(), &self.biases[0], self.layers[1].kernel(), &g.kernel, &g.bias, [s.c, c0, s.c1]);
+        let mut sd = StateDict::new();
+        for (l, (kb, bb)) in [(k0b, b0b), (k1b, b1b)].into_iter().enumerate() {
+            let layer = &self.layers[l];
+            sd.insert(format!("layers.{l}.weight"), layer.weight_grad(kb));
+            sd.insert(format!("layers.{l}.bias"), HostArray { shape: layer.bias_shape(), re: bb, im: None });
+        }
+        sd.insert("layers.3.weight".into(), HostArray { shape: vec![s.k, g.head_weight.len() / s.k], re: g.head_weight, im: None });
+        sd.insert("layers.3.bias".into(), HostArray { shape: vec![s.k], re: g.head_bias, im: None });
+        (loss, z, sd)
     }
 }
 

@@ -16,8 +16,10 @@
 //!   and the primitives' eigendecomposition implementations on them (Daleckii–Krein backward);
 //!   [`factored`]: `W = V e^{isΛ} Vᵀ` in factors and its deferred adjoint;
 //! - [`hostaffine`]: levels 0 and 1 as the affine map they are, its loss gradient in closed form
-//!   on the host (the training step);
+//!   on the host (the training step); [`hostquanv`]: FlippedQuanv3x3's derived kernel and its
+//!   adjoint on the host (level 1's part of it);
 //! - [`hostdru`]: the level-2 re-upload loop on the host with its hand-written adjoint;
+//!   [`hostcheb`]: its forward alone without eigenvectors (Chebyshev on the tridiagonal form);
 //!   [`hostconv`]: the composed feature convolution per sample inside it;
 //! - [`pauli`]: the fast Pauli transform (two implementations);
 //! - [`layers`], [`model`]: FlippedQuanv3x3, DataReUploadingLinear, HybridNet;
@@ -33,8 +35,10 @@ pub mod error;
 pub mod expm;
 pub mod factored;
 pub mod hostaffine;
+pub mod hostcheb;
 pub mod hostconv;
 pub mod hostdru;
+pub mod hostquanv;
 pub mod layers;
 pub mod loss;
 pub mod model;

@@ -1,6 +1,7 @@
 //! HybridNet (docs/spec.md §1), levels 0, 1 and 2, as one Burn module written once for every device.
 use crate::layers::{Conv3x3, ConvPath, Convention, DataReUploadingLinear, FlippedQuanv3x3, Linear, Primitives};
 use crate::BackendError;
+use crate::complex::CTensor;
 use crate::device::{Precision, PrecisionExt, host};
 use qcreep_params::state::{HostArray, StateDict, validate};
 use burn::module::{Module, Param};
@@ -55,6 +56,33 @@ enum HostFeatures {
     /// To be made on the host: the images (untracked) and the composed kernel and bias
     /// ([`HybridNet::composed_affine`], tracked).
     Conv { images: Tensor<4>, kernel: Tensor<4>, bias: Tensor<1> },
+}
+
+/// The parts of a level-2 forward pass that depend only on the parameters
+/// ([`HybridNet::frozen`]).
+#[derive(Debug, Clone)]
+pub struct Frozen {
+    /// The head's unitaries `(L, 2^n, 2^n)`.
+    unitaries: CTensor<3>,
+    /// The same on the host, float64, row-major (re, im).
+    host: [Vec<f64>; 2],
+    /// The composed kernel and bias, under [`ConvPath::Collapsed`].
+    composed: Option<(Tensor<4>, Tensor<1>)>,
+    /// The same on the host: dims, kernel, bias.
+    composed_host: Option<([usize; 4], Vec<f64>, Vec<f64>)>,
+    /// How the re-upload loop applies `e^{isH}`.
+    path: ForwardPath,
+}
+
+/// How a forward-only level-2 pass ([`HybridNet::states_frozen`]) applies each sample's
+/// `e^{isH}` with the default `eigh` embedding and the feature stack composed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ForwardPath {
+    /// A Chebyshev expansion on the tridiagonal form, no eigenvectors ([`crate::hostcheb`]; the
+    /// default).
+    Chebyshev,
+    /// The training step's forward: the eigendecomposition and its loop ([`crate::hostdru`]).
+    Eigh,
 }
 
 /// The head: Linear (levels 0, 1) or DataReUploadingLinear (level 2).
@@ -220,6 +248,59 @@ impl HybridNet {
         x.reshape([b, c * h * w]).matmul(u0.reshape([k, c * h * w]).transpose()) + offset.unsqueeze::<2>()
     }
 
+    /// What a forward-only pass over many batches (a test pass) can make once: at level 2 the
+    /// head's `L` unitaries, and under [`ConvPath::Collapsed`] the composed kernel and bias. A
+    /// training step makes them every step because the parameters change; a scoring pass with
+    /// fixed parameters made them every batch (10 SU(128) exponentials, ~5 MFLOP an image at
+    /// batch 200, a fifth of the pass). `None` for a linear head.
+    pub fn frozen(&self) -> Option<Frozen> {
+        self.frozen_with(ForwardPath::Chebyshev)
+    }
+
+    /// [`Self::frozen`] with the loop of `path`.
+    pub fn frozen_with(&self, path: ForwardPath) -> Option<Frozen> {
+        let Head::Dru(d) = &self.head else { return None };
+        let unitaries = d.unitaries();
+        let on_host = [host(&unitaries.re), host(&unitaries.im)];
+        let composed = (self.layer0.conv_path() == ConvPath::Collapsed).then(|| self.composed_affine());
+        let composed_host = composed.as_ref().map(|(k, b)| (k.dims(), host(k), host(b)));
+        Some(Frozen { unitaries, host: on_host, composed, composed_host, path })
+    }
+
+    /// The level-2 head's final states `ψ_L (B, 2^n)` of `x (B, C, H, W)` with the parts
+    /// [`Self::frozen`] made: with the default `eigh` embedding on an untracked input, the
+    /// features on the host from the images ([`crate::hostconv`]) and the re-upload loop on the
+    /// host ([`crate::hostdru`]), as in a training step's forward; otherwise
+    /// [`DataReUploadingLinear::state`] of [`Self::features`]. `None` for a linear head.
+    pub fn states_frozen(&self, f: &Frozen, x: Tensor<4>) -> Option<CTensor<2>> {
+        let Head::Dru(d) = &self.head else { return None };
+        let [layers, _] = d.omega_re.dims();
+        let scale = d.convention.embedding_scale(layers);
+        let unitaries = || (f.unitaries.clone(), ());
+        if let (ForwardPath::Chebyshev, Some(([co, c, k, _], kernel, bias))) = (f.path, &f.composed_host) {
+            if d.prims.embed.host_loop() && !x.is_tracked() {
+                let [b, _, h, w] = x.dims();
+                let (device, dtype) = (x.device(), f.unitaries.re.dtype());
+                let cv = crate::hostconv::ImageConv::new([b, *c, h, w, *co, *k], host(&x), kernel.clone(), bias.clone());
+                let n = 1usize << d.qubits;
+                let [pr, pi] = crate::hostcheb::forward_states(b, cv.features(), d.qubits, layers, scale, &|s, out| cv.forward_of(s, out), [&f.host[0], &f.host[1]]);
+                let up = |v: Vec<f64>| Tensor::<2>::from_data(TensorData::new(v, [b, n]), (&device, dtype));
+                return Some(CTensor::new(up(pr), up(pi)));
+            }
+        }
+        Some(match &f.composed {
+            Some((k, beta)) if d.prims.embed.host_loop() && !x.is_tracked() => crate::hostdru::HostRun::forward_conv(&x, k, beta, unitaries, d.qubits, layers, scale).0,
+            _ => {
+                let v: Tensor<2> = self.features(x).flatten(1, 3);
+                if d.prims.embed.host_loop() && !v.is_tracked() {
+                    crate::hostdru::HostRun::forward(&v, unitaries, d.qubits, layers, scale).0
+                } else {
+                    d.state(v)
+                }
+            }
+        })
+    }
+
     /// The two feature layers' output: [`Self::features_composed`] under [`ConvPath::Collapsed`],
     /// the layers one after the other otherwise.
     ///
@@ -284,6 +365,11 @@ impl HybridNet {
     /// `⟨Kc, K̄c⟩ + ⟨β, β̄⟩` for the feature layers' parameters. The images never enter a graph.
     fn loss_and_grads_affine(&self, x: Tensor<4>, head: &Linear, labels: &[usize], p: Precision) -> (f64, Vec<f64>, StateDict) {
         let [_, c, h, w] = x.dims();
+        if self.features_on_host() {
+            if let Some(m) = crate::hostaffine::HostModel::new(self.level(), &self.to_state(), [c, h, w], p) {
+                return m.loss_and_grads(&host(&x), labels);
+            }
+        }
         let (kc, beta) = self.composed_affine();
         let [c1, _, ks, _] = kc.dims();
         let [k, _] = head.weight.dims();
@@ -345,6 +431,17 @@ impl HybridNet {
         };
         let passes: Vec<&burn::tensor::Gradients> = [Some(&g1), gu.as_ref(), Some(&gf)].into_iter().flatten().collect();
         (loss, h, self.grads_state_sum(&passes))
+    }
+
+    /// Whether both feature layers may be evaluated and differentiated on the host in a
+    /// level-0/1 step ([`crate::hostaffine::HostModel`]): Conv2d always, FlippedQuanv3x3 where
+    /// its exponential is a host eigendecomposition ([`crate::primitives::MatrixExp::hermitian_on_host`];
+    /// complex θ are then still left to the device, by `HostModel::new`).
+    pub fn features_on_host(&self) -> bool {
+        [&self.layer0, &self.layer1].iter().all(|f| match f {
+            Feature::Conv(_) => true,
+            Feature::Quanv(q) => q.prims.expm.hermitian_on_host(),
+        })
     }
 
     /// The two feature layers as the one convolution they compose to.

@@ -192,6 +192,45 @@ pub fn generator_adjoint(gbar_re: &[f64], gbar_im: &[f64], n: usize) -> (Vec<f64
     (out_re, out_im)
 }
 
+/// The generator map `θ ↦ Σ_j θ_j P_j` on the host, float64: `theta (G, 4^n − 1)` as real and
+/// (optional) imaginary parts → `H (G, 2^n, 2^n)` row-major `(re, im)`. The transform of the
+/// module docs on slices: for each X-mask `x`, `F[z] = θ(x, z)·i^{|x∧z|}`, one length-`2^n`
+/// Walsh–Hadamard transform over `z`, `H[c ⊕ x, c] = f(c)`; `O(G·n·4^n)` work. The host twin of
+/// both [`PauliTransform`]s ([`generator_adjoint`] is its adjoint; checked against
+/// [`ButterflyWht`] below).
+///
+/// # Panics
+/// If a length is not `G·(4^n − 1)`.
+pub fn generator_host(theta_re: &[f64], theta_im: Option<&[f64]>, n: usize) -> (Vec<f64>, Vec<f64>) {
+    let d = 1usize << n;
+    let (dd, p) = (d * d, d * d - 1);
+    assert!(theta_re.len() % p == 0 && theta_im.is_none_or(|t| t.len() == theta_re.len()), "θ must be G·{p} entries a part");
+    let groups = theta_re.len() / p;
+    let t = tables(n);
+    let (mut hr, mut hi) = (vec![0.0; groups * dd], vec![0.0; groups * dd]);
+    let (mut fr, mut fi) = (vec![0.0; d], vec![0.0; d]);
+    for g in 0..groups {
+        let at = |code: usize, part: Option<&[f64]>| if code == 0 { 0.0 } else { part.map_or(0.0, |v| v[g * p + code - 1]) };
+        for x in 0..d {
+            for z in 0..d {
+                let k = x * d + z;
+                let code = t.perm[k] as usize;
+                let (a, b) = (at(code, Some(theta_re)), at(code, theta_im));
+                let (pr, pi) = (t.phase_re[k], t.phase_im[k]);
+                fr[z] = pr * a - pi * b;
+                fi[z] = pr * b + pi * a;
+            }
+            wht_in_place(&mut fr);
+            wht_in_place(&mut fi);
+            for c in 0..d {
+                hr[g * dd + (c ^ x) * d + c] = fr[c];
+                hi[g * dd + (c ^ x) * d + c] = fi[c];
+            }
+        }
+    }
+    (hr, hi)
+}
+
 /// `f(c) ← Σ_z f(z)(−1)^{|z∧c|}` in place (length a power of two).
 fn wht_in_place(f: &mut [f64]) {
     let d = f.len();
@@ -212,6 +251,30 @@ fn wht_in_place(f: &mut [f64]) {
 mod adjoint_tests {
     use super::*;
     use crate::device::DeviceName;
+
+    /// [`generator_host`] against [`ButterflyWht`] on the device in float64, n = 1, 2, 3, three
+    /// groups, complex θ; max absolute entry error.
+    #[test]
+    fn the_host_generator_is_the_transforms_generator() {
+        let device = DeviceName::parse("flex").unwrap().device().unwrap();
+        let mut failures = Vec::new();
+        for n in 1..=3usize {
+            let (d, g) = (1usize << n, 3usize);
+            let p = d * d - 1;
+            let mut s = 11u64 + n as u64;
+            let mut rnd = |k: usize| -> Vec<f64> { (0..k).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0 }).collect() };
+            let (tr, ti) = (rnd(g * p), rnd(g * p));
+            let up = |v: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(v.clone(), [g, p]), (&device, burn::tensor::DType::F64));
+            let want = ButterflyWht.generator(CTensor::new(up(&tr), up(&ti)), n);
+            let (hr, hi) = generator_host(&tr, Some(&ti), n);
+            let (wr, wi): (Vec<f64>, Vec<f64>) = (want.re.to_data().iter::<f64>().collect(), want.im.to_data().iter::<f64>().collect());
+            let err = hr.iter().zip(&wr).chain(hi.iter().zip(&wi)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if !(err <= 1e-14) {
+                failures.push(format!("n = {n}: max |host − device| = {err:.2e}"));
+            }
+        }
+        assert!(failures.is_empty(), "{}", failures.join("\n"));
+    }
 
     /// `⟨generator(θ), Ḡ⟩` differentiated by autodiff through both transforms against
     /// [`generator_adjoint`], for n = 1, 2, 3 and two layers, complex θ and Ḡ; relative 2-norm

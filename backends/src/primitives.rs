@@ -44,6 +44,13 @@ pub trait MatrixExp: Debug + Send + Sync {
     fn expm_deferred(&self, a: CTensor<3>) -> (CTensor<3>, Option<crate::factored::ExpDeferred>) {
         (self.expm(a), None)
     }
+    /// Whether this implementation takes the exponentials of Hermitian generators by a host
+    /// eigendecomposition, so that a training step may take the whole real-parameter map and its
+    /// adjoint to the host instead ([`crate::hostquanv`]; levels 0 and 1). `false` by default: a
+    /// device-resident implementation (Taylor) keeps its work on the device.
+    fn hermitian_on_host(&self) -> bool {
+        false
+    }
     /// A short name for reports.
     fn name(&self) -> String;
 }

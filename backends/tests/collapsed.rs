@@ -60,14 +60,17 @@ fn collapsed_stack_equals_the_layers_in_value_and_gradient() {
 /// closed form on the host, `qcreep_backends::hostaffine`) against one backward of the device's
 /// `forward_collapsed` through Burn's autodiff: loss, logits and every parameter's gradient
 /// (imaginary parts too at level 1 in complex mode), float64, relative 2-norm error, one and
-/// three input channels. Both sum the same products in other orders, so they agree to rounding.
+/// three input channels. Real parameters take the whole step on the host
+/// (`hostaffine::HostModel`, level 1's derived kernels by `hostquanv`); complex ones keep the
+/// derived kernels on the device. Both sum the same products in other orders, so they agree to
+/// rounding.
 #[test]
 fn the_host_affine_step_equals_autodiff_of_the_collapsed_map() {
     let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
     let p = Precision::F64;
     let mut failures = Vec::new();
     let mut cases = 0;
-    for (level, c, dtype) in [(0u8, 1usize, ParamDtype::Real), (0, 3, ParamDtype::Real), (1, 1, ParamDtype::Real), (1, 3, ParamDtype::Complex)] {
+    for (level, c, dtype) in [(0u8, 1usize, ParamDtype::Real), (0, 3, ParamDtype::Real), (1, 1, ParamDtype::Real), (1, 3, ParamDtype::Real), (1, 3, ParamDtype::Complex)] {
         let sd = init_params(level, c, dtype, Init::Torch, 21 + level as u64, p);
         let mut r = SplitMix64(5);
         let b = 6;
@@ -104,6 +107,45 @@ fn the_host_affine_step_equals_autodiff_of_the_collapsed_map() {
             }
         }
     }
-    assert!(cases >= 24, "{cases} gradients compared");
+    assert!(cases >= 30, "{cases} gradients compared");
     assert!(failures.is_empty(), "host affine step ≠ autodiff of the collapsed map:\n{}", failures.join("\n"));
+}
+
+/// FlippedQuanv3x3's derived kernel on the host (`hostquanv::DerivedKernels`, faer's Hermitian
+/// eigendecomposition and a closed-form Daleckii–Krein adjoint) against the device's
+/// `FlippedQuanv3x3::kernel` (the `--expm eigh` primitive, Burn's autodiff) in float64: the
+/// kernels, and `θ̄` for a random cotangent `K̄`, relative 2-norm error, both layers of a level-1
+/// model at one and three input channels. The two compute the same exponential by the same kind
+/// of factorisation, so they agree to rounding (2026-12-22: at most 2.5e-16 for the kernels and
+/// 3.7e-16 for θ̄).
+#[test]
+fn the_host_derived_kernel_and_its_adjoint_match_autodiff() {
+    use qcreep_backends::hostquanv::DerivedKernels;
+    use qcreep_backends::model::Feature;
+    let device = DeviceName::parse("flex").unwrap().device().unwrap().autodiff();
+    let p = Precision::F64;
+    let mut failures = Vec::new();
+    let mut compared = 0;
+    for c in [1usize, 3] {
+        let sd = init_params(1, c, ParamDtype::Real, Init::Torch, 40 + c as u64, p);
+        let model = HybridNet::from_state(1, &sd, &device, p, &ModelOptions::default()).unwrap();
+        for (l, f) in [&model.layer0, &model.layer1].into_iter().enumerate() {
+            let Feature::Quanv(q) = f else { panic!("level 1 has quanv layers") };
+            let [co, ci, _] = q.theta_re.dims();
+            let k = q.kernel();
+            let mut r = SplitMix64(9 + l as u64);
+            let kbar: Vec<f64> = (0..co * ci * 9).map(|_| 2.0 * r.uniform() - 1.0).collect();
+            let kb = Tensor::<4>::from_data(TensorData::new(kbar.clone(), [co, ci, 3, 3]), (&device, p.dtype()));
+            let g = (k.clone() * kb).sum().backward();
+            let want_grad = host(&q.theta_re.grad(&g).unwrap());
+            let dk = DerivedKernels::new(&host(&q.theta_re.val()), co, ci);
+            let (ek, eg) = (rel(&dk.kernel, &host(&k)), rel(&dk.adjoint(&kbar), &want_grad));
+            compared += 1;
+            if ek > 1e-13 || eg > 1e-12 {
+                failures.push(format!("C = {c}, layers.{l}: kernel ‖Δ‖₂/‖K‖₂ = {ek:.2e}, θ̄ ‖Δ‖₂/‖θ̄‖₂ = {eg:.2e}"));
+            }
+        }
+    }
+    assert_eq!(compared, 4);
+    assert!(failures.is_empty(), "host derived kernel ≠ device:\n{}", failures.join("\n"));
 }

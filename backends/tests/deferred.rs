@@ -82,3 +82,38 @@ fn deferred_adjoint_equals_one_backward_through_the_embedding() {
     }
     assert!(failures.is_empty(), "deferred ≠ single backward:\n{}", failures.join("\n"));
 }
+
+/// The test pass's forward (`HybridNet::frozen`: the Chebyshev expansion on each data
+/// Hamiltonian's tridiagonal form, `hostcheb`) against the training step's forward loop
+/// (`ForwardPath::Eigh`: the batched eigendecomposition, `hostdru`) on the same parameters and
+/// images: the final states, float64, relative 2-norm error, one and three input channels, 20
+/// samples (a full group of the batched reduction and a partial one). Both apply the same
+/// `U_i e^{isH}` ten times; they differ by rounding (and the series' truncation, below 1e-17).
+#[test]
+fn the_chebyshev_forward_equals_the_eigendecomposition_loop() {
+    use qcreep_backends::device::host;
+    use qcreep_backends::model::ForwardPath;
+    let device = DeviceName::parse("flex").unwrap().device().unwrap();
+    let p = Precision::F64;
+    let mut failures = Vec::new();
+    for c in [1usize, 3] {
+        let sd = init_params(2, c, ParamDtype::Real, Init::Torch, 60 + c as u64, p);
+        let model = HybridNet::from_state(2, &sd, &device, p, &ModelOptions::default()).unwrap();
+        let b = 20;
+        let mut r = SplitMix64(8);
+        let x: Vec<f64> = (0..b * c * 1024).map(|_| r.uniform()).collect();
+        let xt = || Tensor::<4>::from_data(TensorData::new(x.clone(), [b, c, 32, 32]), (&device, p.dtype()));
+        let states = |path| {
+            let f = model.frozen_with(path).unwrap();
+            let psi = model.states_frozen(&f, xt()).unwrap();
+            [host(&psi.re), host(&psi.im)].concat()
+        };
+        let (cheb, eigh) = (states(ForwardPath::Chebyshev), states(ForwardPath::Eigh));
+        let e = rel(&cheb, &eigh);
+        eprintln!("C = {c}: ‖ψ_cheb − ψ_eigh‖₂/‖ψ‖₂ = {e:.2e}");
+        if !(e <= 1e-12) {
+            failures.push(format!("C = {c}: ‖Δψ‖₂/‖ψ‖₂ = {e:.2e}"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

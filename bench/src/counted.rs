@@ -46,7 +46,7 @@ use qcreep_backends::primitives::MatrixExp;
 use qcreep_backends::{DeviceName, Precision};
 use qcreep_params::init::{Init, ParamDtype, init_params};
 use qcreep_params::rng::SplitMix64;
-use qcreep_train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_train::{Protocol, TrainConfig, Trainer};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -318,12 +318,10 @@ fn step(level: u8) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
     let mut trainer = Trainer::new(tc, 1, device.clone())?;
     let data = crate::step::synthetic(2, 0);
     let labels: Vec<usize> = data.labels.iter().map(|&l| l as usize).collect();
-    let ad = device.autodiff();
     let mut i = 0;
     Ok(Box::new(move || {
-        let x = batch_tensor(&data, &[0, 1], &ad, Precision::F32);
         i += 1;
-        trainer.step(x, &labels, (0, i)).map(|(loss, _)| loss).unwrap_or(f64::NAN)
+        trainer.step(&data, &[0, 1], &labels, (0, i)).map(|(loss, _)| loss).unwrap_or(f64::NAN)
     }))
 }
 

@@ -24,7 +24,7 @@ use qcreep_backends::PrecisionExt;
 use crate::BenchError;
 use burn::tensor::{Device, Tensor, TensorData};
 use qcreep_data::datasets::Dataset;
-use qcreep_train::{ParamDtype, Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_train::{ParamDtype, Protocol, TrainConfig, Trainer};
 use qcreep_backends::layers::{ConvPath, Embedding, Expm};
 use qcreep_params::FLAT_FEATURES;
 use qcreep_backends::{DeviceName, Precision};
@@ -165,7 +165,13 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
 ///   10 rows pushed back through it (`2·10·16·25·784`) and met by the batch (`2·B·1024·10`);
 ///   backward `2·B·1024·10` for the rows' gradient and twice the push-back (the head's and the
 ///   composed kernel's gradients). 28.4 MFLOP at batch 200 with Adam, against 0.24 GFLOP for the
-///   device's layered push-back (`HybridNet::forward_collapsed`) it replaces in training.
+///   device's layered push-back (`HybridNet::forward_collapsed`) it replaces in training. At
+///   level 1 the derived kernels of the 544 quanv groups (`32·1 + 16·32`) on the host
+///   (`qcreep_backends::hostquanv`) add per group a 4×4 complex Hermitian eigendecomposition
+///   (`4·9·4³`, the real estimate with complex arithmetic at 4 real FLOP a multiply–add), the
+///   state (`8·4²`) and kernel, and the adjoint (`V†φ̄`, `V·N`, `(V·N)·V†`: `8·(4² + 2·4³)`,
+///   plus the Hadamard product): ~3.8k FLOP a group, 2.1 MFLOP a step.
+/// - The multiply–adds of every host path are float64 whatever the model's dtype.
 /// - `conv = "collapsed"` at level 2 (`HybridNet::features_composed`): the two feature layers as
 ///   one 5×5 convolution of the image, `2·B·28²·16·25·C` forward and once more for its weight
 ///   gradient (the images are not tracked, and the intermediate map does not exist), plus the
@@ -180,7 +186,14 @@ pub fn step_flops(level: u8, batch: usize, embedding: Embedding, conv: ConvPath)
         let push_back = 2.0 * 10.0 * 16.0 * 25.0 * 784.0;
         let compose = 2.0 * 32.0 * 16.0 * 81.0;
         let params = 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0;
-        return 3.0 * compose + 3.0 * push_back + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params;
+        let quanv = if level == 1 {
+            let d = 4.0f64;
+            let per_group = 4.0 * 9.0 * d.powi(3) + 8.0 * d * d + 2.0 * 9.0 * 4.0 * 2.0 + 8.0 * (d * d + 2.0 * d.powi(3)) + 6.0 * d * d;
+            544.0 * per_group
+        } else {
+            0.0
+        };
+        return 3.0 * compose + 3.0 * push_back + 2.0 * 2.0 * b * 1024.0 * 10.0 + 10.0 * params + quanv;
     }
     let (head, params) = if level < 2 {
         (3.0 * 2.0 * b * FLAT_FEATURES as f64 * 10.0, 125_450.0 + 32.0 * 9.0 + 16.0 * 288.0)
@@ -298,14 +311,12 @@ pub fn run(cfg: &StepConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<B
     let data = synthetic(cfg.batch, 0);
     let idx: Vec<usize> = (0..cfg.batch).collect();
     let labels: Vec<usize> = data.labels.iter().map(|&l| l as usize).collect();
-    let ad = device.clone().autodiff();
     let total = cfg.warmup + cfg.steps;
     let mut times = Vec::with_capacity(cfg.steps);
     for i in 0..total {
         let start = Instant::now();
-        let x = batch_tensor(&data, &idx, &ad, cfg.precision);
         // `step` reads the loss and gradients back to the host: the device is synchronised.
-        trainer.step(x, &labels, (0, i))?;
+        trainer.step(&data, &idx, &labels, (0, i))?;
         if i >= cfg.warmup {
             times.push(start.elapsed().as_secs_f64());
         }

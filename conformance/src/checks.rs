@@ -628,6 +628,9 @@ struct ModelCase {
     /// `HybridNet::loss_and_grads` (at level 2, the deferred adjoint and two backward passes; at
     /// levels 0 and 1, the affine map's closed-form gradient on the host, `hostaffine`).
     single_pass: bool,
+    /// The forward-only pass of a test pass (`HybridNet::frozen` and `states_frozen`: the
+    /// unitaries made once, the Chebyshev loop of `hostcheb`) instead of `HybridNet::forward`.
+    frozen: bool,
     /// Standard deviation of the imaginary parts of the DRU parameters `ω` (complex mode), instead
     /// of `random_params`' near-unitary 0.003: 0.3 is what long PyTorch-mode training drifts
     /// towards, generators far from anti-Hermitian and SU(128) "unitaries" that grow
@@ -702,12 +705,26 @@ fn model_check(ctx: &Ctx, mc: ModelCase, grads: bool) -> Result<Measured, Confor
             }
         } else {
             let want = crate::refcache::logits(&net, &x)?;
-            let got = host(&model.forward(xt));
+            let got = match (&model.head, mc.frozen) {
+                (qcreep_backends::model::Head::Dru(d), true) => {
+                    let f = model.frozen().expect("a level-2 model");
+                    host(&d.readout(model.states_frozen(&f, xt).expect("a level-2 model")))
+                }
+                _ => host(&model.forward(xt)),
+            };
             let (a, rl) = err_r(&got, want.as_slice().expect("standard layout"));
             acc.push(a, rl, format!("case {case} (C = {c})"));
         }
     }
     acc.done(model_case_tolerance(&mc, p, grads))
+}
+
+/// `forward.level2.frozen`: the test pass's forward (`HybridNet::frozen`, the Chebyshev loop on
+/// the tridiagonal forms, `qcreep_backends::hostcheb`) against the reference, at the forward's
+/// tolerance; a group of 8 samples, so the batched reduction runs with full lanes.
+fn fwd_l2_frozen(ctx: &Ctx) -> Result<Measured, ConformanceError> {
+    let mc = ModelCase { level: 2, complex: false, paper: false, embedding: Embedding::Eigh, expm: qcreep_backends::layers::DEFAULT_EXPM, layered: false, single_pass: false, frozen: true, drift: None, batch: 8 };
+    model_check(ctx, mc, false)
 }
 
 /// The tolerance of the conformance gate's whole-model cases (random parameters as
@@ -774,7 +791,7 @@ pub use qcreep_backends::loss::{backward_cross_entropy, cross_entropy_host};
 macro_rules! model_checks {
     ($($fname:ident, $level:expr, $complex:expr, $paper:expr, $embedding:expr, $layered:expr, $single:expr, $drift:expr, $grads:expr, $batch:expr;)*) => {
         $(fn $fname(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, expm: qcreep_backends::layers::DEFAULT_EXPM, layered: $layered, single_pass: $single, drift: $drift, batch: $batch }, $grads)
+            model_check(ctx, ModelCase { level: $level, complex: $complex, paper: $paper, embedding: $embedding, expm: qcreep_backends::layers::DEFAULT_EXPM, layered: $layered, single_pass: $single, frozen: false, drift: $drift, batch: $batch }, $grads)
         })*
     };
 }
@@ -818,7 +835,7 @@ model_checks! {
 /// eigh-faer`) instead of the Newton refinement: the same parameters and images (the same seed),
 /// so the two rows compare both solvers against the reference on one case.
 fn grad_l2c_faer(ctx: &Ctx) -> Result<Measured, ConformanceError> {
-    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, embedding: Embedding::Eigh, expm: Expm::EighFaer, layered: false, single_pass: false, drift: None, batch: 2 }, true)
+    model_check(ctx, ModelCase { level: 2, complex: true, paper: false, embedding: Embedding::Eigh, expm: Expm::EighFaer, layered: false, single_pass: false, frozen: false, drift: None, batch: 2 }, true)
 }
 
 /// Every check, in report order.
@@ -858,6 +875,7 @@ pub fn catalogue() -> Vec<Check> {
         c("forward.level2.paper", "forward", fwd_l2p),
         c("forward.level2.taylor", "forward", fwd_l2t),
         c("forward.level2.eigh_tensor", "forward", fwd_l2_tensor),
+        c("forward.level2.frozen", "forward", fwd_l2_frozen),
         c("grad.level0", "grad", grad_l0),
         c("grad.level0.layered", "grad", grad_l0s),
         c("grad.level1", "grad", grad_l1),

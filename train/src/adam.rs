@@ -33,12 +33,21 @@ impl Adam {
         for (k, p) in params.iter_mut() {
             let g = &grads[k];
             let (m, v) = (self.m.get_mut(k).expect("moments for every parameter"), self.v.get_mut(k).expect("moments"));
-            let upd = |p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64]| {
-                for j in 0..p.len() {
-                    m[j] = b1 * m[j] + (1.0 - b1) * g[j];
-                    v[j] = b2 * v[j] + (1.0 - b2) * g[j] * g[j];
-                    p[j] = prec.round(p[j] - cfg.lr * (m[j] / bc1) / ((v[j] / bc2).sqrt() + cfg.eps));
+            // Zipped slices (no bounds checks) and the rounding chosen outside the loop, so the
+            // loop vectorises; each element's arithmetic is the same expression as before, so the
+            // updates are bit-identical. It was a third of a level-0 step (perf, 2026-12-22).
+            fn upd(p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64], c: [f64; 6], round: impl Fn(f64) -> f64) {
+                let [b1, b2, bc1, bc2, lr, eps] = c;
+                for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                    *m = b1 * *m + (1.0 - b1) * g;
+                    *v = b2 * *v + (1.0 - b2) * g * g;
+                    *p = round(*p - lr * (*m / bc1) / ((*v / bc2).sqrt() + eps));
                 }
+            }
+            let c = [b1, b2, bc1, bc2, cfg.lr, cfg.eps];
+            let upd = |p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64]| match prec {
+                Precision::F32 => upd(p, g, m, v, c, |x| x as f32 as f64),
+                Precision::F64 => upd(p, g, m, v, c, |x| x),
             };
             upd(&mut p.re, &g.re, &mut m.re, &mut v.re);
             if let (Some(pi), Some(gi), Some(mi), Some(vi)) = (p.im.as_mut(), g.im.as_ref(), m.im.as_mut(), v.im.as_mut()) {

@@ -16,6 +16,7 @@ use crate::TrainError;
 use qcreep_backends::{Precision, PrecisionExt};
 use qcreep_backends::device::host;
 use qcreep_backends::loss::{argmax, cross_entropy_host};
+use qcreep_backends::hostaffine::HostModel;
 use qcreep_backends::model::{Head, HybridNet};
 use qcreep_data::datasets::Dataset;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -125,38 +126,69 @@ impl Evaluation {
 /// # Shapes
 /// `idx.len()` images of `ds` → `(B, C, 32, 32)`.
 pub fn batch_tensor(ds: &Dataset, idx: &[usize], device: &Device, p: Precision) -> Tensor<4> {
+    Tensor::from_data(TensorData::new(host_images(ds, idx), [idx.len(), ds.c, 32, 32]), (device, p.dtype()))
+}
+
+/// The images `idx` of `ds` on the host, `(B, C·32·32)` row-major float64: the values
+/// [`batch_tensor`] puts on the device (the dataset's float32, exact in either dtype).
+pub fn host_images(ds: &Dataset, idx: &[usize]) -> Vec<f64> {
     let m = ds.c * 1024;
     let mut x = Vec::with_capacity(idx.len() * m);
     for &i in idx {
         x.extend(ds.images[i * m..(i + 1) * m].iter().map(|&v| v as f64));
     }
-    Tensor::from_data(TensorData::new(x, [idx.len(), ds.c, 32, 32]), (device, p.dtype()))
+    x
 }
 
 /// Score the images `idx` of `ds` in batches; `progress(done, n, correct)` after each batch.
 ///
-/// At level 2 the logits come from the head's final states, `readout(state(features))`, which is
-/// what `HybridNet::forward` computes, so the states' norms for the readout cost nothing more.
+/// At level 2 the logits come from the head's final states, `readout(ψ_L)`, which is what
+/// `HybridNet::forward` computes, so the states' norms for the readout cost nothing more; the
+/// unitaries and the composed kernel are made once for the whole pass ([`HybridNet::frozen`]),
+/// and with the default `eigh` embedding the features and the re-upload loop run on the host, as
+/// in a training step's forward.
 pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, device: &Device, p: Precision, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, TrainError> {
-    let n = idx.len();
-    let (mut loss, mut ok) = (0.0, 0usize);
-    let mut per_class = [(0usize, 0usize); 10];
     let dru = match &model.head {
         Head::Dru(d) => Some(d),
         Head::Linear(_) => None,
     };
-    let mut readout = dru.map(|d| crate::readout::ReadoutAcc::new(host(&d.bias_re.val())));
-    for (c, chunk) in idx.chunks(batch.max(1)).enumerate() {
-        let (lo, hi) = (c * batch.max(1), c * batch.max(1) + chunk.len());
+    let readout = dru.map(|d| crate::readout::ReadoutAcc::new(host(&d.bias_re.val())));
+    let frozen = model.frozen();
+    score(ds, idx, batch, readout, progress, &mut |chunk| {
         let x = batch_tensor(ds, chunk, device, p);
-        let (logits, norms) = match dru {
-            Some(d) => {
-                let psi = d.state(model.features(x).flatten(1, 3));
+        match (dru, &frozen) {
+            (Some(d), Some(f)) => {
+                let psi = model.states_frozen(f, x).expect("a level-2 model has states");
                 let norms = host(&psi.clone().norm_sqr().sum_dim(1));
                 (host(&d.readout(psi)), norms)
             }
-            None => (host(&model.forward(x)), Vec::new()),
-        };
+            _ => (host(&model.forward(x)), Vec::new()),
+        }
+    })
+}
+
+/// [`evaluate`] of a level-0/1 model on the host ([`HostModel::logits`]: the affine map's logits
+/// `X·U₀ᵀ + o`, `2·B·C·1024·10` FLOP a batch, float64), the images never on a device.
+pub fn evaluate_host(model: &HostModel, ds: &Dataset, idx: &[usize], batch: usize, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, TrainError> {
+    score(ds, idx, batch, None, progress, &mut |chunk| (model.logits(&host_images(ds, chunk)), Vec::new()))
+}
+
+/// The loop of [`evaluate`]: `logits_of(chunk)` gives a batch's logits `(B, 10)` and, where there
+/// is a readout, the states' squared norms `(B)`.
+fn score(
+    ds: &Dataset,
+    idx: &[usize],
+    batch: usize,
+    mut readout: Option<crate::readout::ReadoutAcc>,
+    progress: &mut dyn FnMut(usize, usize, usize),
+    logits_of: &mut dyn FnMut(&[usize]) -> (Vec<f64>, Vec<f64>),
+) -> Result<Evaluation, TrainError> {
+    let n = idx.len();
+    let (mut loss, mut ok) = (0.0, 0usize);
+    let mut per_class = [(0usize, 0usize); 10];
+    for (c, chunk) in idx.chunks(batch.max(1)).enumerate() {
+        let (lo, hi) = (c * batch.max(1), c * batch.max(1) + chunk.len());
+        let (logits, norms) = logits_of(chunk);
         let labels: Vec<usize> = chunk.iter().map(|&i| ds.labels[i] as usize).collect();
         let (l, _) = cross_entropy_host(&logits, &labels);
         if !l.is_finite() {

@@ -23,12 +23,14 @@
 use crate::TrainError;
 use crate::adam::Adam;
 use crate::config::{AccTiming, TrainConfig};
-use crate::evaluate::{batch_tensor, evaluate};
+use crate::evaluate::{batch_tensor, evaluate, evaluate_host, host_images};
 use qcreep_params::init::init_params;
 use crate::metrics::Metrics;
 use qcreep_backends::{Precision, PrecisionExt};
 use qcreep_backends::device::host;
 use qcreep_backends::loss::correct;
+use qcreep_backends::hostaffine::HostModel;
+use qcreep_backends::layers::ConvPath;
 use qcreep_backends::model::{HybridNet, ModelOptions};
 use qcreep_data::datasets::Dataset;
 use qcreep_data::npz::{NpyArray, NpyData, read_npz, write_npz};
@@ -113,18 +115,18 @@ impl Trainer {
         let n = subset.len();
         let order: Vec<usize> = self.order(e, n).into_iter().map(|j| subset[j]).collect();
         let steps = n.div_ceil(self.cfg.batch);
-        let ad = self.device.clone().autodiff();
         let (mut sum_loss, mut sum_acc) = (0.0, 0.0);
         let start = std::time::Instant::now();
         for (s, idx) in order.chunks(self.cfg.batch).enumerate() {
             let labels: Vec<usize> = idx.iter().map(|&i| train.labels[i] as usize).collect();
-            let x = batch_tensor(train, idx, &ad, self.precision);
-            let (loss, logits) = self.step(x, &labels, (e, s))?;
+            let (loss, logits) = self.step(train, idx, &labels, (e, s))?;
             let acc = match self.cfg.train_acc {
                 AccTiming::Before => correct(&logits, &labels),
                 AccTiming::After => {
-                    let m = self.model()?;
-                    let after = host(&m.forward(batch_tensor(train, idx, &self.device, self.precision)));
+                    let after = match self.host_model([train.c, 32, 32]) {
+                        Some(m) => m.logits(&host_images(train, idx)),
+                        None => host(&self.model()?.forward(batch_tensor(train, idx, &self.device, self.precision))),
+                    };
                     correct(&after, &labels)
                 }
             } as f64
@@ -143,8 +145,12 @@ impl Trainer {
                 samples_per_s: done as f64 / start.elapsed().as_secs_f64().max(1e-9),
             });
         }
-        let ev = evaluate(&self.model()?, test, &self.cfg.test_subset(test), self.cfg.batch.clamp(1, 500), &self.device, self.precision, &mut |_, _, _| {})
-            .map_err(|err| TrainError::Fault { epoch: e + 1, step: steps, what: format!("test evaluation: {err}") })?;
+        let (test_idx, test_batch) = (self.cfg.test_subset(test), self.cfg.batch.clamp(1, 500));
+        let ev = match self.host_model([test.c, 32, 32]) {
+            Some(m) => evaluate_host(&m, test, &test_idx, test_batch, &mut |_, _, _| {}),
+            None => evaluate(&self.model()?, test, &test_idx, test_batch, &self.device, self.precision, &mut |_, _, _| {}),
+        }
+        .map_err(|err| TrainError::Fault { epoch: e + 1, step: steps, what: format!("test evaluation: {err}") })?;
         self.metrics.train_losses.push(sum_loss / steps as f64);
         self.metrics.train_accs.push(sum_acc / steps as f64);
         self.metrics.test_losses.push(ev.loss);
@@ -154,20 +160,37 @@ impl Trainer {
         Ok(())
     }
 
-    /// One training step on a batch already on the autodiff device: forward, loss and seed on the
-    /// host, backward, Adam. Returns the loss and the host logits (before the update). `at` is
+    /// One training step on the images `idx` of `ds`: forward, loss and seed on the host,
+    /// backward, Adam. Returns the loss and the host logits (before the update). `at` is
     /// `(epoch, step)`, 0-based, for the fault message.
     ///
-    /// # Shapes
-    /// `x (B, C, 32, 32)`, `labels (B)`.
-    pub fn step(&mut self, x: Tensor<4>, labels: &[usize], at: (usize, usize)) -> Result<(f64, Vec<f64>), TrainError> {
+    /// Levels 0 and 1 with real parameters take the whole step on the host from the host
+    /// parameters ([`Trainer::host_model`]; `HybridNet::loss_and_grads` would take the same path
+    /// after building the model on the device and reading its parameters back), and the images
+    /// never go to the device. Otherwise the batch goes to the autodiff device and
+    /// `HybridNet::loss_and_grads` runs there.
+    pub fn step(&mut self, ds: &Dataset, idx: &[usize], labels: &[usize], at: (usize, usize)) -> Result<(f64, Vec<f64>), TrainError> {
         let (e, s) = at;
-        let device = x.device();
-        let model = HybridNet::from_state(self.cfg.level, &self.params, &device, self.precision, &self.opts)?;
-        let (loss, logits, g) = model.loss_and_grads(x.clone(), labels, self.precision);
-        if !loss.is_finite() {
-            return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
-        }
+        let ad = self.device.clone().autodiff();
+        let (loss, logits, g) = match self.host_model([ds.c, 32, 32]) {
+            Some(m) => {
+                let (loss, logits, g) = m.loss_and_grads(&host_images(ds, idx), labels);
+                if !loss.is_finite() {
+                    let model = self.model_on(&ad)?;
+                    return Err(self.fault(e, s, &model, batch_tensor(ds, idx, &ad, self.precision), format!("loss is {loss}")));
+                }
+                (loss, logits, g)
+            }
+            None => {
+                let x = batch_tensor(ds, idx, &ad, self.precision);
+                let model = self.model_on(&x.device())?;
+                let (loss, logits, g) = model.loss_and_grads(x.clone(), labels, self.precision);
+                if !loss.is_finite() {
+                    return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
+                }
+                (loss, logits, g)
+            }
+        };
         if let Some((k, i)) = first_non_finite(&g) {
             return Err(TrainError::Fault { epoch: e + 1, step: s + 1, what: format!("gradient of {k} is non-finite at flat index {i}") });
         }
@@ -176,6 +199,19 @@ impl Trainer {
             return Err(TrainError::Fault { epoch: e + 1, step: s + 1, what: format!("parameter {k} became non-finite at flat index {i} after the update") });
         }
         Ok((loss, logits))
+    }
+
+    /// The model with the current parameters on `device`.
+    fn model_on(&self, device: &Device) -> Result<HybridNet, TrainError> {
+        Ok(HybridNet::from_state(self.cfg.level, &self.params, device, self.precision, &self.opts)?)
+    }
+
+    /// The current parameters as the host model of levels 0 and 1 for images `(C, H, W)`, where
+    /// the configuration takes that path (`--conv collapsed` and an exponential taken on the
+    /// host, [`HybridNet::features_on_host`]) and the parameters are real; `None` otherwise.
+    pub fn host_model(&self, image: [usize; 3]) -> Option<HostModel> {
+        let on_host = self.cfg.conv == ConvPath::Collapsed && (self.cfg.level == 0 || self.opts.prims.expm.hermitian_on_host());
+        if on_host { HostModel::new(self.cfg.level, &self.params, image, self.precision) } else { None }
     }
 
     /// Name the first layer whose output is non-finite.

@@ -220,6 +220,75 @@ pub fn eigh_group_rows<T: Real>(n: usize, rows: impl Fn(usize, &mut [f64]), out:
     }
 }
 
+/// The tridiagonal form `A = Q T Qᵀ` of one lane ([`tridiagonal_group_rows`]).
+pub struct TridiagOut<'a> {
+    /// `diag T`, `n`.
+    pub d: &'a mut [f64],
+    /// The subdiagonal `e_i = T[i+1, i]`, `n` (the last entry 0).
+    pub e: &'a mut [f64],
+    /// The reflectors `H_k = I − τ_k v_k v_kᵀ` of `Q = H₀H₁⋯H_{n−3}`: `v_k` at `ys[k·n + i]` for
+    /// `i ≥ k+1` (`v_k[k+1] = 1`; the entries below are not written), `n·n`.
+    pub ys: &'a mut [f64],
+    /// `τ_k`, `n − 2`.
+    pub tau: &'a mut [f64],
+}
+
+/// Steps 1–2 of the solver ([`reduce`]): the tridiagonal form and its reflectors alone, for what
+/// needs `exp(isA)` applied to a few vectors rather than `A`'s eigenvectors.
+struct TridiagPhase<'a, 'b, T, const W: usize> {
+    n: usize,
+    count: usize,
+    rows: &'a dyn Fn(usize, &mut [f64]),
+    out: &'a mut [TridiagOut<'b>],
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T: Real, const W: usize> Phase for TridiagPhase<'_, '_, T, W> {
+    type Output = ();
+    #[inline(always)]
+    fn run<const F: bool>(self) {
+        let n = self.n;
+        let r = reduce::<T, W, F>(n, self.count, self.rows);
+        for (lane, o) in self.out.iter_mut().enumerate() {
+            let (sc, bad) = (r.scale[lane], r.bad[lane]);
+            for i in 0..n {
+                o.d[i] = if bad { f64::NAN } else { r.d[i][lane].f64() * sc };
+                o.e[i] = if bad { f64::NAN } else if i + 1 < n { r.e[i][lane].f64() * sc } else { 0.0 };
+            }
+            for k in 0..n.saturating_sub(2) {
+                o.tau[k] = if bad { f64::NAN } else { r.tau[k][lane].f64() };
+                for i in k + 1..n {
+                    o.ys[k * n + i] = r.ys[k * n + i].0[lane].f64();
+                }
+            }
+        }
+    }
+}
+
+/// The tridiagonal forms `A = Q T Qᵀ` (`Q = H₀⋯H_{n−3}`, Householder, as reflectors) of up to
+/// `T::GROUP` real symmetric matrices at once, given as in [`eigh_group_rows`], in `T`'s
+/// precision: steps 1–2 of [`eigh_group`] (the same reduction, bit for bit), without the QL
+/// recurrence, the eigenvectors and `Q` formed. A lane with non-finite input gets NaN.
+pub fn tridiagonal_group_rows<T: Real>(n: usize, rows: impl Fn(usize, &mut [f64]), out: &mut [TridiagOut<'_>]) {
+    let count = out.len();
+    assert!(count <= T::GROUP, "a group holds at most {} matrices, not {count}", T::GROUP);
+    fn halves<T: Real, const W: usize>(n: usize, rows: &dyn Fn(usize, &mut [f64]), out: &mut [TridiagOut<'_>]) {
+        for (h, half) in out.chunks_mut(W).enumerate() {
+            let first = h * W;
+            let count = half.len();
+            simd(TridiagPhase::<T, W> { n, count, rows: &|lane, buf| rows(first + lane, buf), out: half, _t: std::marker::PhantomData });
+        }
+    }
+    if n == 0 || count == 0 {
+        return;
+    }
+    match T::LANES {
+        8 => halves::<T, 8>(n, &rows, out),
+        16 => halves::<T, 16>(n, &rows, out),
+        w => unreachable!("no {w}-lane instantiation"),
+    }
+}
+
 /// `(λ, V column-major)` of every `n × n` matrix of `mats` (row-major, lower triangle read,
 /// concatenated): the layout of [`crate::eigen::eigh_real_ql_cols`] per matrix, in groups of
 /// `T::GROUP` on the calling thread.

@@ -473,6 +473,9 @@ enum ExpFactors {
 }
 
 impl MatrixExp for EighExp {
+    fn hermitian_on_host(&self) -> bool {
+        true
+    }
     fn expm(&self, a: CTensor<3>) -> CTensor<3> {
         let [b, n, _] = a.re.dims();
         let like = &a.re.clone();

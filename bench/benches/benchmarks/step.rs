@@ -1,8 +1,7 @@
 //! A whole training step (forward + backward + Adam) per level, as `qcreep bench step` runs it.
 use super::{devices, full};
 use criterion::{BenchmarkId, Criterion, criterion_group};
-use qcreep_backends::Precision;
-use qcreep_train::{Protocol, TrainConfig, Trainer, batch_tensor};
+use qcreep_train::{Protocol, TrainConfig, Trainer};
 use qcreep_bench::step::synthetic;
 
 fn step(c: &mut Criterion) {
@@ -17,10 +16,9 @@ fn step(c: &mut Criterion) {
             let data = synthetic(batch, 0);
             let idx: Vec<usize> = (0..batch).collect();
             let labels: Vec<usize> = data.labels.iter().map(|&l| l as usize).collect();
-            let ad = device.clone().autodiff();
             g.bench_function(BenchmarkId::new(dev.as_str(), format!("level{level}/b{batch}")), |b| {
                 // `step` reads loss and gradients back to the host: synchronised.
-                b.iter(|| t.step(batch_tensor(&data, &idx, &ad, Precision::F32), &labels, (0, 0)).expect("a finite step").0)
+                b.iter(|| t.step(&data, &idx, &labels, (0, 0)).expect("a finite step").0)
             });
         }
     }
