@@ -104,6 +104,63 @@ enum StudyCmd {
         #[arg(long, value_enum, default_value = "epochs")]
         x_axis: XAxisArg,
     },
+    /// Score every authors' JAX checkpoint of a folder on its dataset's whole test split, beside
+    /// the log published with it (copies found by SHA-256 and scored once): a markdown table and
+    /// `qcreep.checkpoints/1` JSON.
+    Checkpoints {
+        /// The folder of `.eqx` checkpoints and their `.json` logs (default: the vendored
+        /// `fixtures/authors-jax`).
+        #[arg(long)]
+        folder: Option<PathBuf>,
+        /// Write `qcreep.checkpoints/1` here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the markdown table here.
+        #[arg(long)]
+        markdown: Option<PathBuf>,
+        /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// A class-balanced sample of N test images per checkpoint (default: the whole split).
+        #[arg(long)]
+        limit: Option<usize>,
+        #[arg(long, default_value = "flex", value_parser = crate::args::device)]
+        device: qcreep_backends::DeviceName,
+        #[arg(long, default_value = "f32", value_parser = crate::args::dtype)]
+        dtype: qcreep_backends::Precision,
+    },
+}
+
+fn checkpoints(folder: Option<PathBuf>, json: Option<PathBuf>, markdown: Option<PathBuf>, data: Option<PathBuf>, limit: Option<usize>, device: qcreep_backends::DeviceName, dtype: qcreep_backends::Precision) -> Result<ExitCode> {
+    for p in json.iter().chain(&markdown) {
+        qcreep_reports::check_writable(p)?;
+    }
+    if limit == Some(0) {
+        bail!("--limit: expected at least 1, found 0");
+    }
+    let folder = match folder {
+        Some(f) => f,
+        None => fixtures(None).map(|f| f.join("authors-jax")).ok_or_else(|| anyhow!("--folder: required (no vendored fixtures/ beside this build)"))?,
+    };
+    let start = std::time::Instant::now();
+    let r = qcreep_study::checkpoints::score(&folder, data.as_deref(), &device, dtype, limit, &mut |done, n, file| {
+        eprintln!("[{:>4.0} s] {done}/{n} {file}", start.elapsed().as_secs_f64());
+    })?;
+    let mut command = format!("qcreep study checkpoints --folder {}", folder.display());
+    if let Some(l) = limit {
+        command += &format!(" --limit {l}");
+    }
+    let md = qcreep_study::checkpoints::markdown(&r, &command);
+    if let Some(p) = &json {
+        qcreep_reports::write_atomic(p, (serde_json::to_string_pretty(&r)? + "\n").as_bytes())?;
+    }
+    match &markdown {
+        Some(p) => qcreep_reports::write_atomic(p, md.as_bytes())?,
+        None => print!("{md}"),
+    }
+    let copies = r.rows.iter().filter(|x| x.duplicate_of.is_some()).count();
+    eprintln!("{} checkpoints ({} distinct, {copies} copies) scored in {:.0} s", r.rows.len(), r.rows.len() - copies, start.elapsed().as_secs_f64());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn fixtures(arg: Option<PathBuf>) -> Option<PathBuf> {
@@ -156,6 +213,10 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
 }
 
 pub fn study(args: StudyArgs) -> Result<ExitCode> {
+    if let Some(StudyCmd::Checkpoints { .. }) = &args.cmd {
+        let Some(StudyCmd::Checkpoints { folder, json, markdown, data, limit, device, dtype }) = args.cmd else { unreachable!() };
+        return checkpoints(folder, json, markdown, data, limit, device, dtype);
+    }
     if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
         let axis: qcreep_reports::plot::XAxis = x_axis.into();
         let out = out.unwrap_or_else(|| dirs[0].clone());

@@ -102,3 +102,53 @@ fn published_fashion_mnist_checkpoints_reproduce_their_logged_test_accuracy() {
     assert_eq!(cifar, 2, "both CIFAR-10 checkpoints scored");
     std::fs::remove_dir_all(&tmp).unwrap();
 }
+
+/// `qcreep study checkpoints` on a folder of one authors' checkpoint, a byte copy of it under
+/// another repetition's name and the first one's log: two rows, the copy marked and not scored
+/// again, the log's last epoch beside the score (the checkpoint reproduces its logged test
+/// accuracy to within 4 points on a 500-image sample: ±2.2 points is one binomial sd at 89%), a
+/// strict parse of `qcreep.checkpoints/1`; then a truncated `.eqx` in the folder: exit 2 naming
+/// the file, and no report written.
+#[test]
+fn study_checkpoints_scores_a_folder_marks_copies_and_refuses_a_damaged_file() {
+    let dir = fixtures();
+    let tmp = std::env::temp_dir().join(format!("qcreep-ckpt-study-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let a = "20240429_200703_FashionMNIST_replacement_lvl_0_rep_0";
+    let copy = "20240429_200703_FashionMNIST_replacement_lvl_0_rep_7";
+    for ext in ["eqx", "json"] {
+        std::fs::copy(dir.join(format!("{a}.{ext}")), tmp.join(format!("{a}.{ext}"))).unwrap();
+    }
+    std::fs::copy(dir.join(format!("{a}.eqx")), tmp.join(format!("{copy}.eqx"))).unwrap();
+    let (json, md) = (tmp.join("out.json"), tmp.join("out.md"));
+    let run = |json: &std::path::Path, md: &std::path::Path| {
+        Command::new(env!("CARGO_BIN_EXE_qcreep")).args(["study", "checkpoints", "--limit", "500", "--folder"]).arg(&tmp).arg("--json").arg(json).arg("--markdown").arg(md).output().unwrap()
+    };
+    let o = run(&json, &md);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: qcreep_study::checkpoints::CheckpointsReport = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).expect("a strict qcreep.checkpoints/1");
+    assert_eq!(r.schema, "qcreep.checkpoints/1");
+    assert_eq!(r.rows.len(), 2, "{:?}", r.rows);
+    let (first, second) = (&r.rows[0], &r.rows[1]);
+    assert_eq!((first.file.as_str(), first.duplicate_of.as_deref()), (format!("{a}.eqx").as_str(), None));
+    assert_eq!((second.rep, second.duplicate_of.as_deref()), (7, Some(format!("{a}.eqx").as_str())));
+    assert_eq!((first.dataset.as_str(), first.level, first.images), ("fashion-mnist", 0, 500));
+    let log = first.log.as_ref().expect("the log beside it");
+    assert_eq!(log.test_acc, last_test_acc(&dir.join(format!("{a}.json"))));
+    assert!(second.log.is_none(), "the copy has no log of its own");
+    assert!((first.accuracy - log.test_acc).abs() < 0.04, "scored {:.4} against the log's {:.4}", first.accuracy, log.test_acc);
+    assert!(first.readout.is_none());
+    let text = std::fs::read_to_string(&md).unwrap();
+    assert!(text.contains("## Summary (distinct runs)") && text.contains(&format!("`{copy}.eqx`")) && text.contains("| fashion-mnist | 0 | 1 |"), "{text}");
+    let bytes = std::fs::read(dir.join(format!("{a}.eqx"))).unwrap();
+    let bad = "20240429_200703_FashionMNIST_replacement_lvl_0_rep_8";
+    std::fs::write(tmp.join(format!("{bad}.eqx")), &bytes[..bytes.len() / 3]).unwrap();
+    let (json2, md2) = (tmp.join("again.json"), tmp.join("again.md"));
+    let o = run(&json2, &md2);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("{bad}.eqx")), "{err}");
+    assert!(!json2.exists() && !md2.exists(), "no report from a failed run");
+    std::fs::remove_dir_all(&tmp).unwrap();
+}
