@@ -125,11 +125,6 @@ impl TridiagExp {
         Self { n, dd, lower, upper, jk: bessel_series((s * r).abs()), phase }
     }
 
-    /// Terms of the series, `K + 1`.
-    pub fn terms(&self) -> usize {
-        self.jk.len()
-    }
-
     /// `(x_re, x_im) ← e^{isT}(x_re, x_im)`.
     pub fn apply(&self, xr: &mut [f64], xi: &mut [f64]) {
         pulp::Arch::new().dispatch(Series { t: self, xr, xi });
@@ -213,12 +208,6 @@ impl pulp::WithSimd for Series<'_> {
     }
 }
 
-/// `(x_re, x_im) ← e^{isT}(x_re, x_im)` for the symmetric tridiagonal `T` of `d` (diagonal) and
-/// `e` (`e[i] = T[i+1, i]`, `e[n−1]` ignored): [`TridiagExp`] made and applied once.
-pub fn exp_i_tridiagonal(d: &[f64], e: &[f64], s: f64, xr: &mut [f64], xi: &mut [f64]) {
-    TridiagExp::new(d, e, s).apply(xr, xi);
-}
-
 /// `out = Qᵀx` (re and im), or with `back` `out = Q x`, for `Q = H₀H₁⋯H_{n−3}` given by its
 /// reflectors (`H_k = I − τ_k v_k v_kᵀ`, [`TridiagOut`]'s layout): `Qᵀ` applies `H₀` first, `Q`
 /// applies `H_{n−3}` first; `4(n − k − 1)` flops a reflector a real vector (`2n²` in all, as a
@@ -288,22 +277,7 @@ pub fn forward_states(b: usize, f: usize, qubits: usize, layers: usize, s: f64, 
         {
             let mut outs: Vec<TridiagOut<'_>> =
                 d.chunks_mut(n).zip(e.chunks_mut(n)).zip(ys.chunks_mut(nn).zip(tau.chunks_mut(m2.max(1)))).map(|((d, e), (ys, tau))| TridiagOut { d, e, ys, tau: &mut tau[..m2] }).collect();
-            let m = |v: &[f64], i: usize, j: usize| {
-                let k = i * n + j;
-                if k < f { v[k] } else { 0.0 }
-            };
-            tridiagonal_group_rows::<f64>(
-                n,
-                |lane, buf| {
-                    let v = &feats[lane * f..(lane + 1) * f];
-                    for i in 0..n {
-                        for (j, x) in buf[i * n..=i * n + i].iter_mut().enumerate() {
-                            *x = 0.5 * (m(v, i, j) + m(v, j, i));
-                        }
-                    }
-                },
-                &mut outs,
-            );
+            tridiagonal_group_rows::<f64>(n, |lane, buf| crate::hostdru::hamiltonian_lower(n, &feats[lane * f..(lane + 1) * f], buf), &mut outs);
         }
         // States as N × count column-major (sample j's state in column j), re and im.
         let plus = 1.0 / (n as f64).sqrt();
@@ -382,7 +356,7 @@ mod tests {
             }
             let want: Vec<(f64, f64)> = (0..n).map(|i| (0..n).fold((0.0, 0.0), |(a, b), k| (a + v[i * n + k] * ar[k], b + v[i * n + k] * ai[k]))).collect();
             let (mut gr, mut gi) = (xr.clone(), xi.clone());
-            exp_i_tridiagonal(&d, &e, s, &mut gr, &mut gi);
+            TridiagExp::new(&d, &e, s).apply(&mut gr, &mut gi);
             let err: f64 = (0..n).map(|i| (gr[i] - want[i].0).powi(2) + (gi[i] - want[i].1).powi(2)).sum::<f64>().sqrt();
             let norm: f64 = (0..n).map(|i| xr[i] * xr[i] + xi[i] * xi[i]).sum::<f64>().sqrt();
             let gnorm: f64 = (0..n).map(|i| gr[i] * gr[i] + gi[i] * gi[i]).sum::<f64>().sqrt();

@@ -221,17 +221,7 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
     } else {
         let mut out: Vec<crate::eigen::batched::GroupOut<'_>> =
             lam.chunks_mut(n).zip(cols.chunks_mut(nn)).map(|(lam, v_cols)| crate::eigen::batched::GroupOut { lam, v_cols }).collect();
-        crate::eigen::batched::eigh_group_rows::<f64>(
-            n,
-            |g, buf| {
-                for i in 0..n {
-                    for (j, x) in buf[i * n..=i * n + i].iter_mut().enumerate() {
-                        *x = 0.5 * (m(g, i, j) + m(g, j, i));
-                    }
-                }
-            },
-            &mut out,
-        );
+        crate::eigen::batched::eigh_group_rows::<f64>(n, |g, buf| hamiltonian_lower(n, &v[g * features..(g + 1) * features], buf), &mut out);
     }
     // The solver's column-major V is Vᵀ row-major.
     for (o, x) in vt.iter_mut().zip(&cols) {
@@ -239,6 +229,22 @@ fn decompose_group<E: Elem, F: Copy + Into<f64>>(n: usize, features: usize, v: &
     }
     for g in 0..count {
         crate::eigen::transpose_square(&vt[g * nn..(g + 1) * nn], &mut vv[g * nn..(g + 1) * nn], n);
+    }
+}
+
+/// The lower triangle (`j ≤ i`) of one sample's data Hamiltonian `H = (M + Mᵀ)/2`, `M` its
+/// features `v` zero-padded to `n × n` row-major, into `buf` (`n·n`, row-major; the upper
+/// triangle is not written): the rows the batched solvers read
+/// ([`crate::eigen::batched::eigh_group_rows`], [`crate::eigen::batched::tridiagonal_group_rows`]).
+pub(crate) fn hamiltonian_lower<F: Copy + Into<f64>>(n: usize, v: &[F], buf: &mut [f64]) {
+    let m = |i: usize, j: usize| {
+        let k = i * n + j;
+        if k < v.len() { v[k].into() } else { 0.0 }
+    };
+    for i in 0..n {
+        for (j, x) in buf[i * n..=i * n + i].iter_mut().enumerate() {
+            *x = 0.5 * (m(i, j) + m(j, i));
+        }
     }
 }
 

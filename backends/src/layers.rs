@@ -146,6 +146,14 @@ impl Primitives {
         Self::new(Embedding::Taylor, Expm::Taylor, DEFAULT_CONV)
     }
 
+    /// Whether a level-0/1 step of a model with these primitives runs on the host from its host
+    /// parameters ([`crate::hostaffine::HostModel`]; real parameters also needed, which
+    /// `HostModel::new` checks): the collapsed affine map, and at level 1 an exponential taken
+    /// by a host eigendecomposition ([`crate::primitives::MatrixExp::hermitian_on_host`]).
+    pub fn affine_on_host(&self, level: u8) -> bool {
+        level <= 1 && self.conv == ConvPath::Collapsed && (level == 0 || self.expm.hermitian_on_host())
+    }
+
     /// The primitives these options name.
     pub fn new(embedding: Embedding, expm: Expm, conv: ConvPath) -> Self {
         let taylor = TaylorExp { precision: ExpPrecision::PromoteF64 };

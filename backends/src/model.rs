@@ -435,12 +435,12 @@ impl HybridNet {
 
     /// Whether both feature layers may be evaluated and differentiated on the host in a
     /// level-0/1 step ([`crate::hostaffine::HostModel`]): Conv2d always, FlippedQuanv3x3 where
-    /// its exponential is a host eigendecomposition ([`crate::primitives::MatrixExp::hermitian_on_host`];
-    /// complex θ are then still left to the device, by `HostModel::new`).
+    /// its primitives say so ([`Primitives::affine_on_host`]; complex θ are then still left to
+    /// the device, by `HostModel::new`).
     pub fn features_on_host(&self) -> bool {
         [&self.layer0, &self.layer1].iter().all(|f| match f {
             Feature::Conv(_) => true,
-            Feature::Quanv(q) => q.prims.expm.hermitian_on_host(),
+            Feature::Quanv(q) => q.prims.affine_on_host(1),
         })
     }
 

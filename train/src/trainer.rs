@@ -30,7 +30,6 @@ use qcreep_backends::{Precision, PrecisionExt};
 use qcreep_backends::device::host;
 use qcreep_backends::loss::correct;
 use qcreep_backends::hostaffine::HostModel;
-use qcreep_backends::layers::ConvPath;
 use qcreep_backends::model::{HybridNet, ModelOptions};
 use qcreep_data::datasets::Dataset;
 use qcreep_data::npz::{NpyArray, NpyData, read_npz, write_npz};
@@ -93,7 +92,7 @@ impl Trainer {
 
     /// The model with the current parameters on the plain (non-autodiff) device.
     pub fn model(&self) -> Result<HybridNet, TrainError> {
-        Ok(HybridNet::from_state(self.cfg.level, &self.params, &self.device, self.precision, &self.opts)?)
+        self.model_on(&self.device)
     }
 
     /// The drift measures of the current parameters ([`crate::drift`]), `psi_norm` over the
@@ -173,24 +172,14 @@ impl Trainer {
         let (e, s) = at;
         let ad = self.device.clone().autodiff();
         let (loss, logits, g) = match self.host_model([ds.c, 32, 32]) {
-            Some(m) => {
-                let (loss, logits, g) = m.loss_and_grads(&host_images(ds, idx), labels);
-                if !loss.is_finite() {
-                    let model = self.model_on(&ad)?;
-                    return Err(self.fault(e, s, &model, batch_tensor(ds, idx, &ad, self.precision), format!("loss is {loss}")));
-                }
-                (loss, logits, g)
-            }
-            None => {
-                let x = batch_tensor(ds, idx, &ad, self.precision);
-                let model = self.model_on(&x.device())?;
-                let (loss, logits, g) = model.loss_and_grads(x.clone(), labels, self.precision);
-                if !loss.is_finite() {
-                    return Err(self.fault(e, s, &model, x, format!("loss is {loss}")));
-                }
-                (loss, logits, g)
-            }
+            Some(m) => m.loss_and_grads(&host_images(ds, idx), labels),
+            None => self.model_on(&ad)?.loss_and_grads(batch_tensor(ds, idx, &ad, self.precision), labels, self.precision),
         };
+        if !loss.is_finite() {
+            // The fault's layer-by-layer trace runs on the device either way (a rare path).
+            let model = self.model_on(&ad)?;
+            return Err(self.fault(e, s, &model, batch_tensor(ds, idx, &ad, self.precision), format!("loss is {loss}")));
+        }
         if let Some((k, i)) = first_non_finite(&g) {
             return Err(TrainError::Fault { epoch: e + 1, step: s + 1, what: format!("gradient of {k} is non-finite at flat index {i}") });
         }
@@ -207,11 +196,11 @@ impl Trainer {
     }
 
     /// The current parameters as the host model of levels 0 and 1 for images `(C, H, W)`, where
-    /// the configuration takes that path (`--conv collapsed` and an exponential taken on the
-    /// host, [`HybridNet::features_on_host`]) and the parameters are real; `None` otherwise.
+    /// the configuration takes that path (`Primitives::affine_on_host`: `--conv collapsed`, and
+    /// at level 1 an exponential taken on the host) and the parameters are real; `None`
+    /// otherwise.
     pub fn host_model(&self, image: [usize; 3]) -> Option<HostModel> {
-        let on_host = self.cfg.conv == ConvPath::Collapsed && (self.cfg.level == 0 || self.opts.prims.expm.hermitian_on_host());
-        if on_host { HostModel::new(self.cfg.level, &self.params, image, self.precision) } else { None }
+        if self.opts.prims.affine_on_host(self.cfg.level) { HostModel::new(self.cfg.level, &self.params, image, self.precision) } else { None }
     }
 
     /// Name the first layer whose output is non-finite.
