@@ -13,7 +13,10 @@
 //! | `convention` (an extra, not a torch/jax difference) | code | code |
 //!
 //! A variant flips exactly one factor of one anchor: to the other anchor's value, or, for
-//! `convention` (the same in both), to `paper`. Epochs are the study's, not the protocol's, so
+//! `convention` (the same in both), to `paper`. One further variant is not in the default set
+//! ([`extra_variants`]): `jax+batch` trains the jax protocol at the batch the paper states (1000)
+//! where the authors' JAX code used another (CIFAR-10: 500, docs/spec.md §6); it acts only in a
+//! design with [`Design::authors_batch`] and only on CIFAR-10. Epochs are the study's, not the protocol's, so
 //! that every cell of a study trains for the same number of epochs.
 //!
 //! A cell is `(dataset, level, variant, seed)`; its identity string is stable and names every
@@ -44,14 +47,22 @@ pub struct Setting {
     /// `code` or `paper`.
     #[serde(with = "qcreep_train::config::by_name")]
     pub convention: Convention,
+    /// The jax protocol at the paper's stated batch (1000) even where the design takes the
+    /// authors' code's ([`Design::authors_batch`]); `false` (absent) in every other variant.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub paper_batch: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Setting {
     /// The torch-faithful (`"torch"`) or jax-faithful (`"jax"`) anchor.
     pub fn anchor(name: &str) -> Option<Self> {
         match name {
-            "torch" => Some(Self { param_dtype: ParamDtype::Complex, protocol: Protocol::Torch, init: Init::Torch, train_acc: AccTiming::Before, convention: Convention::Code }),
-            "jax" => Some(Self { param_dtype: ParamDtype::Real, protocol: Protocol::Jax, init: Init::Jax, train_acc: AccTiming::After, convention: Convention::Code }),
+            "torch" => Some(Self { param_dtype: ParamDtype::Complex, protocol: Protocol::Torch, init: Init::Torch, train_acc: AccTiming::Before, convention: Convention::Code, paper_batch: false }),
+            "jax" => Some(Self { param_dtype: ParamDtype::Real, protocol: Protocol::Jax, init: Init::Jax, train_acc: AccTiming::After, convention: Convention::Code, paper_batch: false }),
             _ => None,
         }
     }
@@ -65,6 +76,7 @@ impl Setting {
             "init" => s.init = if s.init == Init::Torch { Init::Jax } else { Init::Torch },
             "train_acc" => s.train_acc = if s.train_acc == AccTiming::Before { AccTiming::After } else { AccTiming::Before },
             "convention" => s.convention = if s.convention == Convention::Code { Convention::Paper } else { Convention::Code },
+            "batch" => s.paper_batch = !s.paper_batch,
             _ => return None,
         }
         Some(s)
@@ -101,6 +113,25 @@ pub fn variants() -> Vec<Variant> {
     out
 }
 
+/// The variants outside the default set (module docs): `jax+batch`.
+pub fn extra_variants() -> Vec<Variant> {
+    let base = Setting::anchor("jax").expect("known anchor");
+    vec![Variant { name: "jax+batch".into(), anchor: "jax".into(), factor: Some("batch".into()), setting: base.flipped("batch").expect("known factor") }]
+}
+
+/// [`variants`] then [`extra_variants`]: every name a design may list.
+pub fn all_variants() -> Vec<Variant> {
+    let mut v = variants();
+    v.extend(extra_variants());
+    v
+}
+
+/// The batch of the authors' JAX code where it differs from the paper's 1000: CIFAR-10's
+/// notebook sets `BATCH_SIZE = 500` (docs/spec.md §6), and their CIFAR-10 logs match it.
+pub fn authors_jax_batch(dataset: &str) -> Option<usize> {
+    (dataset == "cifar10").then_some(500)
+}
+
 /// What a study trains, besides the variants.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Design {
@@ -124,6 +155,10 @@ pub struct Design {
     /// Further grids after this one (module docs); empty for a plain grid.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blocks: Vec<Block>,
+    /// Train the jax protocol at the authors' code's batch where it differs from the paper's
+    /// ([`authors_jax_batch`]: CIFAR-10 at 500); `false` (absent): the paper's 1000 everywhere.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub authors_batch: bool,
 }
 
 /// A further grid of cells of a [`Design`]: its own datasets, levels, variants and seeds, the
@@ -172,7 +207,7 @@ pub fn plan(d: &Design) -> Vec<Cell> {
     let mut out: Vec<Cell> = Vec::new();
     let mut seen = std::collections::BTreeSet::new();
     for b in blocks(d) {
-        let vs: Vec<Variant> = variants().into_iter().filter(|v| b.variants.contains(&v.name)).collect();
+        let vs: Vec<Variant> = all_variants().into_iter().filter(|v| b.variants.contains(&v.name)).collect();
         for ds in &b.datasets {
             for &level in &b.levels {
                 for v in &vs {
@@ -189,9 +224,10 @@ pub fn plan(d: &Design) -> Vec<Cell> {
     out
 }
 
-/// The training configuration of a cell: the protocol's batch and learning rate, the design's
-/// epochs and subsets, the variant's factors, the cell's seed; flex f32 and the default
-/// primitives.
+/// The training configuration of a cell: the protocol's batch and learning rate (the jax batch
+/// the authors' code's where [`Design::authors_batch`] says so and the variant does not flip
+/// `batch`), the design's epochs and subsets, the variant's factors, the cell's seed; flex f32
+/// and the default primitives.
 pub fn config(d: &Design, c: &Cell) -> TrainConfig {
     let s = &c.variant.setting;
     let mut cfg = TrainConfig::new(&c.dataset, c.level, s.protocol);
@@ -204,5 +240,10 @@ pub fn config(d: &Design, c: &Cell) -> TrainConfig {
     cfg.limit_train = d.limit_train;
     cfg.limit_test = d.limit_test;
     cfg.subset_seed = Some(d.subset_seed);
+    if d.authors_batch && s.protocol == Protocol::Jax && !s.paper_batch {
+        if let Some(b) = authors_jax_batch(&c.dataset) {
+            cfg.batch = b;
+        }
+    }
     cfg
 }

@@ -35,7 +35,9 @@
 //! limit_train = 2000            # optional: a seeded class-balanced sample
 //! limit_test = 1000             # optional
 //! subset_seed = 1701            # optional, default 1701
-//! variants = ["torch", "jax+init"]   # optional: default every anchor and variant
+//! variants = ["torch", "jax+init"]   # optional: default every anchor and variant (not jax+batch)
+//! authors_batch = true          # optional: the jax protocol at the authors' code's batch
+//!                               # (CIFAR-10: 500) instead of the paper's 1000; default false
 //! device = "flex"               # optional, default flex
 //! dtype = "f32"                 # optional, default f32
 //! ```
@@ -75,8 +77,8 @@ pub struct StudySpec {
     pub dtype: String,
 }
 
-/// The presets: `quick`, `first-epoch`, `horizon` and `paper`.
-pub const PRESETS: [&str; 4] = ["quick", "first-epoch", "horizon", "paper"];
+/// The presets: `quick`, `first-epoch`, `horizon`, `final`, `final-level2` and `paper`.
+pub const PRESETS: [&str; 6] = ["quick", "first-epoch", "horizon", "final", "final-level2", "paper"];
 
 /// Every one-factor variant (no anchor), in [`variants`] order.
 fn one_factor_variants() -> Vec<String> {
@@ -97,6 +99,14 @@ impl StudySpec {
     ///   variant with seeds 1–3 on Fashion-MNIST: 180 cells, 60 of them level 2.
     /// - `horizon`: level 2 on full Fashion-MNIST for 3 epochs, seeds 1–3: both anchors and their
     ///   `param_dtype` variants first, then the `protocol` and `init` variants: 24 cells.
+    /// - `final`: the paper's own horizons (each protocol's epochs: torch 50, jax 100) at levels 0
+    ///   and 1 on full data, the jax protocol at the authors' code's batch (CIFAR-10: 500): both
+    ///   anchors × 5 seeds on Fashion-MNIST, then every one-factor variant but `convention` (which
+    ///   acts only at level 2) × 5 seeds there, then both anchors × 5 seeds on MNIST, then on
+    ///   CIFAR-10 both anchors and `jax+batch` (the paper's 1000) × 5 seeds: 150 cells.
+    /// - `final-level2`: level 2 on full Fashion-MNIST at the same horizons, 5 seeds, in the order
+    ///   the conclusion needs them: the torch anchor and `torch+param_dtype`, then the jax anchor,
+    ///   then `jax+param_dtype`: 20 cells, hours each on one core (`--plan`).
     /// - `paper`: the full design: MNIST, Fashion-MNIST, CIFAR-10 × levels 0–2 × every variant ×
     ///   5 seeds, all images, each protocol's own epochs (50 / 100): 540 cells, for a cluster.
     pub fn preset(name: &str) -> Option<Self> {
@@ -111,6 +121,7 @@ impl StudySpec {
                 subset_seed: DEFAULT_SEED,
                 variants: None,
                 blocks: Vec::new(),
+                authors_batch: false,
             },
             "first-epoch" => Design {
                 datasets: vec!["mnist".into(), "fashion-mnist".into(), "cifar10".into()],
@@ -122,6 +133,7 @@ impl StudySpec {
                 subset_seed: DEFAULT_SEED,
                 variants: Some(vec!["torch".into(), "jax".into()]),
                 blocks: vec![Block { datasets: vec!["fashion-mnist".into()], levels: vec![0, 1, 2], variants: one_factor_variants(), seeds: vec![1, 2, 3] }],
+                authors_batch: false,
             },
             "horizon" => Design {
                 datasets: vec!["fashion-mnist".into()],
@@ -138,6 +150,7 @@ impl StudySpec {
                     variants: ["torch+protocol", "jax+protocol", "torch+init", "jax+init"].map(String::from).to_vec(),
                     seeds: vec![1, 2, 3],
                 }],
+                authors_batch: false,
             },
             "paper" => Design {
                 datasets: vec!["mnist".into(), "fashion-mnist".into(), "cifar10".into()],
@@ -149,7 +162,43 @@ impl StudySpec {
                 subset_seed: DEFAULT_SEED,
                 variants: None,
                 blocks: Vec::new(),
+                authors_batch: false,
             },
+            "final" => {
+                let seeds = vec![1, 2, 3, 4, 5];
+                let anchors = || vec!["torch".to_string(), "jax".to_string()];
+                // `convention` only changes the level-2 head: at levels 0 and 1 its variants are
+                // the anchors again, bit for bit, so they are not trained.
+                let variants: Vec<String> = one_factor_variants().into_iter().filter(|v| !v.ends_with("+convention")).collect();
+                let block = |ds: &str, variants: Vec<String>| Block { datasets: vec![ds.into()], levels: vec![0, 1], variants, seeds: seeds.clone() };
+                Design {
+                    datasets: vec!["fashion-mnist".into()],
+                    levels: vec![0, 1],
+                    seeds: seeds.clone(),
+                    epochs: None,
+                    limit_train: None,
+                    limit_test: None,
+                    subset_seed: DEFAULT_SEED,
+                    variants: Some(anchors()),
+                    blocks: vec![block("fashion-mnist", variants), block("mnist", anchors()), block("cifar10", vec!["torch".into(), "jax".into(), "jax+batch".into()])],
+                    authors_batch: true,
+                }
+            }
+            "final-level2" => {
+                let block = |variants: &[&str]| Block { datasets: vec!["fashion-mnist".into()], levels: vec![2], variants: variants.iter().map(|v| v.to_string()).collect(), seeds: vec![1, 2, 3, 4, 5] };
+                Design {
+                    datasets: vec!["fashion-mnist".into()],
+                    levels: vec![2],
+                    seeds: vec![1, 2, 3, 4, 5],
+                    epochs: None,
+                    limit_train: None,
+                    limit_test: None,
+                    subset_seed: DEFAULT_SEED,
+                    variants: Some(vec!["torch".into(), "torch+param_dtype".into()]),
+                    blocks: vec![block(&["jax"]), block(&["jax+param_dtype"])],
+                    authors_batch: true,
+                }
+            }
             _ => return None,
         };
         Some(Self { name: name.into(), design, device: "flex".into(), dtype: "f32".into() })
@@ -176,6 +225,7 @@ impl StudySpec {
                 subset_seed: f.subset_seed.unwrap_or(DEFAULT_SEED),
                 variants: f.variants,
                 blocks: f.blocks,
+                authors_batch: f.authors_batch.unwrap_or(false),
             },
             device: f.device.unwrap_or_else(|| "flex".into()),
             dtype: f.dtype.unwrap_or_else(|| "f32".into()),
@@ -258,7 +308,7 @@ fn validate_block(b: &crate::design::Block, at: &str) -> Result<(), StudyError> 
     if s.len() != b.seeds.len() || has_duplicates(&b.datasets) || l.len() != b.levels.len() {
         return bad("datasets, levels and seeds: each value at most once".into());
     }
-    let known: Vec<String> = variants().into_iter().map(|v| v.name).collect();
+    let known: Vec<String> = crate::design::all_variants().into_iter().map(|v| v.name).collect();
     if b.variants.is_empty() {
         return bad("variants: expected at least one".into());
     }
@@ -311,6 +361,7 @@ struct StudyFile {
     variants: Option<Vec<String>>,
     #[serde(default)]
     blocks: Vec<crate::design::Block>,
+    authors_batch: Option<bool>,
     device: Option<String>,
     dtype: Option<String>,
 }

@@ -22,6 +22,9 @@ fn differences(a: &Setting, b: &Setting) -> Vec<&'static str> {
     if a.convention != b.convention {
         d.push("convention");
     }
+    if a.paper_batch != b.paper_batch {
+        d.push("batch");
+    }
     d
 }
 
@@ -56,7 +59,7 @@ fn anchors_and_one_factor_variants() {
 
 #[test]
 fn plan_cells_are_unique_ordered_deterministic_and_configured() {
-    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: Some(2), limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701, variants: None, blocks: Vec::new() };
+    let d = Design { datasets: vec!["fashion-mnist".into()], levels: vec![0, 2], seeds: vec![1, 2, 3], epochs: Some(2), limit_train: Some(3000), limit_test: Some(1000), subset_seed: 1701, variants: None, blocks: Vec::new(), authors_batch: false };
     let cells = plan(&d);
     assert_eq!(cells.len(), 2 * 12 * 3);
     assert_eq!(cells, plan(&d), "the plan is deterministic");
@@ -92,7 +95,7 @@ fn plan_cells_are_unique_ordered_deterministic_and_configured() {
 
 #[test]
 fn protocol_epochs_and_variant_filter() {
-    let mut d = Design { datasets: vec!["mnist".into()], levels: vec![1], seeds: vec![4], epochs: None, limit_train: None, limit_test: None, subset_seed: 3, variants: None, blocks: Vec::new() };
+    let mut d = Design { datasets: vec!["mnist".into()], levels: vec![1], seeds: vec![4], epochs: None, limit_train: None, limit_test: None, subset_seed: 3, variants: None, blocks: Vec::new(), authors_batch: false };
     let cells = plan(&d);
     let mut failures = Vec::new();
     for c in &cells {
@@ -108,4 +111,34 @@ fn protocol_epochs_and_variant_filter() {
     d.variants = Some(vec!["torch+init".into(), "jax".into()]);
     let names: Vec<String> = plan(&d).into_iter().map(|c| c.variant.name).collect();
     assert_eq!(names, ["jax", "torch+init"], "the filter keeps the plan's order, not the list's");
+}
+
+/// The `final` preset: the jax protocol at batch 500 on CIFAR-10 only (the authors' notebook), the
+/// paper's 1000 in `jax+batch` and elsewhere; no `convention` variant at levels 0 and 1 (it acts
+/// only on the level-2 head); every protocol's own epochs; the cell count its docs state.
+#[test]
+fn the_final_preset_trains_cifar10_jax_at_the_authors_batch() {
+    let spec = qcreep_study::StudySpec::preset("final").unwrap();
+    spec.validate().unwrap();
+    let cells = spec.plan();
+    assert_eq!(cells.len(), 150);
+    let batch = |id: &str| spec.config(cells.iter().find(|c| c.id == id).unwrap_or_else(|| panic!("{id} planned"))).batch;
+    assert_eq!(batch("cifar10/level1/jax/seed1"), 500);
+    assert_eq!(batch("cifar10/level0/jax+batch/seed5"), 1000);
+    assert_eq!(batch("fashion-mnist/level1/jax/seed3"), 1000);
+    assert_eq!(batch("fashion-mnist/level1/torch+protocol/seed3"), 1000);
+    assert_eq!(batch("mnist/level0/torch/seed2"), 200);
+    assert!(cells.iter().all(|c| !c.id.contains("convention") && c.level < 2));
+    for c in &cells {
+        let cfg = spec.config(c);
+        assert_eq!(cfg.epochs, if cfg.protocol == Protocol::Torch { 50 } else { 100 }, "{}", c.id);
+    }
+    let jb = cells.iter().find(|c| c.variant.name == "jax+batch").unwrap();
+    assert_eq!(differences(&Setting::anchor("jax").unwrap(), &jb.variant.setting), vec!["batch"]);
+    // Without `authors_batch` (every other preset) the jax batch is the paper's everywhere.
+    let fe = qcreep_study::StudySpec::preset("first-epoch").unwrap();
+    assert!(fe.plan().iter().filter(|c| c.variant.setting.protocol == Protocol::Jax).all(|c| fe.config(c).batch == 1000));
+    // `jax+batch` is not in the default set, so `quick` and `paper` do not change.
+    assert!(!variants().iter().any(|v| v.name == "jax+batch"));
+    assert_eq!(qcreep_study::StudySpec::preset("final-level2").unwrap().plan().len(), 20);
 }
