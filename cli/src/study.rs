@@ -104,6 +104,16 @@ enum StudyCmd {
         #[arg(long, value_enum, default_value = "epochs")]
         x_axis: XAxisArg,
     },
+    /// Rebuild a study folder from a collected study.json (a committed report): design.json and
+    /// one cell record per cell, so that `collect` re-derives the reports and `--resume` trains
+    /// the cells still missing, on any machine.
+    Restore {
+        /// The study.json.
+        study_json: PathBuf,
+        /// The (new, empty) study folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Score every authors' JAX checkpoint of a folder on its dataset's whole test split, beside
     /// the log published with it (copies found by SHA-256 and scored once): a markdown table and
     /// `qcreep.checkpoints/1` JSON.
@@ -124,6 +134,13 @@ enum StudyCmd {
         /// A class-balanced sample of N test images per checkpoint (default: the whole split).
         #[arg(long)]
         limit: Option<usize>,
+        /// At level 2, the readout-scale control: refit the readout with a free output scale
+        /// and biases on the training split, then score the test split with them.
+        #[arg(long)]
+        temperature: bool,
+        /// With --temperature: fit on a class-balanced sample of N training images (default: all).
+        #[arg(long, requires = "temperature")]
+        temperature_train: Option<usize>,
         #[arg(long, default_value = "flex", value_parser = crate::args::device)]
         device: qcreep_backends::DeviceName,
         #[arg(long, default_value = "f32", value_parser = crate::args::dtype)]
@@ -131,7 +148,8 @@ enum StudyCmd {
     },
 }
 
-fn checkpoints(folder: Option<PathBuf>, json: Option<PathBuf>, markdown: Option<PathBuf>, data: Option<PathBuf>, limit: Option<usize>, device: qcreep_backends::DeviceName, dtype: qcreep_backends::Precision) -> Result<ExitCode> {
+#[allow(clippy::too_many_arguments)]
+fn checkpoints(folder: Option<PathBuf>, json: Option<PathBuf>, markdown: Option<PathBuf>, data: Option<PathBuf>, limit: Option<usize>, temperature: Option<Option<usize>>, device: qcreep_backends::DeviceName, dtype: qcreep_backends::Precision) -> Result<ExitCode> {
     for p in json.iter().chain(&markdown) {
         qcreep_reports::check_writable(p)?;
     }
@@ -143,12 +161,18 @@ fn checkpoints(folder: Option<PathBuf>, json: Option<PathBuf>, markdown: Option<
         None => fixtures(None).map(|f| f.join("authors-jax")).ok_or_else(|| anyhow!("--folder: required (no vendored fixtures/ beside this build)"))?,
     };
     let start = std::time::Instant::now();
-    let r = qcreep_study::checkpoints::score(&folder, data.as_deref(), &device, dtype, limit, &mut |done, n, file| {
+    let r = qcreep_study::checkpoints::score(&folder, data.as_deref(), &device, dtype, limit, temperature, &mut |done, n, file| {
         eprintln!("[{:>4.0} s] {done}/{n} {file}", start.elapsed().as_secs_f64());
     })?;
     let mut command = format!("qcreep study checkpoints --folder {}", folder.display());
     if let Some(l) = limit {
         command += &format!(" --limit {l}");
+    }
+    if let Some(t) = temperature {
+        command += " --temperature";
+        if let Some(n) = t {
+            command += &format!(" --temperature-train {n}");
+        }
     }
     let md = qcreep_study::checkpoints::markdown(&r, &command);
     if let Some(p) = &json {
@@ -214,8 +238,16 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
 
 pub fn study(args: StudyArgs) -> Result<ExitCode> {
     if let Some(StudyCmd::Checkpoints { .. }) = &args.cmd {
-        let Some(StudyCmd::Checkpoints { folder, json, markdown, data, limit, device, dtype }) = args.cmd else { unreachable!() };
-        return checkpoints(folder, json, markdown, data, limit, device, dtype);
+        let Some(StudyCmd::Checkpoints { folder, json, markdown, data, limit, temperature, temperature_train, device, dtype }) = args.cmd else { unreachable!() };
+        if temperature_train == Some(0) {
+            bail!("--temperature-train: expected at least 1, found 0");
+        }
+        return checkpoints(folder, json, markdown, data, limit, temperature.then_some(temperature_train), device, dtype);
+    }
+    if let Some(StudyCmd::Restore { study_json, out }) = &args.cmd {
+        let n = study::restore(study_json, out)?;
+        println!("{}: {n} cells restored from {}; `qcreep study collect {}` writes the reports, `qcreep study --out {} --resume` trains the rest", out.display(), study_json.display(), out.display(), out.display());
+        return Ok(ExitCode::SUCCESS);
     }
     if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
         let axis: qcreep_reports::plot::XAxis = x_axis.into();

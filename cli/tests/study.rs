@@ -67,7 +67,7 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
     ok(&o, "full run");
     let study_a = read(&a.join("study.json"));
     let s: serde_json::Value = serde_json::from_str(&study_a).unwrap();
-    assert_eq!((s["schema"].as_str(), s["cells_done"].as_u64(), s["missing"].as_array().map(Vec::len)), (Some("qcreep.study/1"), Some(16), Some(0)));
+    assert_eq!((s["schema"].as_str(), s["cells_done"].as_u64(), s["missing"].as_array().map(Vec::len)), (Some("qcreep.study/2"), Some(16), Some(0)));
     let report = read(&a.join("report.md"));
     let mut failures = Vec::new();
     for want in ["## Conclusion", "## Effects (variant − anchor)", "tab:res-avg-jax-first-iter", "## Unitarity and normalisation drift", "plots/fashion-mnist-level2-unitarity.svg"] {
@@ -93,6 +93,25 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
         failures.push(format!("‖G − G†‖_F: torch {} (complex), torch+param_dtype {} (real)", drift("torch"), drift("torch+param_dtype")));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+
+    // A committed study.json restores into a folder whose collect gives the same study.json,
+    // and whose --resume has nothing left to train; a folder that holds a study is refused, and
+    // so is a truncated file.
+    let restored = root.join("restored");
+    let o = study(&["restore", a.join("study.json").to_str().unwrap(), "--out", restored.to_str().unwrap()]);
+    ok(&o, "restore");
+    let o = study(&["collect", restored.to_str().unwrap()]);
+    ok(&o, "collect of the restored folder");
+    assert_eq!(read(&restored.join("study.json")), study_a, "restored, then collected: the same study.json");
+    let o = study(&["--out", restored.to_str().unwrap(), "--resume"]);
+    ok(&o, "--resume of a complete restored folder");
+    assert_eq!(read(&restored.join("study.json")), study_a, "nothing retrained");
+    let o = study(&["restore", a.join("study.json").to_str().unwrap(), "--out", restored.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("already holds a study"), "{}", String::from_utf8_lossy(&o.stderr));
+    let cut = root.join("cut.json");
+    std::fs::write(&cut, &study_a[..study_a.len() / 2]).unwrap();
+    let o = study(&["restore", cut.to_str().unwrap(), "--out", root.join("never").to_str().unwrap()]);
+    assert!(!o.status.success() && !root.join("never").join("design.json").exists(), "a truncated study.json: {}", String::from_utf8_lossy(&o.stderr));
 
     // Rerunning into a folder with results needs --resume; a different study is refused.
     let o = study(&["--preset", t, "--out", a.to_str().unwrap()]);

@@ -1,30 +1,48 @@
 //! SVG plots of the study (the `plotters` crate): one figure per dataset, level and metric, small
 //! multiples ([`panels`]): a panel with both anchors and the authors' runs, then a panel per factor
-//! with each anchor and the variant that flips it, all on the same axes; mean ± std bands (and
-//! bars, the only marks for a one-epoch study) over seeds, like the paper's figures. Anchors are
-//! drawn thick, the torch-side variants in warm colours, the jax-side ones in cool colours, the
-//! authors' own per-epoch logs dashed with crosses (dark red: PyTorch, dark blue: JAX); axes are
-//! labelled and every series is in the legend (a column of its own, so it hides no curve). The
-//! x-axis is epochs, optimizer steps or images seen ([`XAxis`]). A loss axis is log10 when one
-//! curve dwarfs the others ([`LOG_LOSS_RATIO`]).
-use crate::study::{AuthorLog, Group};
+//! with each anchor and the variant that flips it, all on the same axes.
+//!
+//! - **Every seed is drawn**: each run a thin line, the median over seeds bold (a ± std band
+//!   would hide bimodal seeds: a jax variant with seeds at 3% and 65%). With one epoch the
+//!   figure is a dot plot: a column of dots per series (one per seed, one per authors' run) with
+//!   the median as a bar.
+//! - **Colours** are the Okabe–Ito palette, safe for the common colour-vision deficiencies: the
+//!   torch side vermillion (anchor, solid) and orange (its variant, dashed), the jax side blue
+//!   (anchor, solid) and sky blue (its variant, dashed); the authors' runs in black (PyTorch) or
+//!   bluish green (JAX), dashed with crosses. A factor panel shows one variant per anchor, so the
+//!   pairs cannot be confused.
+//! - **Loss and drift axes are logarithmic**, labelled with values (0.5, 1, 2, 1e3, …, not
+//!   exponents); an axis is cut at [`CLIP`] × the largest median so that one diverging seed does
+//!   not flatten the rest, and the panel says how many runs lie above it. At level 2 the loss
+//!   panels draw the floor of a normalised state (`log(1 + 9/e)`, zero biases).
+//! - **No empty slots**: a last row with fewer panels widens them; the legend is a column of
+//!   its own and counts distinct runs ("5 seeds", "authors' JAX: 3 runs").
+//!
+//! The x-axis is epochs, optimizer steps or images seen ([`XAxis`]).
+use crate::study::{AuthorLog, CellRecord};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-/// The colour of a variant (fixed, so plots of different studies read the same way).
+/// Vermillion: the torch anchor.
+pub const TORCH: RGBColor = RGBColor(213, 94, 0);
+/// Orange: a torch-side variant.
+pub const TORCH_VARIANT: RGBColor = RGBColor(230, 159, 0);
+/// Blue: the jax anchor.
+pub const JAX: RGBColor = RGBColor(0, 114, 178);
+/// Sky blue: a jax-side variant.
+pub const JAX_VARIANT: RGBColor = RGBColor(86, 180, 233);
+/// Black: the authors' PyTorch runs.
+pub const AUTHORS_TORCH: RGBColor = RGBColor(0, 0, 0);
+/// Bluish green: the authors' JAX runs.
+pub const AUTHORS_JAX: RGBColor = RGBColor(0, 158, 115);
+
+/// The colour of a variant: its side, anchor or variant (module docs).
 pub fn colour(variant: &str) -> RGBColor {
-    match variant {
-        "torch" => RGBColor(200, 20, 20),
-        "torch+param_dtype" => RGBColor(240, 130, 0),
-        "torch+protocol" => RGBColor(150, 80, 20),
-        "torch+init" => RGBColor(220, 0, 160),
-        "torch+train_acc" => RGBColor(200, 170, 0),
-        "torch+convention" => RGBColor(250, 120, 140),
-        "jax" => RGBColor(20, 50, 210),
-        "jax+param_dtype" => RGBColor(0, 170, 220),
-        "jax+protocol" => RGBColor(0, 130, 110),
-        "jax+init" => RGBColor(40, 170, 40),
-        "jax+train_acc" => RGBColor(130, 60, 200),
-        "jax+convention" => RGBColor(90, 110, 140),
+    match variant.split_once('+') {
+        None if variant == "torch" => TORCH,
+        None if variant == "jax" => JAX,
+        Some(("torch", _)) => TORCH_VARIANT,
+        Some(("jax", _)) => JAX_VARIANT,
         _ => RGBColor(100, 100, 100),
     }
 }
@@ -36,40 +54,35 @@ pub fn label(metric: &str) -> &'static str {
         "test_loss" => "test loss (cross-entropy)",
         "train_acc" => "train accuracy (%)",
         "test_acc" => "test accuracy (%)",
-        "psi_norm" => "log10 max |‖ψ‖² − 1| (test batch)",
-        "unitarity" => "log10 max ‖U†U − I‖_F",
-        "hermiticity" => "log10 max ‖G − G†‖_F",
+        "psi_norm" => "max |‖ψ‖² − 1| (test batch)",
+        "unitarity" => "max ‖U†U − I‖_F",
+        "hermiticity" => "max ‖G − G†‖_F",
         _ => "?",
     }
 }
 
-/// Drift measures are drawn as log10, floored here (an exactly Hermitian generator gives 0).
+/// Values drawn on a log axis are floored here (an exactly Hermitian generator gives 0).
 pub const LOG_FLOOR: f64 = 1e-12;
 
-/// A loss axis turns logarithmic when the largest value drawn exceeds the smallest by this
-/// factor (one diverging variant would otherwise flatten every other curve).
-pub const LOG_LOSS_RATIO: f64 = 20.0;
+/// A log axis is cut at this multiple of the largest median drawn (module docs).
+pub const CLIP: f64 = 30.0;
 
-fn transform(metric: &str, log: bool, v: f64) -> f64 {
-    match metric {
-        "train_acc" | "test_acc" => 100.0 * v,
-        "psi_norm" | "unitarity" | "hermiticity" => v.max(LOG_FLOOR).log10(),
-        _ if log => v.max(LOG_FLOOR).log10(),
-        _ => v,
+/// The loss floor of a normalised state with zero biases, `log(1 + 9/e)` (qcreep_train::readout).
+pub const FLOOR_ZERO_BIAS: f64 = 1.461_198_206;
+
+/// Whether a metric is drawn on a log axis.
+pub fn logged(metric: &str) -> bool {
+    metric.ends_with("loss") || matches!(metric, "psi_norm" | "unitarity" | "hermiticity")
+}
+
+fn transform(metric: &str, v: f64) -> f64 {
+    if metric.ends_with("acc") {
+        100.0 * v
+    } else if logged(metric) {
+        v.max(LOG_FLOOR).log10()
+    } else {
+        v
     }
-}
-
-/// A point of a band: epoch, mean, mean − std, mean + std (all transformed for drawing).
-#[derive(Debug, Clone, Copy)]
-struct BandPoint {
-    x: f64,
-    mean: f64,
-    lo: f64,
-    hi: f64,
-}
-
-fn logged(metric: &str, log: bool) -> bool {
-    matches!(metric, "psi_norm" | "unitarity" | "hermiticity") || (log && metric.ends_with("loss"))
 }
 
 /// The x-axis of the small-multiple plots.
@@ -122,158 +135,329 @@ fn x_of(axis: XAxis, epoch: f64, size: Option<(usize, usize)>) -> f64 {
     }
 }
 
-/// Small multiples of one metric of one dataset and level: a panel with both anchors and the
-/// authors' curves, then one panel per factor with each anchor and its variant that flips the
-/// factor (thick: anchor, thin: variant; bands and bars ± 1 std over seeds), every panel on the
-/// same axes. `size(variant)` gives an epoch's images and batch for the steps and images axes
-/// (`"authors-pytorch"` / `"authors-jax"` for the authors' runs). `paired`: the anchors over
-/// the variants' seeds only, drawn in the factor panels instead of the anchors over all their
-/// seeds, so that an anchor and its variant are compared over the same seeds (empty: the
-/// anchors of `groups`). Returns `None` when no group has the metric.
-pub fn panels(title: &str, metric: &str, groups: &[&Group], paired: &[&Group], logs: &[&AuthorLog], axis: XAxis, size: EpochSize) -> Result<Option<String>, String> {
-    let raw = groups.iter().filter_map(|g| g.metrics.get(metric)).flat_map(|s| s.mean.iter().zip(&s.std).flat_map(|(m, sd)| [m + sd, (m - sd).max(m * 0.5)]).collect::<Vec<_>>());
-    let (rmin, rmax) = raw.fold((f64::INFINITY, 0.0f64), |(a, b), v| if v.is_finite() && v > 0.0 { (a.min(v), b.max(v)) } else { (a, b) });
-    let log = metric.ends_with("loss") && rmax > LOG_LOSS_RATIO * rmin;
-    let tr = |v: f64| transform(metric, log, v);
-    let epochs = groups.iter().filter_map(|g| g.metrics.get(metric)).map(|s| s.mean.len()).max().unwrap_or(0);
+/// One variant's runs of one metric: a per-epoch series per seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    /// Variant.
+    pub variant: String,
+    /// Its anchor.
+    pub anchor: String,
+    /// The flipped factor (`None`: an anchor).
+    pub factor: Option<String>,
+    /// One series per seed (per-epoch values, untransformed).
+    pub runs: Vec<Vec<f64>>,
+}
+
+/// The curves of `metric` for `cells` (one dataset and level), one per variant in first-seen
+/// order; a cell that lacks the metric at some epoch is left out.
+pub fn curves(cells: &[&CellRecord], metric: &str) -> Vec<Curve> {
+    let names = crate::first_seen(cells.iter().copied(), |c| c.variant.clone());
+    names
+        .into_iter()
+        .filter_map(|v| {
+            let cs: Vec<&&CellRecord> = cells.iter().filter(|c| c.variant == v).collect();
+            let runs: Vec<Vec<f64>> = cs.iter().filter_map(|c| c.epochs.iter().map(|e| e.get(metric)).collect::<Option<Vec<f64>>>()).filter(|r| !r.is_empty()).collect();
+            (!runs.is_empty()).then(|| Curve { variant: v.clone(), anchor: cs[0].anchor.clone(), factor: cs[0].factor.clone(), runs })
+        })
+        .collect()
+}
+
+/// The per-epoch median over runs (runs cut to the shortest).
+fn median_series(runs: &[Vec<f64>]) -> Vec<f64> {
+    let len = runs.iter().map(Vec::len).min().unwrap_or(0);
+    (0..len).map(|e| crate::stats::robust::median(&runs.iter().map(|r| r[e]).collect::<Vec<_>>())).collect()
+}
+
+/// A series as drawn: colour, width, dashed, the runs and their median (transformed), x per epoch.
+struct Drawn {
+    name: String,
+    authors: bool,
+    anchor: String,
+    colour: RGBColor,
+    width: u32,
+    dashed: bool,
+    runs: Vec<Vec<(f64, f64)>>,
+    median: Vec<(f64, f64)>,
+    /// Position in a dot plot.
+    slot: f64,
+}
+
+/// Nice tick values on a log10 axis between `lo` and `hi` (log10 units): 1, 2, 5 × 10^k, or
+/// only powers of ten on a wide axis.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mults: &[f64] = if hi - lo > 3.0 { &[1.0] } else if hi - lo > 1.2 { &[1.0, 3.0] } else { &[1.0, 2.0, 5.0] };
+    let mut out = Vec::new();
+    for k in (lo.floor() as i32 - 1)..=(hi.ceil() as i32) {
+        for m in mults {
+            let v = m * 10f64.powi(k);
+            if (lo..=hi).contains(&v.log10()) {
+                out.push(v);
+            }
+        }
+    }
+    if out.len() < 2 {
+        // A narrow axis: a few values between its ends.
+        out = (0..=4).map(|i| 10f64.powf(lo + (hi - lo) * i as f64 / 4.0)).collect();
+    }
+    out
+}
+
+fn tick_text(v: f64) -> String {
+    if v >= 1e4 || v < 1e-2 {
+        format!("{v:.0e}")
+    } else if v >= 10.0 {
+        format!("{v:.0}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+
+/// Small multiples of one metric of one dataset and level (module docs): a panel with both
+/// anchors and the authors' runs, then one panel per factor with each anchor and its variant
+/// flipping it, every panel on the same axes. `paired`: the anchors over the variants' seeds
+/// only, drawn in the factor panels instead of the anchors over all their seeds (empty: the
+/// anchors of `curves`). `size(variant)` gives an epoch's images and batch for the steps and
+/// images axes (`"authors-pytorch"` / `"authors-jax"` for the authors' runs). `floor`: a
+/// horizontal reference line with its label. Returns `None` when no curve has the metric.
+#[allow(clippy::too_many_arguments)]
+pub fn panels(title: &str, metric: &str, curves: &[Curve], paired: &[Curve], logs: &[&AuthorLog], axis: XAxis, size: EpochSize, floor: Option<(f64, &str)>) -> Result<Option<String>, String> {
+    let epochs = curves.iter().flat_map(|c| c.runs.iter().map(Vec::len)).max().unwrap_or(0);
     if epochs == 0 {
         return Ok(None);
     }
-    // With one epoch on the epoch axis every mark would sit at x = 1: the torch side is drawn a
-    // little left of it, the jax side a little right, variants beside their anchors.
-    let jitter = |anchor: &str, variant: bool| -> f64 {
-        if epochs > 1 || axis != XAxis::Epochs {
-            return 0.0;
-        }
-        let side = if anchor == "torch" { -0.15 } else { 0.15 };
-        side + if variant { side * 0.6 } else { 0.0 }
+    let log = logged(metric);
+    let tr = |v: f64| transform(metric, v);
+    let dots = epochs == 1 && axis == XAxis::Epochs;
+    let style = |variant: &str, factor: bool| (colour(variant), if factor { 2 } else { 3 }, factor);
+    let to_drawn = |c: &Curve, slot: f64, xsize: Option<(usize, usize)>| -> Drawn {
+        let (colour, width, dashed) = style(&c.variant, c.factor.is_some());
+        let pts = |r: &[f64]| r.iter().enumerate().map(|(e, &y)| (x_of(axis, e as f64 + 1.0, xsize), tr(y))).collect::<Vec<_>>();
+        Drawn { name: c.variant.clone(), authors: false, anchor: c.anchor.clone(), colour, width, dashed, runs: c.runs.iter().map(|r| pts(r)).collect(), median: pts(&median_series(&c.runs)), slot }
     };
-    let band = |g: &Group| -> Option<Vec<BandPoint>> {
-        let s = g.metrics.get(metric)?;
-        Some(
-            (0..s.mean.len())
-                .map(|e| {
-                    let (m, sd) = (s.mean[e], s.std[e]);
-                    let lower = if logged(metric, log) && m - sd <= 0.0 { m } else { m - sd };
-                    let (a, b, mean) = (tr(lower), tr(m + sd), tr(m));
-                    BandPoint { x: x_of(axis, e as f64 + 1.0, size(&g.variant)) + jitter(&g.anchor, g.factor.is_some()), mean, lo: a.min(b).min(mean), hi: a.max(b).max(mean) }
-                })
-                .collect(),
-        )
-    };
-    let authors: Vec<(String, String, RGBColor, Vec<(f64, f64)>)> = logs
+    // The authors' runs, each run its own series.
+    let authors: Vec<(Drawn, String)> = logs
         .iter()
         .filter_map(|l| {
-            let v = l.mean(metric)?;
+            let runs = l.per_run.get(metric)?;
             let key = format!("authors-{}", l.framework);
             let anchor = if l.framework == "pytorch" { "torch" } else { "jax" };
-            let pts: Vec<(f64, f64)> = v.iter().take(epochs).enumerate().map(|(e, &y)| (x_of(axis, e as f64 + 1.0, size(&key)) + jitter(anchor, false), tr(y))).collect();
-            let c = if l.framework == "pytorch" { RGBColor(90, 0, 0) } else { RGBColor(0, 0, 90) };
-            (!pts.is_empty()).then(|| (anchor.to_string(), format!("authors' {} ({} runs, full data)", l.framework, l.runs), c, pts))
+            let cut: Vec<Vec<f64>> = runs.iter().map(|r| r.iter().take(epochs).copied().collect::<Vec<f64>>()).filter(|r| !r.is_empty()).collect();
+            if cut.is_empty() {
+                return None;
+            }
+            let colour = if anchor == "torch" { AUTHORS_TORCH } else { AUTHORS_JAX };
+            let c = Curve { variant: key.clone(), anchor: anchor.into(), factor: None, runs: cut };
+            let mut d = to_drawn(&c, 0.0, size(&key));
+            d.colour = colour;
+            d.width = 2;
+            d.dashed = true;
+            d.authors = true;
+            d.name = format!("authors' {}", if anchor == "torch" { "PyTorch" } else { "JAX" });
+            let dup = if l.duplicates.is_empty() { String::new() } else { format!(", {} copies dropped", l.duplicates.len()) };
+            Some((d, format!("authors' {}: {} run{}{dup}", if anchor == "torch" { "PyTorch" } else { "JAX" }, l.runs, if l.runs == 1 { "" } else { "s" })))
         })
         .collect();
     // The panels: anchors first, then every factor some variant flips.
-    let factors: Vec<String> = crate::first_seen(groups.iter().copied().filter(|g| g.factor.is_some()), |g| g.factor.clone().unwrap_or_default());
-    let mut panels: Vec<(String, Vec<&Group>)> = vec![("the anchors and the authors' runs".into(), groups.iter().copied().filter(|g| g.factor.is_none()).collect())];
-    for f in &factors {
-        let anchors: Vec<&Group> = if paired.is_empty() { groups.iter().copied().filter(|g| g.factor.is_none()).collect() } else { paired.to_vec() };
-        let mut gs = anchors;
-        gs.extend(groups.iter().copied().filter(|g| g.factor.as_deref() == Some(f.as_str())));
-        panels.push((format!("`{f}` flipped"), gs));
+    let anchors: Vec<&Curve> = curves.iter().filter(|c| c.factor.is_none()).collect();
+    let factors: Vec<String> = crate::first_seen(curves.iter().filter(|c| c.factor.is_some()), |c| c.factor.clone().unwrap_or_default());
+    let mut panels: Vec<(String, Vec<Drawn>, bool)> = Vec::new();
+    {
+        let mut ds: Vec<Drawn> = Vec::new();
+        for (i, c) in anchors.iter().enumerate() {
+            ds.push(to_drawn(c, 2.0 * i as f64 + 1.0, size(&c.variant)));
+        }
+        panels.push(("the anchors and the authors' runs".into(), ds, true));
     }
-    // Shared axes.
-    let all: Vec<BandPoint> = groups.iter().filter_map(|g| band(g)).flatten().collect();
-    let ys = all.iter().flat_map(|p| [p.lo, p.hi]).chain(authors.iter().flat_map(|a| a.3.iter().map(|p| p.1)));
-    let (mut lo, mut hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| if y.is_finite() { (a.min(y), b.max(y)) } else { (a, b) });
+    for f in &factors {
+        let base: Vec<&Curve> = if paired.is_empty() { anchors.clone() } else { paired.iter().collect() };
+        let mut ds = Vec::new();
+        let mut k = 0.0;
+        for a in &base {
+            ds.push(to_drawn(a, k + 1.0, size(&a.variant)));
+            k += 1.0;
+            for v in curves.iter().filter(|c| c.factor.as_deref() == Some(f.as_str()) && c.anchor == a.anchor) {
+                ds.push(to_drawn(v, k + 1.0, size(&v.variant)));
+                k += 1.0;
+            }
+        }
+        panels.push((format!("`{f}` flipped"), ds, false));
+    }
+    // In a dot plot the anchors' panel puts the authors' runs beside each anchor.
+    let mut authors = authors;
+    if dots {
+        for (d, _) in authors.iter_mut() {
+            d.slot = if d.anchor == "torch" { 2.0 } else { 4.0 };
+        }
+    }
+    // Shared axes: everything drawn, cut at CLIP × the largest median on a log axis.
+    let all_y = || panels.iter().flat_map(|p| p.1.iter()).chain(authors.iter().map(|a| &a.0)).flat_map(|d| d.runs.iter().flatten().map(|p| p.1)).filter(|y| y.is_finite());
+    let (mut lo, mut hi) = all_y().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
     if !lo.is_finite() {
         return Ok(None);
     }
-    let pad = ((hi - lo) * 0.08).max(1e-3 * hi.abs().max(1.0));
+    let mut cut = None;
+    if log {
+        let med_hi = panels.iter().flat_map(|p| p.1.iter()).chain(authors.iter().map(|a| &a.0)).flat_map(|d| d.median.iter().map(|p| p.1)).filter(|y| y.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+        if hi > med_hi + CLIP.log10() {
+            hi = med_hi + CLIP.log10();
+            cut = Some(hi);
+        }
+        if let Some((f, _)) = floor {
+            lo = lo.min(tr(f));
+            hi = hi.max(tr(f));
+        }
+    }
+    let pad = ((hi - lo) * 0.08).max(if log { 0.02 } else { 1e-3 * hi.abs().max(1.0) });
     lo -= pad;
     hi += pad;
-    let xs = all.iter().map(|p| p.x).chain(authors.iter().flat_map(|a| a.3.iter().map(|p| p.0)));
-    let xmax = xs.fold(1.0f64, f64::max);
+    let above = |ds: &[Drawn]| cut.map_or(0, |c| ds.iter().flat_map(|d| d.runs.iter()).filter(|r| r.iter().any(|p| p.1 > c)).count());
+    let clamp = |y: f64| y.min(hi);
+    let xmax = panels.iter().flat_map(|p| p.1.iter()).chain(authors.iter().map(|a| &a.0)).flat_map(|d| d.runs.iter().flatten().map(|p| p.0)).fold(1.0f64, f64::max);
+    let slots = panels.iter().map(|p| p.1.len()).max().unwrap_or(1).max(if dots { 4 } else { 1 }) as f64;
     let (x0, x1) = match axis {
-        XAxis::Epochs if epochs == 1 => (0.5, 1.5),
+        _ if dots => (0.3, slots + 0.7),
         XAxis::Epochs => (1.0, xmax),
         _ => (0.0, xmax * 1.05),
     };
+    // Layout: up to 3 columns; a shorter last row gets wider panels (no empty slot).
     let cols = panels.len().min(3);
     let rows = panels.len().div_ceil(cols);
     let (pw, ph) = (440u32, 330u32);
     let mut out = String::new();
     {
         let e = |x: &dyn std::fmt::Display| x.to_string();
-        let root = SVGBackend::with_string(&mut out, (pw * cols as u32 + 250, ph * rows as u32 + 40)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut out, (pw * cols as u32 + 270, ph * rows as u32 + 40)).into_drawing_area();
         root.fill(&WHITE).map_err(|x| e(&x))?;
         let (head, body) = root.split_vertically(40);
         head.draw(&Text::new(title.to_string(), (14, 10), ("sans-serif", 20))).map_err(|x| e(&x))?;
         let (grid, legend) = body.split_horizontally(pw * cols as u32);
-        let cells = grid.split_evenly((rows, cols));
-        let y_desc = match metric {
-            "psi_norm" | "unitarity" | "hermiticity" => label(metric).to_string(),
-            _ if log => format!("log10 {}", label(metric)),
-            _ => label(metric).to_string(),
-        };
-        for (area, (name, gs)) in cells.iter().zip(&panels) {
-            let mut chart = ChartBuilder::on(area).caption(name, ("sans-serif", 15)).margin(8).x_label_area_size(34).y_label_area_size(56).build_cartesian_2d(x0..x1, lo..hi).map_err(|x| e(&x))?;
+        let row_areas = grid.split_evenly((rows, 1));
+        let mut areas: Vec<Area> = Vec::new();
+        for (r, ra) in row_areas.iter().enumerate() {
+            let n = (panels.len() - r * cols).min(cols);
+            areas.extend(ra.split_evenly((1, n)));
+        }
+        let y_desc = if log { format!("{} (log scale)", label(metric)) } else { label(metric).to_string() };
+        for (area, (name, ds, first)) in areas.iter().zip(&panels) {
+            let n_above = above(ds) + if *first { authors.iter().map(|a| above(std::slice::from_ref(&a.0))).sum() } else { 0 };
+            let caption = if n_above > 0 { format!("{name} ({n_above} run{} above the axis)", if n_above == 1 { "" } else { "s" }) } else { name.clone() };
+            let mut chart = ChartBuilder::on(area).caption(caption, ("sans-serif", 15)).margin(8).x_label_area_size(if dots { 44 } else { 34 }).y_label_area_size(60).build_cartesian_2d(x0..x1, lo..hi).map_err(|x| e(&x))?;
             let mut mesh = chart.configure_mesh();
-            mesh.x_desc(axis.label()).y_desc(y_desc.as_str()).light_line_style(WHITE).x_labels(if axis == XAxis::Epochs { epochs.clamp(1, 10) } else { 5 });
-            if axis == XAxis::Epochs {
-                mesh.x_label_formatter(&|x| format!("{x:.0}"));
+            mesh.y_desc(y_desc.as_str()).light_line_style(WHITE);
+            if dots {
+                mesh.disable_x_mesh().x_labels(0);
             } else {
-                mesh.x_label_formatter(&|x| if *x >= 1e4 { format!("{:.0}k", x / 1e3) } else { format!("{x:.0}") });
+                mesh.x_desc(axis.label()).x_labels(if axis == XAxis::Epochs { epochs.clamp(2, 10) } else { 5 });
+                if axis == XAxis::Epochs {
+                    mesh.x_label_formatter(&|x| format!("{x:.0}"));
+                } else {
+                    mesh.x_label_formatter(&|x| if *x >= 1e4 { format!("{:.0}k", x / 1e3) } else { format!("{x:.0}") });
+                }
+            }
+            if log {
+                mesh.y_labels(0);
             }
             mesh.draw().map_err(|x| e(&x))?;
-            for g in gs {
-                let Some(pts) = band(g) else { continue };
-                let c = colour(&g.variant);
-                let w = if g.factor.is_none() { 3 } else { 2 };
-                if pts.len() > 1 {
-                    let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.lo)).collect();
-                    poly.extend(pts.iter().rev().map(|p| (p.x, p.hi)));
-                    chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.12).filled()))).map_err(|x| e(&x))?;
-                    chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.x, p.mean)), c.stroke_width(w))).map_err(|x| e(&x))?;
+            if log {
+                for v in log_ticks(lo, hi) {
+                    let y = v.log10();
+                    chart.draw_series(std::iter::once(PathElement::new(vec![(x0, y), (x1, y)], RGBColor(225, 225, 225).stroke_width(1)))).map_err(|x| e(&x))?;
+                    let (px, py) = chart.backend_coord(&(x0, y));
+                    let (ax, ay) = area.get_base_pixel();
+                    area.draw(&Text::new(tick_text(v), (px - ax - 8 - 7 * tick_text(v).len() as i32, py - ay - 6), ("sans-serif", 12))).map_err(|x| e(&x))?;
                 }
-                // Bars and markers: the only marks when a study has one epoch.
-                chart.draw_series(pts.iter().map(|p| PathElement::new(vec![(p.x, p.lo), (p.x, p.hi)], c.stroke_width(w)))).map_err(|x| e(&x))?;
-                chart.draw_series(pts.iter().map(|p| Circle::new((p.x, p.mean), if g.factor.is_none() { 5 } else { 4 }, c.filled()))).map_err(|x| e(&x))?;
             }
-            for (anchor, _, c, pts) in &authors {
-                if !gs.iter().any(|g| &g.anchor == anchor) {
+            if let Some((f, what)) = floor {
+                let y = tr(f);
+                chart.draw_series(DashedLineSeries::new(vec![(x0, y), (x1, y)], 3, 4, BLACK.stroke_width(1))).map_err(|x| e(&x))?;
+                let (px, py) = chart.backend_coord(&(x0, y));
+                let (ax, ay) = area.get_base_pixel();
+                area.draw(&Text::new(what.to_string(), (px - ax + 6, py - ay - 16), ("sans-serif", 11))).map_err(|x| e(&x))?;
+            }
+            let here: Vec<&Drawn> = ds.iter().chain(authors.iter().filter(|_| *first).map(|a| &a.0)).collect();
+            for d in here {
+                if dots {
+                    // One dot per run, spread a little sideways, and the median as a bar.
+                    let n = d.runs.len().max(1) as f64;
+                    for (i, r) in d.runs.iter().enumerate() {
+                        let Some(p) = r.first() else { continue };
+                        let x = d.slot + 0.28 * ((i as f64 + 0.5) / n - 0.5);
+                        if d.authors {
+                            chart.draw_series(std::iter::once(Cross::new((x, clamp(p.1)), 5, d.colour.stroke_width(2)))).map_err(|x| e(&x))?;
+                        } else {
+                            chart.draw_series(std::iter::once(Circle::new((x, clamp(p.1)), 4, d.colour.filled()))).map_err(|x| e(&x))?;
+                        }
+                    }
+                    if let Some(m) = d.median.first() {
+                        chart.draw_series(std::iter::once(PathElement::new(vec![(d.slot - 0.25, clamp(m.1)), (d.slot + 0.25, clamp(m.1))], d.colour.stroke_width(3)))).map_err(|x| e(&x))?;
+                    }
                     continue;
                 }
-                if pts.len() > 1 {
-                    chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2))).map_err(|x| e(&x))?;
+                for r in &d.runs {
+                    let pts: Vec<(f64, f64)> = r.iter().map(|p| (p.0, clamp(p.1))).collect();
+                    chart.draw_series(std::iter::once(PathElement::new(pts, d.colour.mix(0.35).stroke_width(1)))).map_err(|x| e(&x))?;
                 }
-                chart.draw_series(pts.iter().map(|&p| Cross::new(p, 6, c.stroke_width(2)))).map_err(|x| e(&x))?;
+                let med: Vec<(f64, f64)> = d.median.iter().map(|p| (p.0, clamp(p.1))).collect();
+                if d.dashed {
+                    chart.draw_series(DashedLineSeries::new(med.clone(), 8, 5, d.colour.stroke_width(d.width))).map_err(|x| e(&x))?;
+                } else {
+                    chart.draw_series(LineSeries::new(med.clone(), d.colour.stroke_width(d.width))).map_err(|x| e(&x))?;
+                }
+                if med.len() <= 12 {
+                    chart.draw_series(med.iter().map(|&p| Circle::new(p, 3, d.colour.filled()))).map_err(|x| e(&x))?;
+                }
+            }
+            if dots {
+                // Name every column under the axis.
+                let (ax, ay) = area.get_base_pixel();
+                for d in ds.iter().chain(authors.iter().filter(|_| *first).map(|a| &a.0)) {
+                    let (px, py) = chart.backend_coord(&(d.slot, lo));
+                    area.draw(&Text::new(d.name.clone(), (px - ax - 3 * d.name.len() as i32, py - ay + 8), ("sans-serif", 11))).map_err(|x| e(&x))?;
+                }
             }
         }
-        let mut y = 20;
-        let paired_note = (!paired.is_empty()).then_some("factor panels: anchors over the variants' seeds");
-        for h in ["thick: anchor, thin: variant", "bands and bars: ± 1 std over seeds", "dashed, ×: the authors' own runs"].into_iter().chain(paired_note) {
-            legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
-            y += 16;
-        }
-        y += 12;
-        let mut names: Vec<&Group> = Vec::new();
-        for g in groups {
-            if !names.iter().any(|n| n.variant == g.variant) {
-                names.push(g);
-            }
-        }
-        for g in names {
-            let w = if g.factor.is_none() { 3 } else { 2 };
-            legend.draw(&PathElement::new(vec![(10, y), (40, y)], colour(&g.variant).stroke_width(w))).map_err(|x| e(&x))?;
-            legend.draw(&Text::new(g.variant.clone(), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
-            y += 20;
-        }
-        for (_, name, c, _) in &authors {
-            legend.draw(&Cross::new((25, y), 6, c.stroke_width(2))).map_err(|x| e(&x))?;
-            legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 12))).map_err(|x| e(&x))?;
-            y += 20;
-        }
+        legend_column(&legend, curves, &authors, dots, !paired.is_empty()).map_err(|x| e(&x))?;
         root.present().map_err(|x| e(&x))?;
     }
     Ok(Some(out))
+}
+
+fn legend_column(legend: &Area, curves: &[Curve], authors: &[(Drawn, String)], dots: bool, paired: bool) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    let mut y = 20;
+    let mut notes = vec![if dots { "dots: one per run; bar: the median" } else { "thin: one line per run; bold: the median" }, "solid: anchor; dashed: its variant"];
+    if paired {
+        notes.push("factor panels: anchors over the variants' seeds");
+    }
+    for h in notes {
+        legend.draw(&Text::new(h, (10, y), ("sans-serif", 12))).map_err(|x| e(&x))?;
+        y += 16;
+    }
+    y += 12;
+    let mut seen: Vec<&str> = Vec::new();
+    for c in curves {
+        if seen.contains(&c.variant.as_str()) {
+            continue;
+        }
+        seen.push(&c.variant);
+        let col = colour(&c.variant);
+        if c.factor.is_some() {
+            legend.draw(&PathElement::new(vec![(10, y), (20, y)], col.stroke_width(2))).map_err(|x| e(&x))?;
+            legend.draw(&PathElement::new(vec![(28, y), (38, y)], col.stroke_width(2))).map_err(|x| e(&x))?;
+        } else {
+            legend.draw(&PathElement::new(vec![(10, y), (40, y)], col.stroke_width(3))).map_err(|x| e(&x))?;
+        }
+        let n = c.runs.len();
+        legend.draw(&Text::new(format!("{} ({n} seed{})", c.variant, if n == 1 { "" } else { "s" }), (48, y - 7), ("sans-serif", 13))).map_err(|x| e(&x))?;
+        y += 20;
+    }
+    for (d, name) in authors {
+        legend.draw(&Cross::new((25, y), 6, d.colour.stroke_width(2))).map_err(|x| e(&x))?;
+        legend.draw(&Text::new(name.clone(), (48, y - 7), ("sans-serif", 12))).map_err(|x| e(&x))?;
+        y += 20;
+    }
+    Ok(())
 }

@@ -13,22 +13,29 @@
 //!    the protocol's last epoch `tab:res-avg*` with `tab:res-std*` (mean and std of 5 runs):
 //!    Welch again.
 //!
-//! Where their side has no spread (a table of means, or a single logged run) the interval takes
-//! their run-to-run spread to be ours: `ours − theirs ± t(n − 1) · s · √(1/n + 1/m)` with `m`
-//! their runs ([`equal_spread`]). An interval of our mean around their value alone would ignore
-//! that their value is itself a mean of `m` noisy runs (or one run) and err narrow.
+//! Where their side has no spread (a table of means, or a single logged run) the test takes
+//! their run-to-run spread to be ours: `se = s · √(1/n + 1/m)` with `m` their runs
+//! ([`equal_spread`]). A test of our mean around their value alone would ignore that their value
+//! is itself a mean of `m` noisy runs (or one run) and err narrow.
 //!
 //! Only a study on the full training and test sets is compared (the authors' numbers are on
 //! the full sets; a subsample answers another question), and only at epochs both sides have.
+//! The authors' logs are counted once per distinct content ([`crate::study::author_logs`]
+//! drops byte-identical copies: their Fashion-MNIST level-2 JAX repetitions 3 and 4).
 //!
-//! Every interval is widened by [`ROUNDING`] (float32 values on both sides).
+//! A difference within [`ROUNDING`] of zero (float32 values on both sides) is taken as zero.
 //!
-//! Verdict per row: **reproduced** when the 95% interval of `ours − theirs` contains 0, **not
-//! reproduced** when it excludes 0, **no interval** when a side has fewer than 2 runs and no
-//! spread. The summary verdict of a (dataset, level, anchor, epoch) is on the two test metrics
-//! (accuracy and loss): reproduced when both are.
+//! **Verdicts** ([`crate::stats::verdict`]): every row of the report (every dataset, level,
+//! anchor, epoch and metric, train metrics included) is one member of one family; Holm adjusts
+//! its two-sided p-values and, separately, its equivalence p-values against the metric's margin
+//! (accuracy ±1 point, loss ±10% of the authors' mean). A row is **reproduced** when the
+//! adjusted equivalence p is ≤ 0.025 (alone: the 95% interval inside the margin), **differs**
+//! when the adjusted two-sided p is ≤ 0.05, and **inconclusive** otherwise; **no test** when a
+//! side has fewer than 2 runs and no spread. A (dataset, level, anchor, epoch) is reproduced
+//! when both test metrics are, differs when either differs, and is inconclusive otherwise.
 use crate::paper::PaperTables;
-use crate::stats::{equal_spread, mean_std, welch};
+use crate::stats::verdict::{Verdict, decide, reproduction_margin};
+use crate::stats::{TTest, equal_spread, mean_std, welch};
 pub use crate::study::{Comparison, Side};
 use crate::study::{AuthorLog, StudyReport, values_at};
 
@@ -46,22 +53,16 @@ pub fn widen((lo, hi): (f64, f64), a: f64, b: f64) -> (f64, f64) {
 /// The metrics compared, in report order.
 pub const METRICS: [&str; 4] = ["test_acc", "test_loss", "train_acc", "train_loss"];
 
-fn verdict(ci: Option<(f64, f64)>) -> String {
-    match ci {
-        Some((lo, hi)) if lo <= 0.0 && hi >= 0.0 => "reproduced".into(),
-        Some(_) => "not reproduced".into(),
-        None => "no interval".into(),
-    }
-}
-
 /// Whether the study ran on the full training and test sets.
 pub fn full_data(r: &StudyReport) -> bool {
     r.design.get("limit_train").is_none_or(|v| v.is_null()) && r.design.get("limit_test").is_none_or(|v| v.is_null())
 }
 
-/// Every comparison of the anchors with the authors (module docs); empty for a subsampled study.
+/// Every comparison of the anchors with the authors (module docs), decided as one family;
+/// empty for a subsampled study.
 pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<Comparison> {
     let mut out = Vec::new();
+    let mut family: Vec<(Option<TTest>, f64)> = Vec::new();
     if !full_data(r) {
         return out;
     }
@@ -77,38 +78,55 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                     continue;
                 }
                 let (om, os) = mean_std(&v);
+                let ours = (om, os, v.len());
                 let our_side = Side { source: "qcreep".into(), n: v.len(), mean: om, std: Some(os) };
                 let from_log = log.and_then(|l| l.per_run.get(m)).map(|runs| runs.iter().filter_map(|r| r.get(epoch - 1).copied()).collect::<Vec<f64>>()).filter(|x| !x.is_empty());
-                let (theirs, ci, method) = if let Some(x) = from_log {
+                let (theirs, test) = if let Some(x) = from_log {
                     let (tm, ts) = mean_std(&x);
                     let theirs = Side { source: format!("authors' {fw} logs"), n: x.len(), mean: tm, std: (x.len() > 1).then_some(ts) };
-                    match welch((om, os, v.len()), (tm, ts, x.len())) {
-                        Some((ci, df)) => (theirs, Some(ci), format!("Welch (df {df})")),
-                        None => match equal_spread((om, os, v.len()), tm, x.len()) {
-                            Some((ci, df)) => (theirs, Some(ci), format!("t (df {df}), their spread taken as ours: a single run of theirs")),
-                            None => (theirs, None, "one run on each side".into()),
-                        },
-                    }
+                    (theirs, welch(ours, (tm, ts, x.len())).or_else(|| equal_spread(ours, tm, x.len())))
                 } else if let Some((label, tv, std)) = paper_value(paper, &g.dataset, g.level, &g.anchor, m, epoch, last_epoch) {
                     match std {
-                        Some((sd, std_label)) => {
-                            let theirs = Side { source: format!("{label} and {std_label}"), n: 5, mean: tv, std: Some(sd) };
-                            let w = welch((om, os, v.len()), (tv, sd, 5));
-                            (theirs, w.map(|x| x.0), w.map_or("—".into(), |x| format!("Welch (df {})", x.1)))
-                        }
-                        None => {
-                            let theirs = Side { source: label, n: 5, mean: tv, std: None };
-                            let o = equal_spread((om, os, v.len()), tv, 5);
-                            (theirs, o.map(|x| x.0), o.map_or("—".into(), |x| format!("t (df {}), their spread taken as ours: the table prints a mean of 5 runs", x.1)))
-                        }
+                        Some((sd, std_label)) => (Side { source: format!("{label} and {std_label}"), n: 5, mean: tv, std: Some(sd) }, welch(ours, (tv, sd, 5))),
+                        None => (Side { source: label, n: 5, mean: tv, std: None }, equal_spread(ours, tv, 5)),
                     }
                 } else {
                     continue;
                 };
-                let ci = ci.map(|ci| widen(ci, om, theirs.mean));
-                out.push(Comparison { dataset: g.dataset.clone(), level: g.level, anchor: g.anchor.clone(), epoch, metric: m.into(), diff: om - theirs.mean, ours: our_side, theirs, verdict: verdict(ci), ci, method });
+                let test = test.map(|mut t| {
+                    if t.estimate.abs() <= ROUNDING * om.abs().max(theirs.mean.abs()) {
+                        t.estimate = 0.0;
+                    }
+                    t
+                });
+                let method = match test {
+                    Some(t) if t.method == crate::stats::Method::Welch => format!("Welch (df {:.1})", t.df),
+                    Some(t) => format!("t (df {:.0}), their spread taken as ours: {}", t.df, if theirs.std.is_none() && theirs.source.starts_with("tab:") { "the table prints a mean of 5 runs" } else { "a single run of theirs" }),
+                    None => "one run on each side".into(),
+                };
+                let margin = reproduction_margin(m).absolute(theirs.mean);
+                family.push((test, margin));
+                out.push(Comparison {
+                    dataset: g.dataset.clone(),
+                    level: g.level,
+                    anchor: g.anchor.clone(),
+                    epoch,
+                    metric: m.into(),
+                    diff: om - theirs.mean,
+                    ours: our_side,
+                    theirs,
+                    ci: test.map(|t| t.interval(0.95)),
+                    method,
+                    margin: Some(margin),
+                    decision: None,
+                    verdict: String::new(),
+                });
             }
         }
+    }
+    for (c, d) in out.iter_mut().zip(decide(&family)) {
+        c.verdict = d.map_or(Verdict::Untested, |d| d.verdict).reproduction().into();
+        c.decision = d;
     }
     out
 }
@@ -142,12 +160,14 @@ fn t_value(paper: &PaperTables, label: &str, ds: &str, level: u8, metric: &str) 
 /// The summary verdict of one (dataset, level, anchor, epoch) on its test metrics (module docs).
 pub fn summary_verdict(cs: &[&Comparison]) -> &'static str {
     let test: Vec<&&Comparison> = cs.iter().filter(|c| c.metric.starts_with("test_")).collect();
-    if test.is_empty() || test.iter().any(|c| c.verdict == "no interval") {
-        "no interval"
+    if test.is_empty() || test.iter().any(|c| c.verdict == "no test") {
+        "no test"
     } else if test.iter().all(|c| c.verdict == "reproduced") {
         "reproduced"
+    } else if test.iter().any(|c| c.verdict == "differs") {
+        "differs"
     } else {
-        "not reproduced"
+        "inconclusive"
     }
 }
 
@@ -165,36 +185,69 @@ fn rows(cs: &[Comparison]) -> Vec<(RowKey, Vec<&Comparison>)> {
         .collect()
 }
 
-/// One sentence on the whole comparison: in how many (dataset, level, anchor, epoch) rows the
-/// anchors reproduce the authors, and which rows do not (`None` when nothing was compared).
+/// One paragraph on the whole comparison: of the (dataset, level, anchor, epoch) rows, how many
+/// reproduce the authors' runs, which differ and how many are inconclusive, then the same count
+/// for the train metrics (`None` when nothing was compared).
 pub fn summary(cs: &[Comparison]) -> Option<String> {
     let verdicts: Vec<(RowKey, &str)> = rows(cs).into_iter().map(|(k, here)| (k, summary_verdict(&here))).collect();
     if verdicts.is_empty() {
         return None;
     }
-    let ok = verdicts.iter().filter(|v| v.1 == "reproduced").count();
-    let not: Vec<String> = verdicts
+    let count = |v: &str| verdicts.iter().filter(|x| x.1 == v).count();
+    let differ: Vec<String> = verdicts
         .iter()
-        .filter(|v| v.1 == "not reproduced")
+        .filter(|v| v.1 == "differs")
         .map(|((ds, l, a, e), _)| {
-            let acc = cs.iter().find(|c| &c.dataset == ds && c.level == *l && &c.anchor == a && c.epoch == *e && c.metric == "test_acc");
-            let d = acc.map(|c| format!(": test accuracy {:+.2} pt{}", 100.0 * c.diff, c.ci.map(|(lo, hi)| format!(" [{:+.2}, {:+.2}]", 100.0 * lo, 100.0 * hi)).unwrap_or_default())).unwrap_or_default();
-            format!("{ds} level {l} {a} anchor, epoch {e}{d}")
+            let what: Vec<String> = cs
+                .iter()
+                .filter(|c| &c.dataset == ds && c.level == *l && &c.anchor == a && c.epoch == *e && c.metric.starts_with("test_") && c.verdict == "differs")
+                .map(|c| {
+                    let pct = c.metric.ends_with("acc");
+                    let k = if pct { 100.0 } else { 1.0 };
+                    let unit = if pct { " pt" } else { "" };
+                    format!("{} {:+.3}{unit}{}", c.metric.replace('_', " "), k * c.diff, c.ci.map(|(lo, hi)| format!(" [{:+.3}, {:+.3}]", k * lo, k * hi)).unwrap_or_default())
+                })
+                .collect();
+            format!("{ds} level {l} {a} anchor, epoch {e} ({})", what.join(", "))
         })
         .collect();
-    let mut s = format!("The anchors reproduce the authors' runs (test accuracy and test loss, 95% intervals of ours − theirs containing 0) in {ok} of {} dataset × level × anchor × epoch rows", verdicts.len());
-    if !not.is_empty() {
-        s.push_str(&format!("; not in {}: {}", not.len(), not.join("; ")));
-    }
-    let none = verdicts.iter().filter(|v| v.1 == "no interval").count();
-    if none > 0 {
-        s.push_str(&format!("; {none} without an interval"));
+    let tests = cs.iter().filter(|c| c.decision.is_some()).count();
+    let mut s = format!(
+        "Of {} dataset × level × anchor × epoch rows, the anchors **reproduce** the authors' runs (test accuracy within ±1 point and test loss within ±10% of theirs, by equivalence tests Holm-adjusted over the report's {tests} tests) in {}, **differ** in {}, and are **inconclusive** in {}",
+        verdicts.len(),
+        count("reproduced"),
+        count("differs"),
+        count("inconclusive")
+    );
+    if count("no test") > 0 {
+        s.push_str(&format!(" ({} without a test)", count("no test")));
     }
     s.push('.');
+    if !differ.is_empty() {
+        s.push_str(&format!(" Differing: {}.", differ.join("; ")));
+    }
+    let train: Vec<&Comparison> = cs.iter().filter(|c| c.metric.starts_with("train_")).collect();
+    if !train.is_empty() {
+        let n = |v: &str| train.iter().filter(|c| c.verdict == v).count();
+        s.push_str(&format!(" Train metrics (loss and accuracy, {} rows): {} reproduced, {} differ, {} inconclusive.", train.len(), n("reproduced"), n("differs"), n("inconclusive")));
+    }
     Some(s)
 }
 
-/// The markdown section: a summary table per epoch and the full comparison.
+/// A p-value for a table: 3 significant digits, `< 1e-6` below that.
+pub fn fmt_p(p: f64) -> String {
+    if p.is_nan() {
+        "—".into()
+    } else if p < 1e-6 {
+        "< 1e-6".into()
+    } else if p < 0.001 {
+        format!("{p:.1e}")
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+/// The markdown section: the summary, a table of the test metrics per row, and every test.
 pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
     let mut s = String::from("## Do the anchors reproduce the authors' runs?\n\n");
     if !full_data(r) {
@@ -205,28 +258,11 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         s.push_str("No anchor cell has an authors' log or a paper table at the same dataset, level and epoch.\n\n");
         return s;
     }
-    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: the authors' per-epoch logs where they exist (Welch's 95% interval of the difference of means, Welch–Satterthwaite df rounded down), else the paper's first-epoch table (a mean of 5 runs without spread). Where their side has no spread (the table, or a single logged run) their run-to-run spread is taken to be ours: ours − theirs ± t·s·√(1/n + 1/m). **reproduced**: the 95% interval of ours − theirs contains 0 for both test accuracy and test loss. Accuracies in %, differences in points.\n\n");
+    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: their per-epoch logs where they exist (every distinct log; byte-identical copies counted once), by Welch's test of the difference of means (Welch–Satterthwaite df), else the paper's tables (a mean of 5 runs: their spread taken to be ours, `se = s·√(1/n + 1/m)`). **reproduced**: the difference lies within the margin (accuracy ±1 point: under half the smallest final PyTorch–JAX accuracy gap the paper reports; loss ±10% of theirs: their loss gaps are factors), by two one-sided tests, Holm-adjusted over every row below, each side at 0.025 (one test alone: its 95% interval inside the margin). **differs**: the Holm-adjusted two-sided p ≤ 0.05. **inconclusive**: neither; an interval that contains 0 is not a reproduction. Intervals are unadjusted 95%. Accuracies in %, differences in points.\n\n");
     if let Some(line) = summary(cs) {
         s.push_str(&format!("{line}\n\n"));
     }
     s.push_str("| dataset | level | anchor | epoch | test acc: ours | theirs | ours − theirs [95%] | test loss: ours | theirs | ours − theirs [95%] | against | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let fmt_side = |x: &Side, pct: bool| {
-        let k = if pct { 100.0 } else { 1.0 };
-        let d = if pct { 2 } else { 4 };
-        match x.std {
-            Some(sd) => format!("{:.d$} ± {:.d$} (n {})", k * x.mean, k * sd, x.n),
-            None => format!("{:.d$} (n {}, no spread)", k * x.mean, x.n),
-        }
-    };
-    let fmt_diff = |c: &Comparison, pct: bool| {
-        let k = if pct { 100.0 } else { 1.0 };
-        let d = if pct { 2 } else { 4 };
-        let body = match c.ci {
-            Some((lo, hi)) => format!("{:+.d$} [{:+.d$}, {:+.d$}]", k * c.diff, k * lo, k * hi),
-            None => format!("{:+.d$} (no interval)", k * c.diff),
-        };
-        if c.verdict == "not reproduced" { format!("**{body}**") } else { body }
-    };
     for ((ds, level, anchor, epoch), here) in rows(cs) {
         let get = |m: &str| here.iter().find(|c| c.metric == m);
         let (Some(a), Some(l)) = (get("test_acc"), get("test_loss")) else { continue };
@@ -242,69 +278,59 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
             summary_verdict(&here)
         ));
     }
-    s.push_str("\nTrain metrics (the mean over the epoch's batches, before or after each update as the anchor's framework logs them):\n\n| dataset | level | anchor | epoch | metric | ours | theirs | ours − theirs [95%] | method | verdict |\n|---|---|---|---|---|---|---|---|---|---|\n");
-    for c in cs.iter().filter(|c| c.metric.starts_with("train_")) {
+    s.push_str("\nEvery test of the family, train metrics included (train metrics are the mean over the epoch's batches, before or after each update as the anchor's framework logs them); p is the two-sided p of no difference, p≈ the equivalence (TOST) p against the margin, each raw and Holm-adjusted:\n\n| dataset | level | anchor | epoch | metric | ours | theirs | ours − theirs [95%] | margin | p (raw / Holm) | p≈ (raw / Holm) | method | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for c in cs {
         let pct = c.metric.ends_with("acc");
-        s.push_str(&format!("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", c.dataset, c.level, c.anchor, c.epoch, c.metric, fmt_side(&c.ours, pct), fmt_side(&c.theirs, pct), fmt_diff(c, pct), c.method, c.verdict));
+        let k = if pct { 100.0 } else { 1.0 };
+        let (p, pe) = c.decision.map_or(("—".to_string(), "—".to_string()), |d| (format!("{} / {}", fmt_p(d.p), fmt_p(d.p_adj)), format!("{} / {}", fmt_p(d.p_equiv), fmt_p(d.p_equiv_adj))));
+        let margin = c.margin.map_or("—".into(), |m| if pct { format!("±{:.2} pt", k * m) } else { format!("±{m:.4}") });
+        s.push_str(&format!("| {} | {} | {} | {} | {} | {} | {} | {} | {margin} | {p} | {pe} | {} | {} |\n", c.dataset, c.level, c.anchor, c.epoch, c.metric, fmt_side(&c.ours, pct), fmt_side(&c.theirs, pct), fmt_diff(c, pct), c.method, c.verdict));
     }
     s.push('\n');
     s
 }
 
+fn fmt_side(x: &Side, pct: bool) -> String {
+    let k = if pct { 100.0 } else { 1.0 };
+    let d = if pct { 2 } else { 4 };
+    match x.std {
+        Some(sd) => format!("{:.d$} ± {:.d$} (n {})", k * x.mean, k * sd, x.n),
+        None => format!("{:.d$} (n {}, no spread)", k * x.mean, x.n),
+    }
+}
+
+fn fmt_diff(c: &Comparison, pct: bool) -> String {
+    let k = if pct { 100.0 } else { 1.0 };
+    let d = if pct { 2 } else { 4 };
+    let body = match c.ci {
+        Some((lo, hi)) => format!("{:+.d$} [{:+.d$}, {:+.d$}]", k * c.diff, k * lo, k * hi),
+        None => format!("{:+.d$} (no interval)", k * c.diff),
+    };
+    if c.verdict == "differs" { format!("**{body}**") } else { body }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::verdict::Decision;
 
-    #[test]
-    fn welch_matches_a_hand_computation() {
-        // a: mean 1, s 1, n 5; b: mean 0, s 2, n 5. v1 = 0.2, v2 = 0.8, se = 1;
-        // df = 1 / (0.04/4 + 0.64/4) = 5.88 -> 5; t(5) = 2.571.
-        let ((lo, hi), df) = welch((1.0, 1.0, 5), (0.0, 2.0, 5)).unwrap();
-        assert_eq!(df, 5);
-        assert!((lo - (1.0 - 2.571)).abs() < 1e-12 && (hi - (1.0 + 2.571)).abs() < 1e-12, "[{lo}, {hi}]");
-        assert!(welch((1.0, 1.0, 1), (0.0, 1.0, 5)).is_none());
-        // Equal variances and sizes: df = 2n − 2 exactly.
-        assert_eq!(welch((0.0, 1.0, 5), (0.0, 1.0, 5)).unwrap().1, 8);
-    }
-
-    fn cmp(level: u8, metric: &str, ci: (f64, f64)) -> Comparison {
+    fn cmp(level: u8, metric: &str, ci: (f64, f64), verdict: Verdict) -> Comparison {
         let side = Side { source: "x".into(), n: 5, mean: 0.5, std: Some(0.1) };
-        Comparison { dataset: "cifar10".into(), level, anchor: "jax".into(), epoch: 1, metric: metric.into(), ours: side.clone(), theirs: side, diff: (ci.0 + ci.1) / 2.0, ci: Some(ci), method: "Welch".into(), verdict: verdict(Some(ci)) }
+        let decision = Decision { p: 0.5, p_adj: 0.5, p_equiv: 0.5, p_equiv_adj: 0.5, margin: 0.01, verdict };
+        Comparison { dataset: "cifar10".into(), level, anchor: "jax".into(), epoch: 1, metric: metric.into(), ours: side.clone(), theirs: side, diff: (ci.0 + ci.1) / 2.0, ci: Some(ci), method: "Welch".into(), margin: Some(0.01), decision: Some(decision), verdict: verdict.reproduction().into() }
     }
 
     #[test]
-    fn summary_names_the_rows_that_do_not_reproduce() {
-        let cs = vec![cmp(0, "test_acc", (-0.1, 0.1)), cmp(0, "test_loss", (-0.1, 0.1)), cmp(1, "test_acc", (-0.12, -0.02)), cmp(1, "test_loss", (-0.1, 0.1)), cmp(1, "train_acc", (0.1, 0.2))];
+    fn summary_names_the_rows_that_differ() {
+        use Verdict::*;
+        let cs = vec![cmp(0, "test_acc", (-0.001, 0.001), Equivalent), cmp(0, "test_loss", (-0.1, 0.1), Equivalent), cmp(1, "test_acc", (-0.12, -0.02), Differs), cmp(1, "test_loss", (-0.1, 0.1), Inconclusive), cmp(1, "train_acc", (0.1, 0.2), Differs)];
         let s = summary(&cs).unwrap();
-        assert!(s.contains("in 1 of 2 dataset × level × anchor × epoch rows; not in 1: cifar10 level 1 jax anchor, epoch 1: test accuracy -7.00 pt [-12.00, -2.00]"), "{s}");
-        // A train metric alone does not decide a row.
+        assert!(s.contains("Of 2 dataset × level × anchor × epoch rows") && s.contains("in 1, **differ** in 1, and are **inconclusive** in 0"), "{s}");
+        assert!(s.contains("cifar10 level 1 jax anchor, epoch 1 (test acc -7.000 pt [-12.000, -2.000])"), "{s}");
+        assert!(s.contains("Train metrics (loss and accuracy, 1 rows): 0 reproduced, 1 differ"), "{s}");
+        // A train metric alone does not decide a row; one inconclusive test metric makes it so.
         assert_eq!(summary_verdict(&cs.iter().filter(|c| c.level == 0).chain(std::iter::once(&cs[4])).collect::<Vec<_>>()), "reproduced");
+        assert_eq!(summary_verdict(&[&cs[0], &cs[3]]), "inconclusive");
         assert!(summary(&[]).is_none());
-    }
-
-    #[test]
-    fn chance_on_both_sides_is_the_same_number() {
-        // 10% from our cells against 10% stored as float32 by the authors, both without spread.
-        let theirs = 0.1f32 as f64;
-        let ((lo, hi), _) = equal_spread((0.1, 0.0, 2), theirs, 1).unwrap();
-        assert_eq!(verdict(Some((lo, hi))), "not reproduced", "the bare interval is a point off zero");
-        assert_eq!(verdict(Some(widen((lo, hi), 0.1, theirs))), "reproduced");
-        // A real difference is not hidden by the slack.
-        assert_eq!(verdict(Some(widen((0.001, 0.002), 0.1, 0.1))), "not reproduced");
-    }
-
-    #[test]
-    fn verdicts() {
-        assert_eq!(verdict(Some((-1.0, 1.0))), "reproduced");
-        assert_eq!(verdict(Some((0.1, 1.0))), "not reproduced");
-        assert_eq!(verdict(Some((-1.0, -0.1))), "not reproduced");
-        assert_eq!(verdict(None), "no interval");
-        // s = 1, n = 5, m = 5: half-width t(4)·√0.4 = 2.776·0.6325.
-        let ((lo, hi), df) = equal_spread((2.0, 1.0, 5), 2.0, 5).unwrap();
-        assert_eq!(df, 4);
-        assert!((hi - 2.776 * 0.4f64.sqrt()).abs() < 1e-12 && (hi + lo).abs() < 1e-12, "[{lo}, {hi}]");
-        // A single run of theirs: √(1/5 + 1).
-        let ((_, hi), _) = equal_spread((0.0, 1.0, 5), 0.0, 1).unwrap();
-        assert!((hi - 2.776 * 1.2f64.sqrt()).abs() < 1e-12);
     }
 }

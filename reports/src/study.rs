@@ -50,7 +50,7 @@ use std::collections::BTreeMap;
 /// Schema of a finished cell.
 pub const CELL_SCHEMA: &str = "qcreep.study-cell/1";
 /// Schema of `study.json`.
-pub const STUDY_SCHEMA: &str = "qcreep.study/1";
+pub const STUDY_SCHEMA: &str = "qcreep.study/2";
 
 /// The metrics kept per epoch, in report order.
 pub const METRICS: [&str; 7] = ["train_loss", "test_loss", "train_acc", "test_acc", "psi_norm", "unitarity", "hermiticity"];
@@ -201,6 +201,10 @@ pub struct Group {
 }
 
 /// The effect of flipping one factor of one anchor on one metric at one epoch.
+///
+/// Accuracies are compared as paired differences (variant − anchor, by seed); losses as paired
+/// differences of `ln loss` (a ratio: a diverging seed's loss is 10⁵ times the others', and on the
+/// log scale it does not swamp the mean). `estimate`, `ci_low`, `ci_high` are on that scale.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Effect {
     /// Dataset.
@@ -219,32 +223,82 @@ pub struct Effect {
     pub at: String,
     /// Seeds paired.
     pub n: usize,
+    /// The test is on `ln` values (losses).
+    pub log_scale: bool,
     /// Mean of the anchor's cells.
     pub anchor_mean: f64,
     /// Mean of the variant's cells.
     pub variant_mean: f64,
-    /// Mean of the paired differences `variant − anchor`.
+    /// Median of the anchor's cells.
+    pub anchor_median: f64,
+    /// Median of the variant's cells.
+    pub variant_median: f64,
+    /// Mean of the raw paired differences `variant − anchor`.
     pub mean_diff: f64,
-    /// 95% interval (`None` below two seeds).
+    /// The tested quantity: mean paired difference (accuracy) or mean paired log ratio (loss).
+    pub estimate: f64,
+    /// 95% interval of `estimate` (`None` below two seeds).
     pub ci_low: Option<f64>,
-    /// 95% interval (`None` below two seeds).
+    /// 95% interval of `estimate` (`None` below two seeds).
     pub ci_high: Option<f64>,
-    /// Every paired run gave exactly the anchor's numbers: the factor does not act here.
+    /// Every paired run gave exactly the anchor's numbers: the factor does not act here (and is
+    /// left out of the family).
     pub identical: bool,
+    /// p-values and verdict (`None`: identical runs, or fewer than two seeds).
+    #[serde(default)]
+    pub decision: Option<crate::stats::verdict::Decision>,
+    /// `no effect`, `moves it`, `inconclusive`, `no test` or `identical`.
+    #[serde(default)]
+    pub verdict: String,
+    /// The effect as a share of the gap between the anchors, towards the other anchor
+    /// (`estimate / ±gap`) with its 95% Fieller interval; `None` where the gap does not differ
+    /// from zero or the interval is unbounded.
+    #[serde(default)]
+    pub gap_share: Option<(f64, f64, f64)>,
 }
 
 impl Effect {
-    /// The interval excludes zero.
+    /// The verdict is "moves it".
     pub fn separates(&self) -> bool {
-        match (self.ci_low, self.ci_high) {
-            (Some(lo), Some(hi)) => lo > 0.0 || hi < 0.0,
-            _ => false,
-        }
+        self.decision.is_some_and(|d| d.verdict == crate::stats::verdict::Verdict::Differs)
+    }
+
+    /// The verdict is "no effect".
+    pub fn no_effect(&self) -> bool {
+        self.identical || self.decision.is_some_and(|d| d.verdict == crate::stats::verdict::Verdict::Equivalent)
     }
 }
 
+/// The gap between the anchors (jax − torch) on one metric at one epoch: Welch's test on
+/// accuracies, on `ln loss` for losses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gap {
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Metric.
+    pub metric: String,
+    /// `first` or `final`.
+    pub at: String,
+    /// On `ln` values.
+    pub log_scale: bool,
+    /// Runs of the torch and the jax anchor.
+    pub n: (usize, usize),
+    /// `mean(jax) − mean(torch)` on the test's scale.
+    pub estimate: f64,
+    /// Its standard error.
+    pub se: f64,
+    /// Welch–Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// 95% interval.
+    pub ci: (f64, f64),
+    /// p-values and verdict.
+    pub decision: Option<crate::stats::verdict::Decision>,
+}
+
 /// How the intervals are computed (stored in `study.json`).
-pub const INTERVAL: &str = "95% Student-t interval of the mean paired difference (variant − anchor, paired by seed), n − 1 degrees of freedom";
+pub const INTERVAL: &str = "95% Student-t intervals, unadjusted: of the mean paired difference (variant − anchor, paired by seed, n − 1 df) for accuracies and of the mean paired difference of ln loss for losses; the gap between the anchors by Welch's test on the same scales. Verdicts from Holm-adjusted p-values over the report's family (every effect and gap of the test metrics; the train metrics' are a family of their own): no effect = equivalence within ±1 accuracy point or a loss ratio within 1.1 (TOST, each side at 0.025), moves it = two-sided p ≤ 0.05, else inconclusive. Shares of the gap: Fieller's 95% interval of effect / gap";
 
 /// One side of a comparison.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -280,9 +334,15 @@ pub struct Comparison {
     pub diff: f64,
     /// 95% interval of the difference.
     pub ci: Option<(f64, f64)>,
-    /// `Welch (df 7)`, `t (df 4), their spread taken as ours: …`.
+    /// `Welch (df 7.3)`, `t (df 4), their spread taken as ours: …`.
     pub method: String,
-    /// `reproduced`, `not reproduced` or `no interval`.
+    /// The equivalence margin in the metric's units (`crate::stats::verdict::reproduction_margin`).
+    #[serde(default)]
+    pub margin: Option<f64>,
+    /// Raw and Holm-adjusted p-values and the verdict (`None`: no test).
+    #[serde(default)]
+    pub decision: Option<crate::stats::verdict::Decision>,
+    /// `reproduced`, `differs`, `inconclusive` or `no test` (`crate::stats::verdict`).
     pub verdict: String,
 }
 
@@ -309,6 +369,9 @@ pub struct StudyReport {
     pub groups: Vec<Group>,
     /// Effects of every factor.
     pub effects: Vec<Effect>,
+    /// The gaps between the anchors.
+    #[serde(default)]
+    pub gaps: Vec<Gap>,
     /// [`INTERVAL`].
     pub interval: String,
     /// The conclusion, one sentence per dataset and level.
@@ -355,9 +418,26 @@ pub fn groups(cells: &[CellRecord]) -> Vec<Group> {
 /// The metrics whose effects are computed, and the epochs.
 pub const EFFECT_METRICS: [&str; 4] = ["test_loss", "test_acc", "train_loss", "train_acc"];
 
-/// The effect of every factor from every anchor (paired by seed), at the first and last epoch.
+/// The value an effect or a gap tests: the accuracy itself, `ln` of a loss.
+fn scaled(metric: &str, v: f64) -> f64 {
+    if metric.ends_with("_loss") { v.ln() } else { v }
+}
+
+/// The effect of every factor from every anchor (paired by seed), at the first and last epoch,
+/// each with its test; the verdicts and shares of the gap are filled in by [`analyse`].
 pub fn effects(cells: &[CellRecord]) -> Vec<Effect> {
+    analyse(cells).0
+}
+
+/// Effects ([`Effect`]) and gaps ([`Gap`]) of a study, decided in two families (Holm over
+/// every effect and gap of the test metrics, which the conclusion draws on, and separately over
+/// the train metrics'; identical runs are left out), with each effect's share of its gap where
+/// both differ from zero (Fieller).
+pub fn analyse(cells: &[CellRecord]) -> (Vec<Effect>, Vec<Gap>) {
+    use crate::stats::verdict::{decide, effect_margin};
     let mut out = Vec::new();
+    let mut tests: Vec<Option<crate::stats::TTest>> = Vec::new();
+    let mut covs: Vec<Vec<(u64, f64, f64)>> = Vec::new();
     let anchors: Vec<&CellRecord> = cells.iter().filter(|c| c.factor.is_none()).collect();
     let mut seen: Vec<(String, u8, String)> = Vec::new();
     for v in cells.iter().filter(|c| c.factor.is_some()) {
@@ -378,12 +458,15 @@ pub fn effects(cells: &[CellRecord]) -> Vec<Effect> {
         for m in EFFECT_METRICS {
             for at in ["first", "final"] {
                 let pick = |c: &CellRecord| epoch_at(c, at).and_then(|e| e.get(m));
-                let vals: Vec<(f64, f64)> = pairs.iter().filter_map(|(a, c)| Some((pick(a)?, pick(c)?))).collect();
+                let vals: Vec<(u64, f64, f64)> = pairs.iter().filter_map(|(a, c)| Some((a.seed, pick(a)?, pick(c)?))).collect();
                 if vals.is_empty() {
                     continue;
                 }
-                let d: Vec<f64> = vals.iter().map(|(a, c)| c - a).collect();
-                let (mean_diff, ci) = t_interval(&d);
+                let d: Vec<f64> = vals.iter().map(|(_, a, c)| scaled(m, *c) - scaled(m, *a)).collect();
+                let raw: Vec<f64> = vals.iter().map(|(_, a, c)| c - a).collect();
+                let test = if identical { None } else { crate::stats::paired(&d) };
+                let ci = test.map(|t| t.interval(0.95));
+                let (av, vv): (Vec<f64>, Vec<f64>) = vals.iter().map(|p| (p.1, p.2)).unzip();
                 out.push(Effect {
                     dataset: v.dataset.clone(),
                     level: v.level,
@@ -393,32 +476,129 @@ pub fn effects(cells: &[CellRecord]) -> Vec<Effect> {
                     metric: m.into(),
                     at: at.into(),
                     n: d.len(),
-                    anchor_mean: mean_std(&vals.iter().map(|p| p.0).collect::<Vec<_>>()).0,
-                    variant_mean: mean_std(&vals.iter().map(|p| p.1).collect::<Vec<_>>()).0,
-                    mean_diff,
+                    log_scale: m.ends_with("_loss"),
+                    anchor_mean: mean_std(&av).0,
+                    variant_mean: mean_std(&vv).0,
+                    anchor_median: crate::stats::robust::median(&av),
+                    variant_median: crate::stats::robust::median(&vv),
+                    mean_diff: mean_std(&raw).0,
+                    estimate: if identical { 0.0 } else { mean_std(&d).0 },
                     ci_low: ci.map(|c| c.0),
                     ci_high: ci.map(|c| c.1),
                     identical,
+                    decision: None,
+                    verdict: if identical { "identical".into() } else { "no test".into() },
+                    gap_share: None,
                 });
+                tests.push(test);
+                covs.push(vals.iter().map(|(s, a, c)| (*s, scaled(m, *a), scaled(m, *c))).collect());
             }
         }
     }
-    out
+    let mut gaps = Vec::new();
+    let mut gap_tests = Vec::new();
+    for (ds, level) in dataset_levels(cells, |c| (&c.dataset, c.level)) {
+        for m in EFFECT_METRICS {
+            for at in ["first", "final"] {
+                let t: Vec<f64> = values_at(cells, &ds, level, "torch", m, at).into_iter().map(|v| scaled(m, v)).collect();
+                let j: Vec<f64> = values_at(cells, &ds, level, "jax", m, at).into_iter().map(|v| scaled(m, v)).collect();
+                if t.is_empty() || j.is_empty() {
+                    continue;
+                }
+                let w = crate::stats::welch(crate::stats::summary(&j), crate::stats::summary(&t));
+                gap_tests.push(w);
+                let (mj, mt) = (mean_std(&j).0, mean_std(&t).0);
+                gaps.push(Gap { dataset: ds.clone(), level, metric: m.into(), at: at.into(), log_scale: m.ends_with("_loss"), n: (t.len(), j.len()), estimate: mj - mt, se: w.map_or(f64::NAN, |w| w.se), df: w.map_or(f64::NAN, |w| w.df), ci: w.map_or((f64::NAN, f64::NAN), |w| w.interval(0.95)), decision: None });
+            }
+        }
+    }
+    // Two families: the test metrics' effects and gaps (the conclusion's), and the train
+    // metrics' (reported, not concluded from). Each is adjusted on its own.
+    for primary in [true, false] {
+        let is = |m: &str| m.starts_with("test_") == primary;
+        let ei: Vec<usize> = (0..out.len()).filter(|&i| is(&out[i].metric)).collect();
+        let gi: Vec<usize> = (0..gaps.len()).filter(|&i| is(&gaps[i].metric)).collect();
+        let family: Vec<(Option<crate::stats::TTest>, f64)> = ei.iter().map(|&i| (tests[i], effect_margin(&out[i].metric).value)).chain(gi.iter().map(|&i| (gap_tests[i], effect_margin(&gaps[i].metric).value))).collect();
+        let decided = decide(&family);
+        for (&i, d) in ei.iter().zip(&decided) {
+            out[i].decision = *d;
+            if let Some(d) = d {
+                out[i].verdict = d.verdict.effect().into();
+            }
+        }
+        for (&i, d) in gi.iter().zip(&decided[ei.len()..]) {
+            gaps[i].decision = *d;
+        }
+    }
+    // Shares of the gap (Fieller), where both the gap and the effect differ from zero.
+    let differs = |d: Option<crate::stats::verdict::Decision>| d.is_some_and(|d| d.verdict == crate::stats::verdict::Verdict::Differs);
+    for (k, e) in out.iter_mut().enumerate() {
+        let (Some(t), Some(g)) = (tests[k], gaps.iter().find(|g| g.dataset == e.dataset && g.level == e.level && g.metric == e.metric && g.at == e.at)) else { continue };
+        if !differs(g.decision) || !differs(e.decision) {
+            continue;
+        }
+        // From the torch anchor a factor that explains the gap moves it by +gap, from the jax
+        // anchor by −gap; the covariance comes from the anchor's seeds shared by both.
+        let sign = if e.anchor == "torch" { 1.0 } else { -1.0 };
+        let b = sign * g.estimate;
+        let pairs = &covs[k];
+        let anchor_n = if e.anchor == "torch" { g.n.0 } else { g.n.1 } as f64;
+        let n = pairs.len() as f64;
+        let (md, ma) = (pairs.iter().map(|p| p.2 - p.1).sum::<f64>() / n, pairs.iter().map(|p| p.1).sum::<f64>() / n);
+        let c_da = pairs.iter().map(|p| (p.2 - p.1 - md) * (p.1 - ma)).sum::<f64>() / (n - 1.0);
+        let cov = -n * c_da / (n * anchor_n);
+        let q = crate::stats::dist::t_quantile(0.975, t.df.min(g.df));
+        if let Some((lo, hi)) = crate::stats::ratio::fieller(t.estimate, b, t.se * t.se, g.se * g.se, cov, q) {
+            e.gap_share = Some((t.estimate / b, lo, hi));
+        }
+    }
+    (out, gaps)
 }
 
-fn signed(x: f64, pct: bool) -> String {
-    if pct { format!("{:+.2} pt", 100.0 * x) } else { format!("{x:+.3}") }
+/// An estimate on its test's scale for a sentence: a ratio `×r` for a loss (log scale), points
+/// for an accuracy.
+fn fmt_est(x: f64, log: bool, pct: bool) -> String {
+    if log {
+        format!("×{}", ratio(x.exp()))
+    } else if pct {
+        format!("{:+.2} pt", 100.0 * x)
+    } else {
+        format!("{x:+.3}")
+    }
+}
+
+fn ratio(r: f64) -> String {
+    if r >= 1e4 || r < 1e-3 { format!("{r:.2e}") } else { format!("{r:.3}") }
+}
+
+/// `estimate [lo, hi]` on the test's scale.
+fn fmt_ci(x: f64, ci: Option<(f64, f64)>, log: bool, pct: bool) -> String {
+    match ci {
+        Some((lo, hi)) if log => format!("×{} [{}, {}]", ratio(x.exp()), ratio(lo.exp()), ratio(hi.exp())),
+        Some((lo, hi)) if pct => format!("{:+.2} pt [{:+.2}, {:+.2}]", 100.0 * x, 100.0 * lo, 100.0 * hi),
+        Some((lo, hi)) => format!("{x:+.3} [{lo:+.3}, {hi:+.3}]"),
+        None => format!("{} (one seed: no interval)", fmt_est(x, log, pct)),
+    }
 }
 
 fn interval(e: &Effect, pct: bool) -> String {
     if e.identical {
         return "0 (identical runs)".into();
     }
-    let s = if pct { 100.0 } else { 1.0 };
-    match (e.ci_low, e.ci_high) {
-        (Some(lo), Some(hi)) if pct => format!("{} [{:+.2}, {:+.2}]", signed(e.mean_diff, true), s * lo, s * hi),
-        (Some(lo), Some(hi)) => format!("{} [{lo:+.3}, {hi:+.3}]", signed(e.mean_diff, false)),
-        _ => format!("{} (one seed: no interval)", signed(e.mean_diff, pct)),
+    let body = fmt_ci(e.estimate, e.ci_low.zip(e.ci_high), e.log_scale, pct);
+    match e.decision {
+        Some(d) => format!("{body}, p_Holm {}", crate::reproduce::fmt_p(d.p_adj)),
+        None => body,
+    }
+}
+
+/// The effect's share of the gap with its Fieller interval; a multiple where the effect is many
+/// times the gap ([`share_of_gap`]); nothing where no bounded interval exists.
+fn share_text(e: &Effect) -> String {
+    match e.gap_share {
+        Some((r, lo, hi)) if r.abs() <= 3.0 => format!("; {:.0}% of the gap [{:.0}%, {:.0}%]", 100.0 * r, 100.0 * lo, 100.0 * hi),
+        Some((r, _, _)) => share_of_gap(r),
+        None => String::new(),
     }
 }
 
@@ -466,83 +646,89 @@ pub fn values_at(cells: &[CellRecord], ds: &str, level: u8, variant: &str, metri
 }
 
 /// The conclusion. A smoke-test line first for a subsampled study ([`smoke_test`]); then, for
-/// each dataset and level and for the first-epoch and the final gap separately (one line when
-/// the study has one epoch): the gap between the anchors (jax − torch, Welch's 95% interval),
-/// the factor that explains most of it with the share of the gap it moves from each anchor, the
-/// other factors whose intervals exclude zero, and whether the paper's conjecture (the gap is
-/// initialisation) holds there.
-pub fn conclusion(effects: &[Effect], cells: &[CellRecord], design: &serde_json::Value) -> Vec<String> {
+/// each dataset and level and for the first-epoch and the final epoch separately (one line when
+/// the study has one epoch), on test loss and test accuracy: the gap between the anchors (jax −
+/// torch, Welch) with its verdict; the factors that move it (largest first, each with its share of
+/// the gap and Fieller interval where the gap differs), those with no effect within the margin,
+/// those inconclusive; and what that says of the paper's conjecture (the gap is initialisation).
+/// Every verdict is from the Holm-adjusted family ([`analyse`]).
+pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design: &serde_json::Value) -> Vec<String> {
     let mut out: Vec<String> = smoke_test(design).into_iter().collect();
     let epochs = cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
-    let ats: &[(&str, &str)] = if epochs <= 1 { &[("first", "after the first (and only) epoch")] } else { &[("first", "first-epoch"), ("final", "final")] };
-    let keys = dataset_levels(cells, |c| (&c.dataset, c.level));
-    for (ds, level) in keys {
-        for &(at, when) in ats {
+    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after the first (and only) epoch".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after the last epoch ({epochs})"))] };
+    for (ds, level) in dataset_levels(cells, |c| (&c.dataset, c.level)) {
+        for (at, when) in &ats {
             for (metric, what, pct) in [("test_loss", "test loss", false), ("test_acc", "test accuracy", true)] {
-                let here: Vec<&Effect> = effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && e.at == at).collect();
+                let log = metric.ends_with("_loss");
+                let here: Vec<&Effect> = effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && &e.at == at).collect();
                 let mut factors: Vec<String> = here.iter().map(|e| e.factor.clone()).collect();
                 factors.sort();
                 factors.dedup();
                 let of = |f: &str| -> Vec<&Effect> { here.iter().copied().filter(|e| e.factor == f).collect() };
-                let (t, j) = (values_at(cells, &ds, level, "torch", metric, at), values_at(cells, &ds, level, "jax", metric, at));
-                let gap = (!t.is_empty() && !j.is_empty()).then(|| {
-                    let ((mt, st), (mj, sj)) = (mean_std(&t), mean_std(&j));
-                    (mj - mt, crate::stats::welch((mj, sj, j.len()), (mt, st, t.len())).map(|x| x.0))
-                });
-                let share = |e: &Effect| -> String {
-                    match gap {
-                        // From the torch anchor a factor that explains the gap moves it by +gap,
-                        // from the jax anchor by −gap.
-                        Some((g, _)) if g != 0.0 && !e.identical => share_of_gap(if e.anchor == "torch" { e.mean_diff / g } else { -e.mean_diff / g }),
-                        _ => String::new(),
-                    }
-                };
-                let describe = |f: &str| -> String { of(f).iter().map(|e| format!("the {} anchor by {}{}", e.anchor, interval(e, pct), share(e))).collect::<Vec<_>>().join(", ") };
-                let size = |f: &str| of(f).iter().filter(|e| e.separates()).map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
-                let mut sep: Vec<String> = factors.iter().filter(|f| of(f).iter().any(|e| e.separates())).cloned().collect();
-                sep.sort_by(|a, b| size(b).total_cmp(&size(a)));
-                let mut s = format!("{ds}, level {level}, {when} {what}: ");
-                if let Some((g, ci)) = gap {
-                    let k = if pct { 100.0 } else { 1.0 };
-                    let unit = if pct { " pt" } else { "" };
-                    match ci {
-                        Some((lo, hi)) => s.push_str(&format!("the anchors differ by jax − torch = {:+.3}{unit} [{:+.3}, {:+.3}] (Welch){}. ", k * g, k * lo, k * hi, if lo > 0.0 || hi < 0.0 { "" } else { ", an interval that contains zero" })),
-                        None => s.push_str(&format!("the anchors differ by jax − torch = {:+.3}{unit} (one seed: no interval). ", k * g)),
-                    }
+                let describe = |f: &str| -> String { of(f).iter().map(|e| format!("from the {} anchor {}{}", e.anchor, interval(e, pct), share_text(e))).collect::<Vec<_>>().join("; ") };
+                let mut s = format!("{ds}, level {level}, {when}, {what}: ");
+                if let Some(g) = gaps.iter().find(|g| g.dataset == ds && g.level == level && g.metric == metric && &g.at == at) {
+                    let v = g.decision.map(|d| d.verdict);
+                    let word = match v {
+                        Some(crate::stats::verdict::Verdict::Differs) => "the anchors differ",
+                        Some(crate::stats::verdict::Verdict::Equivalent) => "the anchors agree within the margin",
+                        Some(_) => "the anchors are not separated",
+                        None => "one run of an anchor: no test of",
+                    };
+                    let ci = g.decision.map(|_| g.ci);
+                    let p = g.decision.map(|d| format!(", Welch, p_Holm {}", crate::reproduce::fmt_p(d.p_adj))).unwrap_or_default();
+                    s.push_str(&format!("{word}: jax vs torch {}{p} (n {} and {}). ", fmt_ci(g.estimate, ci, log, pct), g.n.1, g.n.0));
                 }
-                match sep.first() {
-                    None if here.is_empty() => s.push_str("No one-factor variant was run here, so nothing says which factor the gap comes from."),
-                    None if here.iter().all(|e| e.ci_low.is_none()) => {
-                        let mut by: Vec<String> = factors.iter().filter(|f| !of(f).iter().all(|e| e.identical)).cloned().collect();
-                        let point = |f: &str| of(f).iter().map(|e| e.mean_diff.abs()).fold(0.0, f64::max);
-                        by.sort_by(|a, b| point(b).total_cmp(&point(a)));
-                        let top: Vec<String> = by.iter().take(2).map(|f| format!("`{f}` ({})", describe(f))).collect();
-                        s.push_str(&format!("One seed per variant so far, so no interval; the largest point estimates: {}.", top.join("; ")));
-                    }
-                    None => s.push_str("No factor's 95% interval excludes zero; nothing separates at this scale."),
-                    Some(top) => {
-                        s.push_str(&format!("`{top}` moves it most: flipping it moves {}.", describe(top)));
-                        if sep.len() > 1 {
-                            let rest: Vec<String> = sep[1..].iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
-                            s.push_str(&format!(" Also separating: {}.", rest.join("; ")));
-                        }
-                    }
+                if here.is_empty() {
+                    s.push_str("No one-factor variant was run here, so nothing says which factor the gap comes from.");
+                    out.push(s);
+                    continue;
+                }
+                let acting: Vec<String> = factors.iter().filter(|f| !of(f).iter().all(|e| e.identical)).cloned().collect();
+                if here.iter().all(|e| e.identical || e.decision.is_none()) {
+                    let top: Vec<String> = acting.iter().take(3).map(|f| format!("`{f}` ({})", describe(f))).collect();
+                    s.push_str(&format!("One seed per variant so far, so no test; point estimates: {}.", top.join("; ")));
+                    out.push(s);
+                    continue;
+                }
+                let size = |f: &str| of(f).iter().filter(|e| e.separates()).map(|e| e.estimate.abs()).fold(0.0, f64::max);
+                let mut moves: Vec<String> = acting.iter().filter(|f| of(f).iter().any(|e| e.separates())).cloned().collect();
+                moves.sort_by(|a, b| size(b).total_cmp(&size(a)));
+                let none: Vec<String> = factors.iter().filter(|f| of(f).iter().all(|e| e.no_effect())).cloned().collect();
+                let unsure: Vec<String> = acting.iter().filter(|f| !moves.contains(f) && !none.contains(f)).cloned().collect();
+                if moves.is_empty() {
+                    s.push_str("No factor moves it (Holm-adjusted). ");
+                } else {
+                    let parts: Vec<String> = moves.iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
+                    s.push_str(&format!("Moves it: {}. ", parts.join("; ")));
+                }
+                if !none.is_empty() {
+                    let margin = if pct { "±1 point" } else { "a ratio of 1.1" };
+                    let parts: Vec<String> = none.iter().map(|f| if of(f).iter().all(|e| e.identical) { format!("`{f}` (does not act here)") } else { format!("`{f}`") }).collect();
+                    s.push_str(&format!("No effect within {margin}: {}. ", parts.join(", ")));
+                }
+                if !unsure.is_empty() {
+                    let parts: Vec<String> = unsure.iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
+                    s.push_str(&format!("Inconclusive: {}. ", parts.join("; ")));
                 }
                 if factors.iter().any(|f| f == "init") {
-                    let verdict = if of("init").iter().all(|e| e.identical) {
+                    let init = of("init");
+                    let verdict = if init.iter().all(|e| e.identical) {
                         "cannot be tested here: `init` does not act at this level".to_string()
-                    } else if sep.first().map(String::as_str) == Some("init") {
-                        "holds here: `init` is the factor that moves it most".to_string()
-                    } else if of("init").iter().any(|e| e.separates()) {
-                        format!("holds only in part: `init` separates (it moves {}), but `{}` moves it more", describe("init"), sep[0])
-                    } else if of("init").iter().all(|e| e.ci_low.is_none()) {
-                        format!("cannot be judged yet: `init` moves {}, with one seed and so no interval", describe("init"))
+                    } else if moves.first().map(String::as_str) == Some("init") {
+                        "holds here: `init` moves it most".to_string()
+                    } else if moves.iter().any(|f| f == "init") {
+                        format!("holds only in part: `init` moves it, but `{}` moves it more", moves[0])
+                    } else if init.iter().all(|e| e.no_effect()) {
+                        format!("does not hold here: `init` has no effect within the margin from {}", if init.len() > 1 { "either anchor" } else { "the anchor tested" })
+                    } else if let Some(top) = moves.first() {
+                        format!("is not supported here: `{top}` moves it, while `init`'s effect is inconclusive (neither shown nor excluded)")
                     } else {
-                        format!("does not hold here: `init` moves {}, intervals that contain zero", describe("init"))
+                        "is not settled here: `init`'s effect is inconclusive (neither shown nor excluded)".to_string()
                     };
-                    s.push_str(&format!(" The paper's conjecture (the gap is initialisation) {verdict}."));
+                    s.push_str(&format!("The paper's conjecture (the gap is initialisation) {verdict}."));
                 }
-                out.push(s);
+                out.push(s.trim_end().to_string());
             }
         }
         if let Some(f) = floor_sentence(cells, &ds, level) {
@@ -611,6 +797,74 @@ pub fn floor_sentence(cells: &[CellRecord], ds: &str, level: u8) -> Option<Strin
     (!parts.is_empty()).then(|| format!("{ds}, level {level}, the readout: {} (means ± std over seeds; the floor is derived in qcreep_train::readout).", parts.join("; ")))
 }
 
+/// The report's opening: per dataset, level and epoch compared, what the family's verdicts
+/// establish (gaps and effects that differ, effects within the margin) and what they do not
+/// (inconclusive factors), on the test metrics.
+pub fn established(r: &StudyReport) -> Vec<String> {
+    use crate::stats::verdict::Verdict;
+    let mut out = Vec::new();
+    let epochs = r.cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
+    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after epoch 1 (the only one)".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after epoch {epochs}"))] };
+    for (ds, level) in dataset_levels(&r.cells, |c| (&c.dataset, c.level)) {
+        for (at, when) in &ats {
+            let mut yes = Vec::new();
+            let mut no = Vec::new();
+            for (metric, what, pct) in [("test_loss", "test loss", false), ("test_acc", "test accuracy", true)] {
+                if let Some(g) = r.gaps.iter().find(|g| g.dataset == ds && g.level == level && g.metric == metric && &g.at == at) {
+                    let ci = fmt_ci(g.estimate, Some(g.ci), g.log_scale, pct);
+                    match g.decision.map(|d| d.verdict) {
+                        Some(Verdict::Differs) => yes.push(format!("the anchors differ in {what} (jax vs torch {ci})")),
+                        Some(Verdict::Equivalent) => yes.push(format!("the anchors agree in {what} within the margin ({ci})")),
+                        _ => no.push(format!("a gap in {what} ({ci}, inconclusive)")),
+                    }
+                }
+                let here: Vec<&Effect> = r.effects.iter().filter(|e| e.dataset == ds && e.level == level && e.metric == metric && &e.at == at && !e.identical).collect();
+                for e in &here {
+                    match e.decision.map(|d| d.verdict) {
+                        Some(Verdict::Differs) => yes.push(format!("`{}` moves {what} from the {} anchor ({}{})", e.factor, e.anchor, fmt_ci(e.estimate, e.ci_low.zip(e.ci_high), e.log_scale, pct), share_text(e))),
+                        Some(Verdict::Equivalent) => yes.push(format!("`{}` has no effect on {what} from the {} anchor (within the margin)", e.factor, e.anchor)),
+                        _ => {}
+                    }
+                }
+                let mut unsure: Vec<String> = here.iter().filter(|e| !e.separates() && !e.no_effect()).map(|e| format!("`{}` ({})", e.factor, e.anchor)).collect();
+                unsure.dedup();
+                if !unsure.is_empty() {
+                    no.push(format!("the effect on {what} of {}", unsure.join(", ")));
+                }
+            }
+            if yes.is_empty() && no.is_empty() {
+                continue;
+            }
+            let yes = if yes.is_empty() { "nothing".to_string() } else { yes.join("; ") };
+            let no = if no.is_empty() { String::new() } else { format!(" **Not established** (inconclusive): {}.", no.join("; ")) };
+            out.push(format!("**{ds}, level {level}, {when}.** Established: {yes}.{no}"));
+        }
+    }
+    out
+}
+
+/// The sentence on the PyTorch model's unitarity, from the torch anchor's drift after its last
+/// epoch at each level with SU layers (`None` when no such cell).
+pub fn unitarity_sentence(r: &StudyReport) -> Option<String> {
+    let mut parts = Vec::new();
+    for g in r.groups.iter().filter(|g| g.variant == "torch" && g.level > 0) {
+        let (Some(u), Some(h)) = (g.metrics.get("unitarity"), g.metrics.get("hermiticity")) else { continue };
+        let (Some(um), Some(hm)) = (u.mean.last(), h.mean.last()) else { continue };
+        let real = r.groups.iter().find(|x| x.dataset == g.dataset && x.level == g.level && x.variant == "torch+param_dtype").and_then(|x| x.metrics.get("unitarity")?.mean.last().copied());
+        parts.push(format!(
+            "{} level {} after epoch {}: max ‖U†U − I‖_F = {} and ‖G − G†‖_F = {} (mean of {} seeds){}",
+            g.dataset,
+            g.level,
+            u.mean.len(),
+            num(*um),
+            num(*hm),
+            g.seeds.len(),
+            real.map(|x| format!("; the same model with real parameters: {x:.1e}")).unwrap_or_default()
+        ));
+    }
+    (!parts.is_empty()).then(|| format!("**The PyTorch model is not unitary.** The authors' PyTorch code trains complex parameters and takes the generators' Hermitian part nowhere, so its \"unitaries\" drift off the unitary group and the states off the unit sphere: {}. Its results (the torch anchor's and the paper's PyTorch tables) are those of a non-physical model; the jax anchor and every real-parameter variant stay unitary to float32 rounding.", parts.join("; ")))
+}
+
 /// Build `study.json` from the finished cells (any order; wall times dropped).
 pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: Vec<CellRecord>) -> StudyReport {
     let mut cells: Vec<CellRecord> = cells.into_iter().map(|mut c| {
@@ -631,8 +885,8 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
             format!("mixed: {}", d.join(", "))
         }
     };
-    let effects = effects(&cells);
-    let conclusion = conclusion(&effects, &cells, &design);
+    let (effects, gaps) = analyse(&cells);
+    let conclusion = conclusion(&effects, &gaps, &cells, &design);
     StudyReport {
         schema: STUDY_SCHEMA.into(),
         name: name.into(),
@@ -644,6 +898,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
         groups: groups(&cells),
         conclusion,
         effects,
+        gaps,
         interval: INTERVAL.into(),
         cells,
         reproduction: Vec::new(),
@@ -660,8 +915,10 @@ pub struct AuthorLog {
     pub dataset: String,
     /// Level.
     pub level: u8,
-    /// Repetitions averaged.
+    /// Distinct repetitions averaged.
     pub runs: usize,
+    /// Files skipped as byte-identical copies of another (`copy → original`).
+    pub duplicates: Vec<String>,
     /// Metric (qcreep's name) → one series per run, each cut to the shortest run's length.
     pub per_run: BTreeMap<String, Vec<Vec<f64>>>,
 }
@@ -675,9 +932,14 @@ impl AuthorLog {
 }
 
 /// Read the authors' logs under `dir` (`authors-torch/*.json`, `authors-jax/*.json`); files
-/// that do not parse are skipped with their reason in the second return value.
+/// that do not parse are skipped with their reason in the second return value. A file whose
+/// bytes equal an earlier one's (in name order) is a copy, not a repetition: it is counted once
+/// and listed in [`AuthorLog::duplicates`] (the authors' Fashion-MNIST level-2 JAX repetitions
+/// 3 and 4 are copies of 0 and 1).
 pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
     let mut runs: BTreeMap<(String, String, u8), Vec<BTreeMap<String, Vec<f64>>>> = BTreeMap::new();
+    let mut copies: BTreeMap<(String, String, u8), Vec<String>> = BTreeMap::new();
+    let mut seen: Vec<(String, String)> = Vec::new();
     let mut skipped = Vec::new();
     for (sub, fw) in [("authors-torch", "pytorch"), ("authors-jax", "jax")] {
         let Ok(rd) = std::fs::read_dir(dir.join(sub)) else { continue };
@@ -695,7 +957,15 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
                 continue;
             };
             let Some(level) = name.split("lvl").nth(1).and_then(|s| s.trim_start_matches('_').chars().next()).and_then(|c| c.to_digit(10)) else { continue };
-            let parsed: Result<BTreeMap<String, Vec<f64>>, String> = std::fs::read_to_string(&p).map_err(|e| e.to_string()).and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()));
+            let text = std::fs::read_to_string(&p).map_err(|e| e.to_string());
+            if let Ok(t) = &text {
+                if let Some((first, _)) = seen.iter().find(|(_, body)| body == t) {
+                    copies.entry((fw.to_string(), ds.to_string(), level as u8)).or_default().push(format!("{name} → {first}"));
+                    continue;
+                }
+                seen.push((name.clone(), t.clone()));
+            }
+            let parsed: Result<BTreeMap<String, Vec<f64>>, String> = text.and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()));
             let raw = match parsed {
                 Ok(r) => r,
                 Err(e) => {
@@ -727,7 +997,8 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
                     per_run.insert(m.to_string(), rs.iter().map(|r| r[m][..len].to_vec()).collect());
                 }
             }
-            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), per_run }
+            let duplicates = copies.get(&(fw.clone(), ds.clone(), level)).cloned().unwrap_or_default();
+            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), duplicates, per_run }
         })
         .collect();
     (logs, skipped)
@@ -745,6 +1016,29 @@ pub fn paper_dataset(ds: &str) -> &'static str {
 
 fn fmt_metric(v: f64, pct: bool) -> String {
     if pct { format!("{:.1}", 100.0 * v) } else { format!("{v:.3}") }
+}
+
+/// Which horizon the study's cells reached, against the paper's (torch 50 epochs, jax 100):
+/// "final" is used only for the paper's horizon.
+pub fn horizon_sentence(r: &StudyReport) -> String {
+    let mut by: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut at_paper = 0;
+    for c in &r.cells {
+        *by.entry(c.epochs.len()).or_default() += 1;
+        let paper = if c.config.get("protocol").and_then(|p| p.as_str()) == Some("jax") { 100 } else { 50 };
+        if c.epochs.len() == paper {
+            at_paper += 1;
+        }
+    }
+    let epochs: Vec<String> = by.iter().map(|(e, n)| format!("{n} cells {e} epoch{}", if *e == 1 { "" } else { "s" })).collect();
+    let horizon = if at_paper == r.cells.len() && !r.cells.is_empty() {
+        "every cell at the paper's own horizon (torch protocol 50 epochs, jax 100): these are final numbers, comparable with the paper's final tables".to_string()
+    } else if at_paper == 0 {
+        "no cell at the paper's horizon (torch protocol 50 epochs, jax 100): nothing here is a final result, and the paper's final tables are shown beside ours only where the horizons match".to_string()
+    } else {
+        format!("{at_paper} of {} cells at the paper's horizon (torch protocol 50 epochs, jax 100)", r.cells.len())
+    };
+    format!("Horizon: {} ({}).", horizon, epochs.join(", "))
 }
 
 /// `report.md`: conclusion, `reproduction` (the section `crate::reproduce::markdown` writes), effects, the paper's tables beside ours, drift, per-epoch anchors
@@ -774,7 +1068,15 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     if !r.missing.is_empty() {
         s.push_str(&format!("**Incomplete: {} cells missing** (first: `{}`); numbers below use the finished cells only.\n\n", r.missing.len(), r.missing[0]));
     }
-    s.push_str("Anchors: **torch** = complex parameters, torch protocol (batch 200, lr 5e-4), torch init, train accuracy before the update, code convention; **jax** = real parameters, jax protocol (batch 1000, lr 5e-3), jax init, train accuracy after the update, code convention. A variant flips one factor of one anchor (docs/spec.md §6).\n\n");
+    s.push_str("Anchors: **torch** = complex parameters, torch protocol (batch 200, lr 5e-4), torch init, train accuracy before the update, code convention; **jax** = real parameters, jax protocol (batch 1000, lr 5e-3; 500 on CIFAR-10 where the design takes the authors' code's batch), jax init, train accuracy after the update, code convention. A variant flips one factor of one anchor (docs/spec.md §6).\n\n");
+    s.push_str(&format!("## What is established, and at which horizon\n\n{}\n\n", horizon_sentence(r)));
+    if let Some(u) = unitarity_sentence(r) {
+        s.push_str(&format!("{u}\n\n"));
+    }
+    for line in established(r) {
+        s.push_str(&format!("- {line}\n"));
+    }
+    s.push_str("\nVerdicts from Holm-adjusted p-values over the report's family of test-metric effects and gaps; margins: ±1 accuracy point, a loss ratio within 1.1 (stats::verdict). \"Inconclusive\" is neither an effect nor its absence.\n\n");
     s.push_str("## Conclusion\n\n");
     for c in &r.conclusion {
         s.push_str(&format!("- {c}\n"));
@@ -784,21 +1086,22 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     s.push_str("## Effects (variant − anchor)\n\n");
     let keys = dataset_levels(&r.effects, |e| (&e.dataset, e.level));
     for (ds, level) in &keys {
-        s.push_str(&format!("### {ds}, level {level}\n\n| anchor | factor | first-epoch test loss | final test loss | first-epoch test acc | final test acc |\n|---|---|---|---|---|---|\n"));
+        s.push_str(&format!("### {ds}, level {level}\n\n| anchor | factor | test loss, epoch 1 | test loss, last epoch | test acc, epoch 1 | test acc, last epoch |\n|---|---|---|---|---|---|\n"));
         let mut rows: Vec<(String, String)> = r.effects.iter().filter(|e| &e.dataset == ds && e.level == *level).map(|e| (e.anchor.clone(), e.factor.clone())).collect();
         rows.dedup();
         for (a, f) in rows {
             let cell = |m: &str, at: &str, pct: bool| {
                 r.effects.iter().find(|e| &e.dataset == ds && e.level == *level && e.anchor == a && e.factor == f && e.metric == m && e.at == at).map(|e| {
                     let t = interval(e, pct);
+                    let t = if e.identical { t } else { format!("{t}: {}", e.verdict) };
                     if e.separates() { format!("**{t}**") } else { t }
                 }).unwrap_or_else(|| "—".into())
             };
             s.push_str(&format!("| {a} | {f} | {} | {} | {} | {} |\n", cell("test_loss", "first", false), cell("test_loss", "final", false), cell("test_acc", "first", true), cell("test_acc", "final", true)));
         }
-        s.push_str("\nBold: the interval excludes zero. Accuracy differences in percentage points.\n\n");
+        s.push_str("\nEach cell: the effect on the test's scale (accuracy: mean paired difference in points; loss: the ratio ×exp(mean paired Δ ln loss)), its unadjusted 95% interval, the Holm-adjusted p of no effect, and the verdict; bold: moves it.\n\n");
     }
-    s.push_str("## The paper's tables beside ours\n\nEach cell: **ours** (paper). Ours: mean over seeds of the anchor's cells at this study's scale (see the design above); the paper: 5 repetitions on the full datasets, 50 (PyTorch) or 100 (JAX) epochs. Accuracies in %.\n\n");
+    s.push_str("## The paper's tables beside ours\n\nEach cell: **ours** (paper), like with like: the paper's final tables (5 repetitions, 50 PyTorch or 100 JAX epochs) beside our anchor's cells only where they ran to that horizon, its first-epoch tables beside our epoch 1; — where we have nothing at that horizon. Ours: mean over seeds. Accuracies in %.\n\n");
     let group = |ds: &str, level: u8, variant: &str| r.groups.iter().find(|g| g.dataset == ds && g.level == level && g.variant == variant);
     let datasets: Vec<String> = {
         let mut v: Vec<String> = r.groups.iter().map(|g| g.dataset.clone()).collect();
@@ -824,7 +1127,8 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
                 let mut cells = Vec::new();
                 for level in 0..3u8 {
                     let paper_v = row.levels.iter().position(|&l| l == level).map(|i| row.text[i].clone()).unwrap_or_else(|| "—".into());
-                    let ours = group(ds, level, anchor).and_then(|g| {
+                    let horizon = if anchor == "torch" { 50 } else { 100 };
+                    let ours = group(ds, level, anchor).filter(|g| stat == "first_iteration_average" || g.metrics.get("test_loss").is_some_and(|m| m.mean.len() == horizon)).and_then(|g| {
                         let pct = row.percent;
                         let last = |m: &str| g.metrics.get(m).and_then(|s| s.mean.last().copied());
                         let v = match (stat, row.metric.as_str()) {

@@ -65,7 +65,7 @@ fn t_quantiles_and_intervals() {
     let (m, s) = mean_std(&[1.0, 2.0, 3.0, 4.0]);
     assert!((m - 2.5).abs() < 1e-15 && (s - (5.0f64 / 3.0).sqrt()).abs() < 1e-15, "mean {m}, sample std {s}");
     let (m, ci) = t_interval(&[1.0, 2.0, 3.0, 4.0]);
-    let h = 3.182 * (5.0f64 / 3.0).sqrt() / 2.0;
+    let h = t975(3) * (5.0f64 / 3.0).sqrt() / 2.0;
     let (lo, hi) = ci.unwrap();
     assert!((lo - (m - h)).abs() < 1e-12 && (hi - (m + h)).abs() < 1e-12, "interval [{lo}, {hi}], expected {m} ± {h}");
     assert!(t_interval(&[3.0]).1.is_none(), "one value has no interval");
@@ -77,9 +77,10 @@ fn effects_pair_by_seed_and_the_conclusion_names_the_factor() {
     assert!(r.cells.iter().all(|c| c.seconds.is_none()), "wall times are left out of study.json");
     let find = |f: &str, m: &str, at: &str| r.effects.iter().find(|e| e.factor == f && e.metric == m && e.at == at).unwrap_or_else(|| panic!("no effect {f} {m} {at}"));
     let mut failures = Vec::new();
-    // A constant shift: mean difference exactly the shift, zero-width interval that excludes 0.
+    // A constant shift: raw mean difference exactly the shift; on the log scale the test sees a
+    // ratio that differs from 1 (Holm-adjusted over the family).
     let d = find("param_dtype", "test_loss", "final");
-    if (d.mean_diff - 1.0).abs() > 1e-12 || !d.separates() || d.n != 4 {
+    if (d.mean_diff - 1.0).abs() > 1e-12 || !d.separates() || d.n != 4 || !d.log_scale || d.verdict != "moves it" {
         failures.push(format!("param_dtype: {d:?}"));
     }
     let d = find("param_dtype", "test_loss", "first");
@@ -88,20 +89,23 @@ fn effects_pair_by_seed_and_the_conclusion_names_the_factor() {
     }
     // Zero-mean noise: an interval around 0.
     let i = find("init", "test_loss", "final");
-    if i.separates() || i.identical || (i.mean_diff - (-0.0025)).abs() > 1e-12 {
+    if i.separates() || i.no_effect() || i.identical || (i.mean_diff - (-0.0025)).abs() > 1e-12 || i.verdict != "inconclusive" {
         failures.push(format!("init: {i:?}"));
     }
     let t = find("train_acc", "test_loss", "final");
-    if !t.identical || t.mean_diff != 0.0 {
+    if !t.identical || t.mean_diff != 0.0 || t.decision.is_some() || !t.no_effect() {
         failures.push(format!("train_acc: {t:?}"));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     let c = &r.conclusion;
     // Two epochs: the first-epoch and the final gap separately, loss and accuracy each.
     assert_eq!(c.len(), 4, "{c:?}");
-    assert!(c[2].starts_with("fashion-mnist, level 2, final test loss") && c[2].contains("`param_dtype` moves it most: flipping it moves the torch anchor by +1.000 [+1.000, +1.000]"), "{}", c[2]);
-    assert!(c[2].contains("`init` moves the torch anchor by -0.00") && c[2].contains("does not hold here"), "{}", c[2]);
-    assert!(c[0].starts_with("fashion-mnist, level 2, first-epoch test loss"), "{}", c[0]);
+    assert!(c[2].starts_with("fashion-mnist, level 2, after the last epoch (2), test loss: Moves it: `param_dtype` (from the torch anchor ×"), "{}", c[2]);
+    assert!(c[2].contains("No effect within a ratio of 1.1: `train_acc` (does not act here)") && c[2].contains("Inconclusive: `init` (from the torch anchor ×0.99"), "{}", c[2]);
+    assert!(c[2].contains("The paper's conjecture (the gap is initialisation) is not supported here: `param_dtype` moves it, while `init`'s effect is inconclusive"), "{}", c[2]);
+    // Accuracy: the constant loss shift is a constant accuracy shift of −1/3, no spread at all.
+    assert!(c[3].contains("Moves it: `param_dtype` (from the torch anchor -33.33 pt [-33.33, -33.33], p_Holm < 1e-6)"), "{}", c[3]);
+    assert!(c[0].starts_with("fashion-mnist, level 2, after epoch 1, test loss"), "{}", c[0]);
     // Drift aggregates: the variant with real parameters stays unitary.
     let g = r.groups.iter().find(|g| g.variant == "torch+param_dtype").unwrap();
     assert_eq!(g.metrics["unitarity"].mean, [1e-6, 1e-6]);
@@ -124,13 +128,19 @@ fn the_gap_its_share_and_the_smoke_test_line() {
         }
     }
     let full = serde_json::json!({"limit_train": null, "limit_test": null, "epochs": 1});
-    let c = conclusion(&qcreep_reports::study::effects(&v), &v, &full);
-    assert!(c[0].starts_with("fashion-mnist, level 2, after the first (and only) epoch test loss: the anchors differ by jax − torch = +1.000 ["), "{}", c[0]);
-    assert!(c[0].contains("`protocol` moves it most: flipping it moves the torch anchor by +0.800") && c[0].contains("(80% of the gap)") && c[0].contains("(90% of the gap)"), "{}", c[0]);
-    assert!(c[0].contains("The paper's conjecture (the gap is initialisation) does not hold here"), "{}", c[0]);
+    let (effects, gaps) = qcreep_reports::study::analyse(&v);
+    let c = conclusion(&effects, &gaps, &v, &full);
+    // On the log scale: the gap is ln 2 (a ratio of 2), the torch anchor's protocol effect
+    // ln 1.8 (85% of it), the jax anchor's ln(1.1/2) (86%); each share with a Fieller interval.
+    assert!(c[0].starts_with("fashion-mnist, level 2, after the first (and only) epoch, test loss: the anchors differ: jax vs torch ×2.0"), "{}", c[0]);
+    assert!(c[0].contains("Moves it: `protocol` (from the torch anchor ×1.80") && c[0].contains("; 85% of the gap [") && c[0].contains("; 86% of the gap ["), "{}", c[0]);
+    let share = effects.iter().find(|e| e.anchor == "torch" && e.factor == "protocol" && e.metric == "test_loss").unwrap().gap_share.unwrap();
+    assert!(share.1 < share.0 && share.0 < share.2 && share.2 - share.1 < 0.2, "a tight Fieller interval around the share: {share:?}");
+    // `init` adds noise of a few percent at 3 seeds: neither shown nor excluded.
+    assert!(c[0].contains("Inconclusive: `init`") || c[0].contains("No effect within a ratio of 1.1: `init`"), "{}", c[0]);
     // A subsampled design says first that it is a smoke test, with the jax protocol's steps.
     let quick = serde_json::json!({"limit_train": 2000, "limit_test": 1000, "epochs": 3});
-    let c = conclusion(&qcreep_reports::study::effects(&v), &v, &quick);
+    let c = conclusion(&effects, &gaps, &v, &quick);
     assert!(c[0].starts_with("Smoke test, not a finding: 2000 training images × 3 epochs give the jax protocol (batch 1000) 6 optimizer steps"), "{}", c[0]);
     assert!(qcreep_reports::study::smoke_test(&full).is_none());
 }
@@ -140,8 +150,8 @@ fn nothing_separates_is_said() {
     // Two seeds whose differences have opposite signs.
     let cells = vec![cell(0, 0, "jax", 1, [1.0, 0.5], None), cell(1, 0, "jax+init", 1, [1.1, 0.6], None), cell(2, 0, "jax", 2, [1.0, 0.5], None), cell(3, 0, "jax+init", 2, [0.9, 0.4], None)];
     let r = build("s", serde_json::json!({}), &cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>(), cells);
-    let c = conclusion(&r.effects, &r.cells, &r.design);
-    assert!(c[0].contains("nothing separates at this scale"), "{}", c[0]);
+    let c = conclusion(&r.effects, &r.gaps, &r.cells, &r.design);
+    assert!(c[0].contains("No factor moves it (Holm-adjusted).") && c[0].contains("Inconclusive: `init`"), "{}", c[0]);
     assert!(r.groups[0].metrics.get("unitarity").is_none(), "level 0 has no drift series");
 }
 
@@ -168,11 +178,20 @@ fn missing_cells_are_listed_and_the_report_has_the_paper_beside_ours() {
             failures.push(want);
         }
     }
-    let paper_v = paper.tables.iter().find(|t| t.label == "tab:res-avg").unwrap().rows.iter().find(|r| r.dataset == "FashionMNIST" && r.metric == "Test Loss").unwrap().text[2].clone();
-    // Our level-2 torch final test loss is the mean of the synthetic base losses.
-    let ours = format!("**{:.3}** ({paper_v})", (0.9 + 0.7 + 0.8 + 0.75) / 4.0);
-    if !md.contains(&ours) {
-        failures.push("our level-2 torch test loss beside the paper's");
+    let row = |label: &str| paper.tables.iter().find(|t| t.label == label).unwrap().rows.iter().find(|r| r.dataset == "FashionMNIST" && r.metric == "Test Loss").unwrap().text.clone();
+    let paper_v = |label: &str| row(label)[2].clone();
+    // Like with like: 2 epochs are not the paper's 50, so its final table has nothing of ours
+    // beside it; its first-epoch table has our epoch 1 (the synthetic base losses + 0.2).
+    let fin = row("tab:res-avg");
+    if !md.contains(&format!("| FashionMNIST | Test Loss | — ({}) | — ({}) | — ({}) |", fin[0], fin[1], fin[2])) {
+        failures.push("the paper's final table beside a 2-epoch study: ours must be —");
+    }
+    let first = format!("**{:.3}** ({})", (0.9 + 0.7 + 0.8 + 0.75) / 4.0 + 0.2, paper_v("tab:res-avg-torch-first-iter"));
+    if !md.contains(&first) {
+        failures.push("our level-2 torch epoch-1 test loss beside the paper's first-epoch table");
+    }
+    if !md.contains("Horizon: no cell at the paper's horizon") {
+        failures.push("the horizon sentence");
     }
     assert!(failures.is_empty(), "missing from report.md: {failures:?}\n{md}");
 }
@@ -188,41 +207,62 @@ fn pixels_near(svg: &str, rgb: (u8, u8, u8)) -> usize {
 
 #[test]
 fn every_plot_renders_with_its_curves() {
+    use qcreep_reports::plot::{curves, panels};
     let cells = synthetic();
-    let r = build("synthetic", serde_json::json!({}), &cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>(), cells);
-    let groups: Vec<_> = r.groups.iter().collect();
-    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 5, per_run: Default::default() };
+    let refs: Vec<&CellRecord> = cells.iter().collect();
+    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 1, duplicates: Vec::new(), per_run: Default::default() };
     log.per_run.insert("test_loss".into(), vec![vec![1.4, 1.2, 1.0]]);
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {
         let logs = if m == "test_loss" { vec![&log] } else { vec![] };
-        let svg = qcreep_reports::plot::panels(&format!("synthetic {m}"), m, &groups, &[], &logs, Epochs, &|_| None).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
-        for needle in ["epoch", qcreep_reports::plot::label(m), "torch+param_dtype", "the anchors and the authors", "`param_dtype` flipped", "`init` flipped", "`train_acc` flipped"] {
+        let cs = curves(&refs, m);
+        let floor = m.ends_with("loss").then_some((qcreep_reports::plot::FLOOR_ZERO_BIAS, "floor"));
+        let svg = panels(&format!("synthetic {m}"), m, &cs, &[], &logs, Epochs, &|_| None, floor).unwrap().unwrap_or_else(|| panic!("no plot for {m}"));
+        for needle in ["epoch", qcreep_reports::plot::label(m), "torch+param_dtype (4 seeds)", "the anchors and the authors", "`param_dtype` flipped", "`init` flipped", "`train_acc` flipped", "thin: one line per run; bold: the median"] {
             if !svg.contains(needle) {
                 failures.push(format!("{m}: no {needle:?} in the SVG"));
             }
         }
-        for g in &groups {
-            let c = qcreep_reports::plot::colour(&g.variant);
-            // train_acc is bit-identical to the anchor and drawn under torch+init: only the
-            // legend swatch is guaranteed to show.
-            let n = pixels_near(&svg, (c.0, c.1, c.2));
+        for c in &cs {
+            let col = qcreep_reports::plot::colour(&c.variant);
+            let n = pixels_near(&svg, (col.0, col.1, col.2));
             if n < 40 {
-                failures.push(format!("{m}: {} drawn with {n} pixels of its colour", g.variant));
+                failures.push(format!("{m}: {} drawn with {n} pixels of its colour", c.variant));
             }
         }
-        if m == "test_loss" && pixels_near(&svg, (90, 0, 0)) < 40 {
-            failures.push("test_loss: the authors' curve is not drawn".into());
+        if m == "test_loss" {
+            if pixels_near(&svg, (0, 0, 0)) < 40 {
+                failures.push("test_loss: the authors' curve is not drawn".into());
+            }
+            if !svg.contains("authors&apos; PyTorch: 1 run") || !svg.contains("(log scale)") || !svg.contains("\nfloor\n") {
+                failures.push("test_loss: the authors' legend, the log axis or the floor is missing".into());
+            }
         }
     }
+    // Okabe–Ito: the anchor and its variants on one side share a hue family, the sides differ.
+    assert_eq!(qcreep_reports::plot::colour("torch+init"), qcreep_reports::plot::colour("torch+protocol"));
+    assert_ne!(qcreep_reports::plot::colour("torch"), qcreep_reports::plot::colour("torch+init"));
     // No plot for a metric nobody has.
-    let l0: Vec<_> = vec![cell(0, 0, "jax", 1, [1.0, 0.5], None)];
-    let r0 = build("s", serde_json::json!({}), &["x".into()], l0);
-    assert!(qcreep_reports::plot::panels("t", "unitarity", &r0.groups.iter().collect::<Vec<_>>(), &[], &[], Epochs, &|_| None).unwrap().is_none());
-    // Optimizer steps on the x-axis: the torch anchor's epoch (1000 images, batch 200) is 5
-    // steps, so its last mark sits at step 10, and the axis says steps.
-    let svg = qcreep_reports::plot::panels("s", "test_loss", &groups, &[], &[], qcreep_reports::plot::XAxis::Steps, &|_| Some((1000, 200))).unwrap().unwrap();
+    let l0 = [cell(0, 0, "jax", 1, [1.0, 0.5], None)];
+    let r0: Vec<&CellRecord> = l0.iter().collect();
+    assert!(panels("t", "unitarity", &curves(&r0, "unitarity"), &[], &[], Epochs, &|_| None, None).unwrap().is_none());
+    // Optimizer steps on the x-axis: the axis says steps.
+    let svg = panels("s", "test_loss", &curves(&refs, "test_loss"), &[], &[], qcreep_reports::plot::XAxis::Steps, &|_| Some((1000, 200)), None).unwrap().unwrap();
     assert!(svg.contains("optimizer steps") && !svg.contains(">epoch<"), "the steps axis is labelled");
+    // One epoch: a dot plot, each column named.
+    let one: Vec<CellRecord> = cells.iter().cloned().map(|mut c| {
+        c.epochs.truncate(1);
+        c
+    }).collect();
+    let refs1: Vec<&CellRecord> = one.iter().collect();
+    let svg = panels("d", "test_acc", &curves(&refs1, "test_acc"), &[], &[], Epochs, &|_| None, None).unwrap().unwrap();
+    assert!(svg.contains("dots: one per run; bar: the median") && svg.contains("\ntorch+init\n"), "a one-epoch figure is a dot plot");
+    // A diverging seed is cut off, and the panel says so.
+    let mut wild = cells.clone();
+    wild[1].epochs[1].test_loss = 8e5;
+    let refsw: Vec<&CellRecord> = wild.iter().collect();
+    let svg = panels("w", "test_loss", &curves(&refsw, "test_loss"), &[], &[], Epochs, &|_| None, None).unwrap().unwrap();
+    assert!(svg.contains("(1 run above the axis)"), "the clipped run is counted");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 

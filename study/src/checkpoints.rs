@@ -18,8 +18,19 @@
 //!               "images": usize, "loss": f64, "accuracy": f64 (a fraction),
 //!               "readout": ReadoutRecord | null,          // level 2 (qcreep.study-cell/1's)
 //!               "log": { "epochs": usize, "train_loss": f64, "train_acc": f64,
-//!                        "test_loss": f64, "test_acc": f64 } | null } ] }   // the log's last epoch
+//!                        "test_loss": f64, "test_acc": f64 } | null,       // the log's last epoch
+//!               "temperature": { "train_images": usize, "scale": f64, "bias": [f64],
+//!                                "train_loss_before": f64, "train_loss_after": f64,
+//!                                "test_loss_after": f64, "test_acc_after": f64,
+//!                                "floor_after": f64 } } ] }   // --temperature, level 2 only
 //! ```
+//!
+//! # `--temperature`: the readout-scale control
+//! At level 2 the readout masses of the training split (or a class-balanced sample of it) are
+//! refitted with a free output scale and biases (`qcreep_train::temperature`: `z = s·p + b`,
+//! convex, Newton), then the test split is scored with the fitted `(s, b)`; `floor_after` is the
+//! mean over the test labels of the floor of a normalised state under the new readout,
+//! `log(1 + Σ_{j≠y} e^{b_j − b_y − s})`.
 use crate::StudyError;
 use qcreep_reports::study::ReadoutRecord;
 use serde::{Deserialize, Serialize};
@@ -119,6 +130,28 @@ pub fn read_log(path: &Path) -> Result<Option<LogFinal>, StudyError> {
     Ok(Some(LogFinal { epochs: n, train_loss: log.train_loss[n - 1], train_acc: log.train_acc[n - 1], test_loss: log.test_loss[n - 1], test_acc: log.test_acc[n - 1] }))
 }
 
+/// The readout-scale control of one level-2 checkpoint (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TemperatureRow {
+    /// Training images the scale and biases were fitted on.
+    pub train_images: usize,
+    /// The fitted output scale `s`.
+    pub scale: f64,
+    /// The fitted biases.
+    pub bias: Vec<f64>,
+    /// Mean training cross-entropy with the checkpoint's own readout (`s = 1`).
+    pub train_loss_before: f64,
+    /// ... and with the fitted one.
+    pub train_loss_after: f64,
+    /// Mean test cross-entropy with the fitted readout.
+    pub test_loss_after: f64,
+    /// Test accuracy with the fitted readout (a fraction).
+    pub test_acc_after: f64,
+    /// Mean over the test labels of the fitted readout's floor for a normalised state.
+    pub floor_after: f64,
+}
+
 /// One scored checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -143,6 +176,9 @@ pub struct CheckpointRow {
     pub accuracy: f64,
     /// Level 2: the readout.
     pub readout: Option<ReadoutRecord>,
+    /// `--temperature` at level 2: the readout-scale control.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<TemperatureRow>,
     /// The log's last epoch.
     pub log: Option<LogFinal>,
 }
@@ -169,8 +205,11 @@ pub struct CheckpointsReport {
 
 /// Score the checkpoints of `dir` (see the module docs) on `device` in `precision`, the test
 /// images from `data` (the dataset search path when `None`); `progress(done, total, file)` after
-/// each file.
-pub fn score(dir: &Path, data: Option<&Path>, device: &qcreep_backends::DeviceName, precision: qcreep_backends::Precision, limit: Option<usize>, progress: &mut dyn FnMut(usize, usize, &str)) -> Result<CheckpointsReport, StudyError> {
+/// each file. `temperature`: run the readout-scale control at level 2, fitted on a class-balanced
+/// sample of that many training images (`Some(None)`: all of them).
+#[allow(clippy::too_many_arguments)]
+pub fn score(dir: &Path, data: Option<&Path>, device: &qcreep_backends::DeviceName, precision: qcreep_backends::Precision, limit: Option<usize>, temperature: Option<Option<usize>>, progress: &mut dyn FnMut(usize, usize, &str)) -> Result<CheckpointsReport, StudyError> {
+    let mut train_sets: std::collections::BTreeMap<&str, qcreep_data::datasets::Dataset> = Default::default();
     let files = find(dir)?;
     let dev = device.probe()?;
     let mut rows: Vec<CheckpointRow> = Vec::with_capacity(files.len());
@@ -201,7 +240,25 @@ pub fn score(dir: &Path, data: Option<&Path>, device: &qcreep_backends::DeviceNa
         let idx = qcreep_data::datasets::balanced_subset(&ds.labels, limit, qcreep_params::DEFAULT_SEED);
         let model = qcreep_backends::model::HybridNet::from_state(level, &sd, &dev, precision, &Default::default())?;
         let ev = qcreep_train::evaluate(&model, ds, &idx, 500, &dev, precision, &mut |_, _, _| {})?;
-        rows.push(CheckpointRow { file: name.clone(), sha256, duplicate_of: None, dataset: f.dataset.into(), level, rep: f.rep, images: ev.n, loss: ev.loss, accuracy: ev.accuracy, readout: ev.readout, log });
+        let temp = match (temperature, &ev.readout) {
+            (Some(train_limit), Some(r)) => {
+                if !train_sets.contains_key(f.dataset) {
+                    train_sets.insert(f.dataset, qcreep_data::datasets::load(f.dataset, "train", data)?);
+                }
+                let tr = &train_sets[f.dataset];
+                let tidx = qcreep_data::datasets::balanced_subset(&tr.labels, train_limit, qcreep_params::DEFAULT_SEED);
+                let masses = |set: &qcreep_data::datasets::Dataset, ix: &[usize]| qcreep_train::evaluate::readout_masses(&model, set, ix, 500, &dev, precision).ok_or_else(|| StudyError::Config { what: "a level-2 model without a readout".into() });
+                let (pt, pe) = (masses(tr, &tidx)?, masses(ds, &idx)?);
+                let (yt, ye): (Vec<usize>, Vec<usize>) = (tidx.iter().map(|&i| tr.labels[i] as usize).collect(), idx.iter().map(|&i| ds.labels[i] as usize).collect());
+                let before = qcreep_train::temperature::score(&pt, &yt, 1.0, &r.bias).0;
+                let fit = qcreep_train::temperature::fit(&pt, &yt, &r.bias);
+                let (test_loss_after, test_acc_after) = qcreep_train::temperature::score(&pe, &ye, fit.scale, &fit.bias);
+                let floor_after = ye.iter().map(|&y| qcreep_train::readout::ce_floor(&fit.bias, y, fit.scale)).sum::<f64>() / ye.len().max(1) as f64;
+                Some(TemperatureRow { train_images: tidx.len(), scale: fit.scale, bias: fit.bias, train_loss_before: before, train_loss_after: fit.loss, test_loss_after, test_acc_after, floor_after })
+            }
+            _ => None,
+        };
+        rows.push(CheckpointRow { file: name.clone(), sha256, duplicate_of: None, dataset: f.dataset.into(), level, rep: f.rep, images: ev.n, loss: ev.loss, accuracy: ev.accuracy, readout: ev.readout, log, temperature: temp });
         progress(i + 1, files.len(), &name);
     }
     Ok(CheckpointsReport { schema: CHECKPOINTS_SCHEMA.into(), revision: qcreep_reports::revision(), device: device.as_str().into(), dtype: precision.name().into(), folder: dir.display().to_string(), limit, rows })
@@ -262,6 +319,15 @@ pub fn markdown(r: &CheckpointsReport, command: &str) -> String {
             lg(|l| l.train_loss, false),
             x.duplicate_of.as_deref().map_or("".into(), |d| format!("`{d}`")),
         );
+    }
+    let with: Vec<&&CheckpointRow> = distinct.iter().filter(|x| x.temperature.is_some()).collect();
+    if !with.is_empty() {
+        s += "\n## The readout-scale control (level 2, distinct runs)\n\nEach checkpoint's readout masses refitted with a free output scale `s` and biases, `z = s·p + b`, on the training images (`qcreep_train::temperature`: convex, Newton), then scored on the test split. The state stays normalised; the floor of a normalised state becomes `log(1 + Σ_{j≠y} e^{b_j − b_y − s})`. The features are the checkpoint's: this is the loss the readout's scale alone reaches, not a network trained with it.\n\n| file | dataset | train images | test loss (own readout) | floor (own) | scale s | train loss before → after | test loss after | floor after | test accuracy own → after |\n|---|---|---:|---:|---:|---:|---|---:|---:|---|\n";
+        for x in with {
+            let t = x.temperature.as_ref().expect("filtered");
+            let floor = x.readout.as_ref().map_or("—".into(), |r| format!("{:.4}", r.ce_floor));
+            s += &format!("| `{}` | {} | {} | {:.4} | {floor} | {:.2} | {:.4} → {:.4} | {:.4} | {:.4} | {:.2}% → {:.2}% |\n", x.file, x.dataset, t.train_images, x.loss, t.scale, t.train_loss_before, t.train_loss_after, t.test_loss_after, t.floor_after, 100.0 * x.accuracy, 100.0 * t.test_acc_after);
+        }
     }
     s
 }

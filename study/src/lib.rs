@@ -600,6 +600,44 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
     Ok(rec)
 }
 
+/// Rebuild a study folder from a collected `study.json` (a committed report): `design.json`
+/// from its name, design, device and dtype, and one `cells/NNNN.json` per cell record (wall times
+/// are not in `study.json`, so the restored records have none). Each record must be the plan's
+/// cell at its index. Then `collect` re-derives the reports (after a change of the statistics)
+/// and `--resume` trains the cells still missing, on a machine that never held the folder.
+/// Returns the number of cells restored; refuses a folder that already holds a study.
+pub fn restore(study_json: &Path, out: &Path) -> Result<usize, StudyError> {
+    let bad = |what: String| StudyError::Format { path: study_json.display().to_string(), what };
+    let text = std::fs::read_to_string(study_json).map_err(|e| StudyError::Io { path: study_json.display().to_string(), source: e })?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let schema = v["schema"].as_str().unwrap_or_default();
+    if !schema.starts_with("qcreep.study/") {
+        return Err(bad(format!("expected a qcreep.study/N file, found schema {schema:?}")));
+    }
+    let design_v = v.get("design").cloned().ok_or_else(|| bad("no design".into()))?;
+    let design: Design = serde_json::from_value(design_v.clone()).map_err(|e| bad(format!("design: {e}")))?;
+    let text_of = |k: &str| design_v.get(k).and_then(|x| x.as_str()).map(String::from).ok_or_else(|| bad(format!("design.{k}: expected a string")));
+    let spec = StudySpec { name: v["name"].as_str().ok_or_else(|| bad("name: expected a string".into()))?.to_string(), design, device: text_of("device")?, dtype: text_of("dtype")? };
+    spec.validate()?;
+    let cells: Vec<CellRecord> = serde_json::from_value(v.get("cells").cloned().unwrap_or_default()).map_err(|e| bad(format!("cells: {e}")))?;
+    let plan = spec.plan();
+    for c in &cells {
+        let planned = plan.get(c.index).map(|p| p.id.as_str());
+        if planned != Some(c.id.as_str()) || c.schema != CELL_SCHEMA {
+            return Err(bad(format!("cell {} is {:?} ({}), the plan says {:?}", c.index, c.id, c.schema, planned.unwrap_or_default())));
+        }
+    }
+    let dir = StudyDir::new(out);
+    if dir.read_design()?.is_some() {
+        return Err(StudyError::Config { what: format!("{}: already holds a study; restore into an empty folder", out.display()) });
+    }
+    dir.prepare(&spec)?;
+    for c in &cells {
+        qcreep_reports::write_json(&dir.cell(c.index), c)?;
+    }
+    Ok(cells.len())
+}
+
 /// What [`collect`] wrote.
 #[derive(Debug, Clone)]
 pub struct Collected {
@@ -665,18 +703,13 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let mut plots = Vec::new();
     let keys = qcreep_reports::study::dataset_levels(&report.groups, |g| (&g.dataset, g.level));
     for (ds, level) in &keys {
-        let gs: Vec<_> = report.groups.iter().filter(|g| &g.dataset == ds && g.level == *level).collect();
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
         // The anchors over the variants' seeds (when the variants have fewer seeds than the
         // anchors, as in `first-epoch`), for the factor panels.
         let variant_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_some()).map(|c| c.seed).collect();
         let anchor_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_none()).map(|c| c.seed).collect();
-        let paired: Vec<qcreep_reports::study::Group> = if !variant_seeds.is_empty() && variant_seeds != anchor_seeds {
-            let subset: Vec<CellRecord> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_none() && variant_seeds.contains(&c.seed)).cloned().collect();
-            qcreep_reports::study::groups(&subset)
-        } else {
-            Vec::new()
-        };
+        let here: Vec<&CellRecord> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level).collect();
+        let paired_cells: Vec<&CellRecord> = if !variant_seeds.is_empty() && variant_seeds != anchor_seeds { here.iter().copied().filter(|c| c.factor.is_none() && variant_seeds.contains(&c.seed)).collect() } else { Vec::new() };
         // One epoch's images and batch per variant (and for the authors' runs: the full
         // training set with their protocol's batch), for the steps and images axes.
         let size = |v: &str| -> Option<(usize, usize)> {
@@ -692,9 +725,12 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
             Some((images, batch))
         };
         for m in qcreep_reports::study::METRICS {
-            let title = format!("{ds}, level {level}: {} (mean ± std over seeds)", qcreep_reports::plot::label(m));
+            let title = format!("{ds}, level {level}: {} (every seed, median bold)", qcreep_reports::plot::label(m));
             let logs_here: Vec<_> = if m.contains("loss") || m.contains("acc") { ls.clone() } else { Vec::new() };
-            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &gs, &paired.iter().collect::<Vec<_>>(), &logs_here, axis, &size).map_err(|what| StudyError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
+            let floor = (*level == 2 && m.ends_with("loss")).then_some((qcreep_reports::plot::FLOOR_ZERO_BIAS, "floor of a normalised state, zero biases: log(1 + 9/e) = 1.461"));
+            let curves = qcreep_reports::plot::curves(&here, m);
+            let paired = qcreep_reports::plot::curves(&paired_cells, m);
+            if let Some(svg) = qcreep_reports::plot::panels(&title, m, &curves, &paired, &logs_here, axis, &size, floor).map_err(|what| StudyError::Config { what: format!("plot {ds} level {level} {m}: {what}") })? {
                 let name = format!("plots/{ds}-level{level}-{m}{}.svg", axis.suffix());
                 qcreep_reports::write_atomic(&out.join(&name), svg.as_bytes())?;
                 plots.push(name);

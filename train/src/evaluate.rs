@@ -167,6 +167,22 @@ pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, de
     })
 }
 
+/// The level-2 readout masses `p = z − b` (the head's logits less its biases, `(n, 10)` row-major)
+/// of the images `idx`, by the same frozen pass as [`evaluate`]; `None` below level 2. The
+/// temperature control ([`crate::temperature`]) refits a scale and biases on them.
+pub fn readout_masses(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, device: &Device, p: Precision) -> Option<Vec<f64>> {
+    let Head::Dru(d) = &model.head else { return None };
+    let bias = host(&d.bias_re.val());
+    let frozen = model.frozen()?;
+    let mut out = Vec::with_capacity(idx.len() * bias.len());
+    for chunk in idx.chunks(batch.max(1)) {
+        let psi = model.states_frozen(&frozen, batch_tensor(ds, chunk, device, p))?;
+        let z = host(&d.readout(psi));
+        out.extend(z.chunks(bias.len()).flat_map(|row| row.iter().zip(&bias).map(|(z, b)| z - b).collect::<Vec<f64>>()));
+    }
+    Some(out)
+}
+
 /// [`evaluate`] of a level-0/1 model on the host ([`HostModel::logits`]: the affine map's logits
 /// `X·U₀ᵀ + o`, `2·B·C·1024·10` FLOP a batch, float64), the images never on a device.
 pub fn evaluate_host(model: &HostModel, ds: &Dataset, idx: &[usize], batch: usize, progress: &mut dyn FnMut(usize, usize, usize)) -> Result<Evaluation, TrainError> {

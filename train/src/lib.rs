@@ -25,6 +25,7 @@ pub mod error;
 pub mod evaluate;
 pub mod metrics;
 pub mod readout;
+pub mod temperature;
 pub mod trainer;
 
 pub use adam::Adam;
