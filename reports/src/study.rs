@@ -665,7 +665,7 @@ pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design
                 factors.sort();
                 factors.dedup();
                 let of = |f: &str| -> Vec<&Effect> { here.iter().copied().filter(|e| e.factor == f).collect() };
-                let describe = |f: &str| -> String { of(f).iter().map(|e| format!("from the {} anchor {}{}", e.anchor, interval(e, pct), share_text(e))).collect::<Vec<_>>().join("; ") };
+                let describe = |f: &str| -> String { of(f).iter().map(|e| format!("from the {} anchor {}{}{}", e.anchor, interval(e, pct), if e.identical { String::new() } else { format!(", {}", e.verdict) }, share_text(e))).collect::<Vec<_>>().join("; ") };
                 let mut s = format!("{ds}, level {level}, {when}, {what}: ");
                 if let Some(g) = gaps.iter().find(|g| g.dataset == ds && g.level == level && g.metric == metric && &g.at == at) {
                     let v = g.decision.map(|d| d.verdict);
@@ -1048,7 +1048,8 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     let d = &r.design;
     s.push_str(&format!("# Discrepancy study `{}`\n\n", r.name));
     s.push_str(&format!(
-        "Made by `{command}` at revision `{}`: {} of {} cells done. Design: datasets {}, levels {}, seeds {}, epochs {}, training sample {}, test sample {} (class-balanced, subset seed {}), device {} {}.\n\n",
+        "Made by `{command}` (qcreep at revision `{}`) from cells trained at revision `{}`: {} of {} cells done. Design: datasets {}, levels {}, seeds {}, epochs {}, training sample {}, test sample {} (class-balanced, subset seed {}), device {} {}.\n\n",
+        crate::revision(),
         r.revision,
         r.cells_done,
         r.cells_planned,
