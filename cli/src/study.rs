@@ -13,8 +13,9 @@ use std::process::ExitCode;
 pub struct StudyArgs {
     #[command(subcommand)]
     cmd: Option<StudyCmd>,
-    /// quick, paper, or a study file (TOML; see `qcreep_study`). Optional with --cell,
-    /// --emit and --resume on a folder that already holds a study.
+    /// quick, first-epoch, horizon, final, final-level2, paper (docs/study.md), or a study file
+    /// (TOML; see `qcreep_study`). Optional with --cell, --emit and --resume on a folder that
+    /// already holds a study.
     #[arg(long)]
     preset: Option<String>,
     /// Device of every cell (overrides the preset's or file's).

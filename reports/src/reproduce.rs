@@ -34,7 +34,7 @@
 //! side has fewer than 2 runs and no spread. A (dataset, level, anchor, epoch) is reproduced
 //! when both test metrics are, differs when either differs, and is inconclusive otherwise.
 use crate::paper::PaperTables;
-use crate::stats::verdict::{Verdict, decide, reproduction_margin};
+use crate::stats::verdict::{Verdict, decide, fmt_p, reproduction_margin};
 use crate::stats::{TTest, equal_spread, mean_std, welch};
 pub use crate::study::{Comparison, Side};
 use crate::study::{AuthorLog, StudyReport, values_at};
@@ -232,19 +232,6 @@ pub fn summary(cs: &[Comparison]) -> Option<String> {
         s.push_str(&format!(" Train metrics (loss and accuracy, {} rows): {} reproduced, {} differ, {} inconclusive.", train.len(), n("reproduced"), n("differs"), n("inconclusive")));
     }
     Some(s)
-}
-
-/// A p-value for a table: 3 significant digits, `< 1e-6` below that.
-pub fn fmt_p(p: f64) -> String {
-    if p.is_nan() {
-        "—".into()
-    } else if p < 1e-6 {
-        "< 1e-6".into()
-    } else if p < 0.001 {
-        format!("{p:.1e}")
-    } else {
-        format!("{p:.3}")
-    }
 }
 
 /// The markdown section: the summary, a table of the test metrics per row, and every test.

@@ -21,24 +21,34 @@
 //! Accuracies are fractions. Drift measures are `null` where the level has no such layer (see
 //! `qcreep_train::drift`).
 //!
-//! ## `qcreep.study/1` (`DIR/study.json`, written by a run and by `qcreep study collect`)
+//! ## `qcreep.study/2` (`DIR/study.json`, written by a run and by `qcreep study collect`)
 //! ```text
-//! { "schema": "qcreep.study/1", "name", "revision", "design": { … },
+//! { "schema": "qcreep.study/2", "name", "revision", "design": { … },
 //!   "cells_planned", "cells_done", "missing": [id],
 //!   "cells": [ cell record without "seconds" ],                  // by index
 //!   "groups": [ { "dataset", "level", "variant", "anchor", "factor", "seeds": [u64],
 //!                 "metrics": { name: { "mean": [f64], "std": [f64] } } } ],
 //!                 // per epoch over seeds; std is the sample standard deviation (n − 1)
 //!   "effects": [ { "dataset", "level", "anchor", "factor", "variant", "metric", "at",
-//!                  "n", "anchor_mean", "variant_mean", "mean_diff", "ci_low", "ci_high",
-//!                  "identical" } ],
-//!   "interval": "…",                    // how the intervals are computed
+//!                  "n", "log_scale", "anchor_mean", "variant_mean", "anchor_median",
+//!                  "variant_median", "mean_diff", "estimate", "ci_low", "ci_high",
+//!                  "identical", "decision": Decision | null, "verdict",
+//!                  "gap_share": [share, low, high] | null } ],
+//!                  // estimate and ci on the test's scale: accuracy differences, ln-loss ratios
+//!   "gaps": [ { "dataset", "level", "metric", "at", "log_scale", "n": [torch, jax],
+//!               "estimate", "se", "df", "ci": [lo, hi], "decision": Decision | null } ],
+//!   "interval": "…",                    // how the intervals and verdicts are computed
 //!   "conclusion": [ sentence ],
 //!   "reproduction": [ { "dataset", "level", "anchor", "epoch", "metric",
 //!                       "ours": { "source", "n", "mean", "std" }, "theirs": { … },
-//!                       "diff", "ci": [lo, hi] | null, "method", "verdict" } ] }
+//!                       "diff", "ci": [lo, hi] | null, "method", "margin": f64 | null,
+//!                       "decision": Decision | null, "verdict" } ] }
 //!                       // the anchors against the authors' runs (crate::reproduce)
+//! Decision = { "p", "p_adj", "p_equiv", "p_equiv_adj", "margin",
+//!              "verdict": "equivalent" | "differs" | "inconclusive" }   // crate::stats::verdict
 //! ```
+//! `qcreep.study/1` (before 2026-12-22) had no verdict fields, `gaps` or medians; its cells are
+//! the same records, so `qcreep study restore` re-derives a `/2` report from a `/1` file.
 //! Everything in `study.json` is a function of the cell records minus their wall times (and, for
 //! `reproduction`, of the authors' logs and the paper's tables), so a study run on a cluster and
 //! the same study run locally give byte-identical files.
@@ -587,7 +597,7 @@ fn interval(e: &Effect, pct: bool) -> String {
     }
     let body = fmt_ci(e.estimate, e.ci_low.zip(e.ci_high), e.log_scale, pct);
     match e.decision {
-        Some(d) => format!("{body}, p_Holm {}", crate::reproduce::fmt_p(d.p_adj)),
+        Some(d) => format!("{body}, p_Holm {}", crate::stats::verdict::fmt_p(d.p_adj)),
         None => body,
     }
 }
@@ -676,7 +686,7 @@ pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design
                         None => "one run of an anchor: no test of",
                     };
                     let ci = g.decision.map(|_| g.ci);
-                    let p = g.decision.map(|d| format!(", Welch, p_Holm {}", crate::reproduce::fmt_p(d.p_adj))).unwrap_or_default();
+                    let p = g.decision.map(|d| format!(", Welch, p_Holm {}", crate::stats::verdict::fmt_p(d.p_adj))).unwrap_or_default();
                     s.push_str(&format!("{word}: jax vs torch {}{p} (n {} and {}). ", fmt_ci(g.estimate, ci, log, pct), g.n.1, g.n.0));
                 }
                 if here.is_empty() {
@@ -1174,7 +1184,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
             g.dataset,
             g.level,
             g.anchor,
-            log.map(|l| format!(" (authors' {fw}: {} runs)", l.runs)).unwrap_or_else(|| format!(" (no authors' {fw} log for this dataset and level)"))
+            log.map(|l| format!(" (authors' {fw}: {} distinct runs{})", l.runs, if l.duplicates.is_empty() { String::new() } else { format!("; byte-identical copies counted once: {}", l.duplicates.iter().map(|d| format!("`{d}`")).collect::<Vec<_>>().join(", ")) })).unwrap_or_else(|| format!(" (no authors' {fw} log for this dataset and level)"))
         ));
         let n = g.metrics.get("test_loss").map_or(0, |s| s.mean.len());
         for e in 0..n {

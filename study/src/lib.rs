@@ -12,7 +12,7 @@
 //! DIR/design.json          qcreep.study-design/1: the spec (design, device, dtype) and the plan
 //! DIR/cells/NNNN.json      one finished cell (qcreep.study-cell/1), written atomically
 //! DIR/work/NNNN/           an unfinished cell: checkpoint.npz and progress.json after each epoch
-//! DIR/study.json           qcreep.study/1 (qcreep_reports::study)
+//! DIR/study.json           qcreep.study/2 (qcreep_reports::study)
 //! DIR/report.md, DIR/plots/*.svg
 //! DIR/slurm/               --emit slurm: one job array per level, submit.sh, collect.sbatch
 //! ```

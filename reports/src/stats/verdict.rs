@@ -157,3 +157,16 @@ pub fn decide(family: &[(Option<TTest>, f64)]) -> Vec<Option<Decision>> {
     }
     out
 }
+
+/// A p-value for a table: 3 significant digits, `< 1e-6` below that.
+pub fn fmt_p(p: f64) -> String {
+    if p.is_nan() {
+        "—".into()
+    } else if p < 1e-6 {
+        "< 1e-6".into()
+    } else if p < 0.001 {
+        format!("{p:.1e}")
+    } else {
+        format!("{p:.3}")
+    }
+}
