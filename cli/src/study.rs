@@ -267,7 +267,17 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     let spec = load_spec(&args, &dir)?;
     let cells = spec.plan();
     if args.plan {
-        let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "config": spec.config(c) })).collect();
+        // Epochs reached: all of a finished cell's, an unfinished one's from its last checkpoint.
+        let reached = |i: usize| -> usize {
+            if dir.cell(i).exists() {
+                return spec.config(&cells[i]).epochs;
+            }
+            std::fs::read_to_string(dir.work(i).join("progress.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).and_then(|v| v["epochs"].as_array().map(Vec::len)).unwrap_or(0)
+        };
+        let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "epochs_reached": reached(c.index), "config": spec.config(c) })).collect();
+        for c in cells.iter().filter(|c| !dir.cell(c.index).exists() && reached(c.index) > 0) {
+            eprintln!("cell {} ({}): unfinished, {} of {} epochs checkpointed", c.index, c.id, reached(c.index), spec.config(c).epochs);
+        }
         // Measured cell costs from --out when it holds this study, else the built-in rates.
         let done = match dir.read_design() {
             Ok(Some(d)) if d.spec == spec => dir.finished().unwrap_or_default(),

@@ -19,7 +19,8 @@
 //! is itself a mean of `m` noisy runs (or one run) and err narrow.
 //!
 //! Only a study on the full training and test sets is compared (the authors' numbers are on
-//! the full sets; a subsample answers another question), and only at epochs both sides have.
+//! the full sets; a subsample answers another question), and only after the first and the last
+//! epoch of the anchor's cells, where both sides have that epoch.
 //! The authors' logs are counted once per distinct content ([`crate::study::author_logs`]
 //! drops byte-identical copies: their Fashion-MNIST level-2 JAX repetitions 3 and 4).
 //!
@@ -71,7 +72,11 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
         let last_epoch = if g.anchor == "torch" { 50 } else { 100 };
         let log = logs.iter().find(|l| l.framework == fw && l.dataset == g.dataset && l.level == g.level);
         let epochs = g.metrics.get("test_acc").map_or(0, |s| s.mean.len());
-        for epoch in 1..=epochs {
+        // The first and the last epoch: what the paper's two kinds of table report (a comparison at
+        // every epoch of a 100-epoch run would be 100 correlated tests of one question).
+        let mut at: Vec<usize> = vec![1, epochs];
+        at.dedup();
+        for epoch in at.into_iter().filter(|&e| e >= 1) {
             for m in METRICS {
                 let v = values_at(&r.cells, &g.dataset, g.level, &g.variant, m, &epoch.to_string());
                 if v.is_empty() {

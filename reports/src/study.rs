@@ -665,7 +665,7 @@ pub fn values_at(cells: &[CellRecord], ds: &str, level: u8, variant: &str, metri
 pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design: &serde_json::Value) -> Vec<String> {
     let mut out: Vec<String> = smoke_test(design).into_iter().collect();
     let epochs = cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
-    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after the first (and only) epoch".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after the last epoch ({epochs})"))] };
+    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after the first (and only) epoch".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after the last epoch ({})", last_epochs(cells)))] };
     for (ds, level) in dataset_levels(cells, |c| (&c.dataset, c.level)) {
         for (at, when) in &ats {
             for (metric, what, pct) in [("test_loss", "test loss", false), ("test_acc", "test accuracy", true)] {
@@ -748,6 +748,26 @@ pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design
     out
 }
 
+/// The cells' last epochs for a sentence: `3`, or `50 or 100, by protocol` when the cells' horizons
+/// differ (the `final` preset: each protocol's own).
+pub fn last_epochs(cells: &[CellRecord]) -> String {
+    let mut by: Vec<(usize, String)> = cells.iter().map(|c| (c.epochs.len(), c.config.get("protocol").and_then(|p| p.as_str()).unwrap_or("?").to_string())).collect();
+    by.sort();
+    by.dedup();
+    let lens: Vec<usize> = {
+        let mut v: Vec<usize> = by.iter().map(|b| b.0).collect();
+        v.dedup();
+        v
+    };
+    match lens.as_slice() {
+        [one] => one.to_string(),
+        _ => {
+            let parts: Vec<String> = by.iter().map(|(e, p)| format!("{e} for the {p} protocol")).collect();
+            parts.join(", ")
+        }
+    }
+}
+
 /// How far a factor moves an anchor, as a fraction `r` of the gap towards the other anchor: a
 /// percentage while it is a share of the gap (|r| ≤ 3), else a multiple, with the direction,
 /// since an effect many times the gap (a diverging variant) is no share of it.
@@ -814,7 +834,7 @@ pub fn established(r: &StudyReport) -> Vec<String> {
     use crate::stats::verdict::Verdict;
     let mut out = Vec::new();
     let epochs = r.cells.iter().map(|c| c.epochs.len()).max().unwrap_or(0);
-    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after epoch 1 (the only one)".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after epoch {epochs}"))] };
+    let ats: Vec<(&str, String)> = if epochs <= 1 { vec![("first", "after epoch 1 (the only one)".to_string())] } else { vec![("first", "after epoch 1".to_string()), ("final", format!("after the last epoch ({})", last_epochs(&r.cells)))] };
     for (ds, level) in dataset_levels(&r.cells, |c| (&c.dataset, c.level)) {
         for (at, when) in &ats {
             let mut yes = Vec::new();
@@ -1187,7 +1207,9 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
             log.map(|l| format!(" (authors' {fw}: {} distinct runs{})", l.runs, if l.duplicates.is_empty() { String::new() } else { format!("; byte-identical copies counted once: {}", l.duplicates.iter().map(|d| format!("`{d}`")).collect::<Vec<_>>().join(", ")) })).unwrap_or_else(|| format!(" (no authors' {fw} log for this dataset and level)"))
         ));
         let n = g.metrics.get("test_loss").map_or(0, |s| s.mean.len());
-        for e in 0..n {
+        // Long runs: the first epochs, then every tenth.
+        let shown: Vec<usize> = (0..n).filter(|&e| n <= 12 || e < 3 || (e + 1) % 10 == 0 || e + 1 == n).collect();
+        for e in shown {
             let c = |m: &str, pct: bool| {
                 let sr = &g.metrics[m];
                 let k = if pct { 100.0 } else { 1.0 };
