@@ -104,7 +104,7 @@ fn effects_pair_by_seed_and_the_conclusion_names_the_factor() {
     assert!(c[2].contains("No effect within a ratio of 1.1: `train_acc` (does not act here)") && c[2].contains("Inconclusive: `init` (from the torch anchor ×0.99"), "{}", c[2]);
     assert!(c[2].contains("The paper's conjecture (the gap is initialisation) is not supported here: `param_dtype` moves it, while `init`'s effect is inconclusive"), "{}", c[2]);
     // Accuracy: the constant loss shift is a constant accuracy shift of −1/3, no spread at all.
-    assert!(c[3].contains("Moves it: `param_dtype` (from the torch anchor -33.33 pt [-33.33, -33.33], p_Holm < 1e-6)"), "{}", c[3]);
+    assert!(c[3].contains("Moves it: `param_dtype` (from the torch anchor -33.33 pt [-33.33, -33.33], p_Holm < 1e-6, moves it)"), "{}", c[3]);
     assert!(c[0].starts_with("fashion-mnist, level 2, after epoch 1, test loss"), "{}", c[0]);
     // Drift aggregates: the variant with real parameters stays unitary.
     let g = r.groups.iter().find(|g| g.variant == "torch+param_dtype").unwrap();
