@@ -26,9 +26,9 @@
 //!
 //! A difference within [`ROUNDING`] of zero (float32 values on both sides) is taken as zero.
 //!
-//! **Verdicts** ([`crate::stats::verdict`]): every row of the report (every dataset, level,
-//! anchor, epoch and metric, train metrics included) is one member of one family; Holm adjusts
-//! its two-sided p-values and, separately, its equivalence p-values against the metric's margin
+//! **Verdicts** ([`crate::stats::verdict`]): the test-metric rows of the report (every dataset,
+//! level, anchor and epoch compared) are one family, the train-metric rows another; Holm adjusts
+//! each family's two-sided p-values and, separately, its equivalence p-values against the metric's margin
 //! (accuracy ±1 point, loss ±10% of the authors' mean). A row is **reproduced** when the
 //! adjusted equivalence p is ≤ 0.025 (alone: the 95% interval inside the margin), **differs**
 //! when the adjusted two-sided p is ≤ 0.05, and **inconclusive** otherwise; **no test** when a
@@ -129,9 +129,15 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
             }
         }
     }
-    for (c, d) in out.iter_mut().zip(decide(&family)) {
-        c.verdict = d.map_or(Verdict::Untested, |d| d.verdict).reproduction().into();
-        c.decision = d;
+    // Two families, as for the effects: the test metrics (what a row's verdict rests on) and the
+    // train metrics (reported beside them).
+    for test in [true, false] {
+        let idx: Vec<usize> = (0..out.len()).filter(|&i| out[i].metric.starts_with("test_") == test).collect();
+        let decided = decide(&idx.iter().map(|&i| family[i]).collect::<Vec<_>>());
+        for (&i, d) in idx.iter().zip(decided) {
+            out[i].verdict = d.map_or(Verdict::Untested, |d| d.verdict).reproduction().into();
+            out[i].decision = d;
+        }
     }
     out
 }
@@ -216,9 +222,9 @@ pub fn summary(cs: &[Comparison]) -> Option<String> {
             format!("{ds} level {l} {a} anchor, epoch {e} ({})", what.join(", "))
         })
         .collect();
-    let tests = cs.iter().filter(|c| c.decision.is_some()).count();
+    let tests = cs.iter().filter(|c| c.decision.is_some() && c.metric.starts_with("test_")).count();
     let mut s = format!(
-        "Of {} dataset × level × anchor × epoch rows, the anchors **reproduce** the authors' runs (test accuracy within ±1 point and test loss within ±10% of theirs, by equivalence tests Holm-adjusted over the report's {tests} tests) in {}, **differ** in {}, and are **inconclusive** in {}",
+        "Of {} dataset × level × anchor × epoch rows, the anchors **reproduce** the authors' runs (test accuracy within ±1 point and test loss within ±10% of theirs, by equivalence tests Holm-adjusted over the report's {tests} test-metric tests) in {}, **differ** in {}, and are **inconclusive** in {}",
         verdicts.len(),
         count("reproduced"),
         count("differs"),
@@ -250,7 +256,7 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
         s.push_str("No anchor cell has an authors' log or a paper table at the same dataset, level and epoch.\n\n");
         return s;
     }
-    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: their per-epoch logs where they exist (every distinct log; byte-identical copies counted once), by Welch's test of the difference of means (Welch–Satterthwaite df), else the paper's tables (a mean of 5 runs: their spread taken to be ours, `se = s·√(1/n + 1/m)`). **reproduced**: the difference lies within the margin (accuracy ±1 point: under half the smallest final PyTorch–JAX accuracy gap the paper reports; loss ±10% of theirs: their loss gaps are factors), by two one-sided tests, Holm-adjusted over every row below, each side at 0.025 (one test alone: its 95% interval inside the margin). **differs**: the Holm-adjusted two-sided p ≤ 0.05. **inconclusive**: neither; an interval that contains 0 is not a reproduction. Intervals are unadjusted 95%. Accuracies in %, differences in points.\n\n");
+    s.push_str("Each anchor's seeds against the authors' runs of the same framework at the same epoch: their per-epoch logs where they exist (every distinct log; byte-identical copies counted once), by Welch's test of the difference of means (Welch–Satterthwaite df), else the paper's tables (a mean of 5 runs: their spread taken to be ours, `se = s·√(1/n + 1/m)`). **reproduced**: the difference lies within the margin (accuracy ±1 point: under half the smallest final PyTorch–JAX accuracy gap the paper reports; loss ±10% of theirs: their loss gaps are factors), by two one-sided tests, Holm-adjusted over every test-metric row below (the train metrics are a family of their own), each side at 0.025 (one test alone: its 95% interval inside the margin). **differs**: the Holm-adjusted two-sided p ≤ 0.05. **inconclusive**: neither; an interval that contains 0 is not a reproduction. Intervals are unadjusted 95%. Accuracies in %, differences in points.\n\n");
     if let Some(line) = summary(cs) {
         s.push_str(&format!("{line}\n\n"));
     }
@@ -270,7 +276,7 @@ pub fn markdown(cs: &[Comparison], r: &StudyReport) -> String {
             summary_verdict(&here)
         ));
     }
-    s.push_str("\nEvery test of the family, train metrics included (train metrics are the mean over the epoch's batches, before or after each update as the anchor's framework logs them); p is the two-sided p of no difference, p≈ the equivalence (TOST) p against the margin, each raw and Holm-adjusted:\n\n| dataset | level | anchor | epoch | metric | ours | theirs | ours − theirs [95%] | margin | p (raw / Holm) | p≈ (raw / Holm) | method | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\nEvery test: the test metrics (one family) and the train metrics (another; the mean over the epoch's batches, before or after each update as the anchor's framework logs them); p is the two-sided p of no difference, p≈ the equivalence (TOST) p against the margin, each raw and Holm-adjusted:\n\n| dataset | level | anchor | epoch | metric | ours | theirs | ours − theirs [95%] | margin | p (raw / Holm) | p≈ (raw / Holm) | method | verdict |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in cs {
         let pct = c.metric.ends_with("acc");
         let k = if pct { 100.0 } else { 1.0 };

@@ -721,9 +721,12 @@ pub fn conclusion(effects: &[Effect], gaps: &[Gap], cells: &[CellRecord], design
                     let parts: Vec<String> = unsure.iter().map(|f| format!("`{f}` ({})", describe(f))).collect();
                     s.push_str(&format!("Inconclusive: {}. ", parts.join("; ")));
                 }
+                let no_gap = gaps.iter().find(|g| g.dataset == ds && g.level == level && g.metric == metric && &g.at == at).is_some_and(|g| g.decision.is_some_and(|d| d.verdict == crate::stats::verdict::Verdict::Equivalent));
                 if factors.iter().any(|f| f == "init") {
                     let init = of("init");
-                    let verdict = if init.iter().all(|e| e.identical) {
+                    let verdict = if no_gap {
+                        "has nothing to explain here: the anchors agree within the margin".to_string()
+                    } else if init.iter().all(|e| e.identical) {
                         "cannot be tested here: `init` does not act at this level".to_string()
                     } else if moves.first().map(String::as_str) == Some("init") {
                         "holds here: `init` moves it most".to_string()
