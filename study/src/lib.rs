@@ -848,26 +848,33 @@ fi
 }
 
 /// CPU seconds per training image and epoch (testing included) of a full-data cell, by level,
-/// parameter dtype and batch: the medians of the `first-epoch` cells' wall seconds per training
-/// image (revision 21e4904f5261, one thread a cell, two cells at a time on the 2-core reference
-/// machine; 153 cells). The fallback of [`estimate`] where a study folder has no finished cell
-/// of that kind, and the weights of `qcreep study`'s progress bar.
+/// parameter dtype and batch, measured on 2026-12-22 on the 2-core reference machine (one thread
+/// a cell, two cells at a time) by the binary of revision b4e1874950c9:
+///
+/// - levels 0 and 1: the medians of the `final` preset's cells' `cpu_seconds` per training image
+///   and epoch (Fashion-MNIST and MNIST; CIFAR-10's three-channel images cost 1.1–1.5× these);
+/// - level 2: one epoch on 6,000 Fashion-MNIST training images scored on 2,000 test images
+///   (`qcreep train --level 2 --protocol P --param-dtype D --epochs 1 --limit-train 6000
+///   --limit-test 2000`, CPU time by `/usr/bin/time`), scaled to a full epoch's 60,000 + 10,000 with
+///   the test pass at a third of a training image; complex parameters cost more once they drift
+///   (the general eigensolver, then Taylor), so theirs is a first-epoch floor.
+///
+/// The fallback of [`estimate`] where a study folder has no finished cell of that kind, and the
+/// weights of `qcreep study`'s progress bar.
 pub fn default_rate(level: u8, param_dtype: &str, batch: usize) -> f64 {
     match (level, param_dtype == "complex", batch >= 1000) {
-        (0, true, false) => 8.6e-5,
-        (0, true, true) => 2.4e-5,
-        (0, false, false) => 9.0e-5,
-        (0, false, true) => 2.6e-5,
-        (1, true, false) => 1.7e-4,
-        (1, true, true) => 4.6e-5,
-        (1, false, false) => 1.4e-4,
-        (1, false, true) => 6.7e-5,
-        // Level 2: complex parameters take the Taylor fallback once they drift; the
-        // jax protocol scores each batch again after its update.
-        (_, true, false) => 4.7e-3,
-        (_, true, true) => 3.7e-3,
-        (_, false, false) => 3.0e-3,
-        (_, false, true) => 6.2e-3,
+        (0, true, false) => 1.4e-5,
+        (0, true, true) => 5.8e-6,
+        (0, false, false) => 1.7e-5,
+        (0, false, true) => 6.3e-6,
+        (1, true, false) => 8.2e-5,
+        (1, true, true) => 2.6e-5,
+        (1, false, false) => 2.9e-5,
+        (1, false, true) => 9.9e-6,
+        (_, true, false) => 1.9e-3,
+        (_, true, true) => 2.4e-3,
+        (_, false, false) => 1.4e-3,
+        (_, false, true) => 2.2e-3,
     }
 }
 
