@@ -274,9 +274,10 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             }
             std::fs::read_to_string(dir.work(i).join("progress.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).and_then(|v| v["epochs"].as_array().map(Vec::len)).unwrap_or(0)
         };
-        let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "epochs_reached": reached(c.index), "config": spec.config(c) })).collect();
-        for c in cells.iter().filter(|c| !dir.cell(c.index).exists() && reached(c.index) > 0) {
-            eprintln!("cell {} ({}): unfinished, {} of {} epochs checkpointed", c.index, c.id, reached(c.index), spec.config(c).epochs);
+        let reached: Vec<usize> = cells.iter().map(|c| reached(c.index)).collect();
+        let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "epochs_reached": reached[c.index], "config": spec.config(c) })).collect();
+        for c in cells.iter().filter(|c| !dir.cell(c.index).exists() && reached[c.index] > 0) {
+            eprintln!("cell {} ({}): unfinished, {} of {} epochs checkpointed", c.index, c.id, reached[c.index], spec.config(c).epochs);
         }
         // Measured cell costs from --out when it holds this study, else the built-in rates.
         let done = match dir.read_design() {

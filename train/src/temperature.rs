@@ -15,6 +15,7 @@
 //! cannot: a scale trained with the network changes the gradients and so the features, and a
 //! post-hoc scale leaves the ranking of the logits (the accuracy) almost as it was.
 //! Test: `fit_recovers_a_known_scale` below (synthetic masses drawn from a known `(s, b)`).
+use qcreep_backends::loss::{argmax, cross_entropy_host};
 
 /// A fitted readout scale and biases.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,19 +30,16 @@ pub struct Fit {
     pub iterations: usize,
 }
 
+/// The logits `z = s·p + b` (rows of `k` masses, one per image).
+fn logits(p: &[f64], scale: f64, bias: &[f64]) -> Vec<f64> {
+    p.chunks(bias.len()).flat_map(|row| row.iter().zip(bias).map(|(p, b)| scale * p + b).collect::<Vec<f64>>()).collect()
+}
+
 /// Mean cross-entropy and accuracy of `z = s·p + b` (rows of `k` masses, one per image).
 pub fn score(p: &[f64], labels: &[usize], scale: f64, bias: &[f64]) -> (f64, f64) {
-    let k = bias.len();
-    let (mut loss, mut ok) = (0.0, 0usize);
-    for (i, &y) in labels.iter().enumerate() {
-        let z: Vec<f64> = (0..k).map(|j| scale * p[i * k + j] + bias[j]).collect();
-        let m = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        loss += m + z.iter().map(|v| (v - m).exp()).sum::<f64>().ln() - z[y];
-        let arg = (0..k).fold(0, |a, j| if z[j] > z[a] { j } else { a });
-        ok += usize::from(arg == y);
-    }
-    let n = labels.len().max(1) as f64;
-    (loss / n, ok as f64 / n)
+    let z = logits(p, scale, bias);
+    let ok = z.chunks(bias.len()).zip(labels).filter(|(row, y)| argmax(row) == **y).count();
+    (cross_entropy_host(&z, labels).0, ok as f64 / labels.len().max(1) as f64)
 }
 
 /// The least-cross-entropy `(s, b)` for masses `p` (module docs), from `s = 1` and `bias0`.
@@ -57,16 +55,14 @@ pub fn fit(p: &[f64], labels: &[usize], bias0: &[f64]) -> Fit {
         // Gradient and Hessian of the mean loss in θ = (s, b): J_i = [p_i | I], H_z = diag(π) − ππᵀ.
         let mut g = vec![0.0; d];
         let mut h = vec![0.0; d * d];
+        // ∂ℓ/∂z of the mean loss is (π − e_y)/n: the softmax π comes back from it.
+        let (_, grad_z) = cross_entropy_host(&logits(p, theta[0], &theta[1..]), labels);
         for (i, &y) in labels.iter().enumerate() {
             let pi = &p[i * k..(i + 1) * k];
-            let z: Vec<f64> = (0..k).map(|j| theta[0] * pi[j] + theta[1 + j]).collect();
-            let m = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let e: Vec<f64> = z.iter().map(|v| (v - m).exp()).collect();
-            let sum: f64 = e.iter().sum();
-            let pr: Vec<f64> = e.iter().map(|v| v / sum).collect();
+            let gz: Vec<f64> = grad_z[i * k..(i + 1) * k].iter().map(|g| g * n).collect();
+            let pr: Vec<f64> = gz.iter().enumerate().map(|(j, g)| g + f64::from(u8::from(j == y))).collect();
             // Row a of J: a = 0 → p, a = 1 + j → e_j.
             let jz = |a: usize, j: usize| if a == 0 { pi[j] } else { f64::from(u8::from(a - 1 == j)) };
-            let gz: Vec<f64> = (0..k).map(|j| pr[j] - f64::from(u8::from(j == y))).collect();
             let mean_p: f64 = (0..k).map(|j| pr[j] * pi[j]).sum();
             for a in 0..d {
                 g[a] += (0..k).map(|j| jz(a, j) * gz[j]).sum::<f64>();
