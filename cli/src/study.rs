@@ -104,6 +104,11 @@ enum StudyCmd {
         /// protocols' batches differ, 200 against 1000).
         #[arg(long, value_enum, default_value = "epochs")]
         x_axis: XAxisArg,
+        /// Copy each unfinished cell's last epoch checkpoint and progress file to
+        /// OUT/work/NNNN/, so that a committed report can be continued on another machine
+        /// (`qcreep study restore OUT/study.json --out DIR` puts them back).
+        #[arg(long)]
+        with_checkpoints: bool,
     },
     /// Rebuild a study folder from a collected study.json (a committed report): design.json and
     /// one cell record per cell, so that `collect` re-derives the reports and `--resume` trains
@@ -232,6 +237,9 @@ fn print_conclusion(c: &study::Collected, out: &Path) {
     for s in &r.conclusion {
         println!("- {s}");
     }
+    for p in &r.in_progress {
+        println!("- in progress (in no statistic): {} at epoch {} of {}", p.id, p.epochs.len(), p.epochs_planned);
+    }
     for s in &c.skipped_logs {
         eprintln!("warning: authors' log skipped: {s}");
     }
@@ -246,16 +254,22 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         return checkpoints(folder, json, markdown, data, limit, temperature.then_some(temperature_train), device, dtype);
     }
     if let Some(StudyCmd::Restore { study_json, out }) = &args.cmd {
-        let n = study::restore(study_json, out)?;
-        println!("{}: {n} cells restored from {}; `qcreep study collect {}` writes the reports, `qcreep study --out {} --resume` trains the rest", out.display(), study_json.display(), out.display(), out.display());
+        let r = study::restore(study_json, out)?;
+        let resumable = if r.resumable.is_empty() {
+            String::new()
+        } else {
+            format!(" and {} unfinished with their last checkpoint ({})", r.resumable.len(), r.resumable.iter().map(|(i, e)| format!("cell {i} at epoch {e}")).collect::<Vec<_>>().join(", "))
+        };
+        println!("{}: {} cells restored{resumable} from {}; `qcreep study collect {}` writes the reports, `qcreep study --out {} --resume` trains the rest", out.display(), r.cells, study_json.display(), out.display(), out.display());
         return Ok(ExitCode::SUCCESS);
     }
-    if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis }) = args.cmd {
+    if let Some(StudyCmd::Collect { dirs, out, fixtures: fx, x_axis, with_checkpoints }) = args.cmd {
         let axis: qcreep_reports::plot::XAxis = x_axis.into();
         let out = out.unwrap_or_else(|| dirs[0].clone());
         let command = format!("qcreep study collect {}", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(" "));
         let command = if x_axis == XAxisArg::Epochs { command } else { format!("{command} --x-axis {}", axis.name()) };
-        let c = study::collect(&dirs, &out, fixtures(fx).as_deref(), &command, axis)?;
+        let command = if with_checkpoints { format!("{command} --with-checkpoints") } else { command };
+        let c = study::collect_with(&dirs, &out, fixtures(fx).as_deref(), &command, axis, with_checkpoints)?;
         print_conclusion(&c, &out);
         if !c.report.missing.is_empty() {
             eprintln!("qcreep: {} planned cells have no result (first: {})", c.report.missing.len(), c.report.missing[0]);
@@ -406,8 +420,13 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             line(&bar, format!("     {}: took over a stale claim of {}", cell.id, h.describe()));
         }
         bar.set_prefix(format!("cell {}/{}", finished + 1, cells.len()));
+        let mut said_resumed = false;
         let r = study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
             held.beat();
+            if p.resumed_from > 0 && !said_resumed {
+                said_resumed = true;
+                line(&bar, format!("     {}: resumed from epoch {} of {} (its checkpoint)", cell.id, p.resumed_from, p.epochs));
+            }
             let frac = ((p.epoch - 1) as f64 + p.step as f64 / p.steps.max(1) as f64) / p.epochs.max(1) as f64;
             bar.set_position(base + (frac * w as f64) as u64);
             bar.set_message(format!("{} epoch {}/{} step {}/{}", cell.id, p.epoch, p.epochs, p.step, p.steps));

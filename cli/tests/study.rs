@@ -127,7 +127,8 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
     let b = root.join("b");
     let mut child = bin().args(["study", "--preset", t, "--out", b.to_str().unwrap()]).env("QCREEP_FIXTURES", "/nonexistent").stderr(std::process::Stdio::null()).spawn().unwrap();
     let start = Instant::now();
-    let ckpt = b.join("work/0009/checkpoint.npz");
+    // progress.json is written after the checkpoint: once it exists, epoch 1 of cell 9 is saved.
+    let ckpt = b.join("work/0009/progress.json");
     while !ckpt.exists() {
         assert!(start.elapsed() < Duration::from_secs(600), "no checkpoint of cell 9 after 10 minutes");
         assert!(child.try_wait().unwrap().is_none(), "the study finished before it could be killed");
@@ -136,6 +137,28 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     assert!(!b.join("study.json").exists() && b.join("cells/0008.json").exists() && !b.join("cells/0015.json").exists(), "killed in the middle of the study");
+    // The unfinished cell is reported as in progress (and in no statistic), its checkpoint
+    // copied beside the report; a folder restored from that report resumes it on another
+    // machine and ends with the uninterrupted study.json.
+    let bk = root.join("b-report");
+    let o = study(&["collect", b.to_str().unwrap(), "--out", bk.to_str().unwrap(), "--with-checkpoints"]);
+    assert_eq!(o.status.code(), Some(1), "collect with cells missing exits 1: {}", String::from_utf8_lossy(&o.stderr));
+    let partial: serde_json::Value = serde_json::from_str(&read(&bk.join("study.json"))).unwrap();
+    let running = partial["in_progress"].as_array().cloned().unwrap_or_default();
+    assert_eq!(running.len(), 1, "one cell in progress: {running:?}");
+    assert_eq!((running[0]["index"].as_u64(), running[0]["epochs"].as_array().map(Vec::len), running[0]["epochs_planned"].as_u64()), (Some(9), Some(1), Some(2)));
+    assert_eq!(partial["cells_done"].as_u64(), Some(9), "the unfinished cell is not among the cells");
+    let md = read(&bk.join("report.md"));
+    assert!(md.contains("## Cells in progress (in no statistic)") && md.contains("| `fashion-mnist/level2/torch/seed2` | 1 of 2 |"), "report.md on the running cell:\n{md}");
+    assert!(bk.join("work/0009/checkpoint.npz").exists() && bk.join("work/0009/progress.json").exists(), "--with-checkpoints copies the work folder");
+    let moved = root.join("b-moved");
+    let o = study(&["restore", bk.join("study.json").to_str().unwrap(), "--out", moved.to_str().unwrap()]);
+    ok(&o, "restore of a report with a cell in progress");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("cell 9 at epoch 1"), "{}", String::from_utf8_lossy(&o.stdout));
+    let o = study(&["--out", moved.to_str().unwrap(), "--resume"]);
+    ok(&o, "--resume of the restored folder");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("from epoch 1") || String::from_utf8_lossy(&o.stdout).contains("from epoch 1"), "the restored cell resumes from its checkpoint:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read(&moved.join("study.json")), study_a, "restored from a report with a checkpoint and resumed: the uninterrupted study.json");
     let o = study(&["--preset", t, "--out", b.to_str().unwrap(), "--resume"]);
     ok(&o, "--resume after kill -9");
     assert_eq!(read(&b.join("study.json")), study_a, "study.json after kill -9 + --resume equals the uninterrupted one");

@@ -89,7 +89,10 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                 let (theirs, test) = if let Some(x) = from_log {
                     let (tm, ts) = mean_std(&x);
                     let theirs = Side { source: format!("authors' {fw} logs"), n: x.len(), mean: tm, std: (x.len() > 1).then_some(ts) };
-                    (theirs, welch(ours, (tm, ts, x.len())).or_else(|| equal_spread(ours, tm, x.len())))
+                    // One run of ours against several of theirs: their spread taken as ours, the
+                    // same t as below with the sides swapped (a prediction interval for one run).
+                    let one_of_ours = || (v.len() == 1).then(|| equal_spread((tm, ts, x.len()), om, 1)).flatten().map(|t| TTest { estimate: -t.estimate, ..t });
+                    (theirs, welch(ours, (tm, ts, x.len())).or_else(|| equal_spread(ours, tm, x.len())).or_else(one_of_ours))
                 } else if let Some((label, tv, std)) = paper_value(paper, &g.dataset, g.level, &g.anchor, m, epoch, last_epoch) {
                     match std {
                         Some((sd, std_label)) => (Side { source: format!("{label} and {std_label}"), n: 5, mean: tv, std: Some(sd) }, welch(ours, (tv, sd, 5))),
@@ -106,6 +109,7 @@ pub fn compare(r: &StudyReport, logs: &[AuthorLog], paper: &PaperTables) -> Vec<
                 });
                 let method = match test {
                     Some(t) if t.method == crate::stats::Method::Welch => format!("Welch (df {:.1})", t.df),
+                    Some(t) if v.len() == 1 => format!("t (df {:.0}), one run of ours, their spread taken as its", t.df),
                     Some(t) => format!("t (df {:.0}), their spread taken as ours: {}", t.df, if theirs.std.is_none() && theirs.source.starts_with("tab:") { "the table prints a mean of 5 runs" } else { "a single run of theirs" }),
                     None => "one run on each side".into(),
                 };
@@ -330,5 +334,25 @@ mod tests {
         assert_eq!(summary_verdict(&cs.iter().filter(|c| c.level == 0).chain(std::iter::once(&cs[4])).collect::<Vec<_>>()), "reproduced");
         assert_eq!(summary_verdict(&[&cs[0], &cs[3]]), "inconclusive");
         assert!(summary(&[]).is_none());
+    }
+
+    /// One seed of ours against m = 3 of theirs: the two-sample t with their spread taken as ours,
+    /// `(x − ȳ) / (s_y √(1 + 1/m))` on m − 1 df: the prediction interval of one new run.
+    #[test]
+    fn one_run_of_ours_is_judged_by_their_spread() {
+        use crate::study::{DriftRecord, EpochRecord, InProgress};
+        let epoch = |acc: f64| EpochRecord { epoch: 1, train_loss: 1.0, test_loss: 1.0, train_acc: acc, test_acc: acc, drift: DriftRecord::default(), readout: None };
+        let ours = InProgress { index: 0, id: "mnist/level0/torch/seed1".into(), dataset: "mnist".into(), level: 0, variant: "torch".into(), anchor: "torch".into(), factor: None, seed: 1, epochs_planned: 1, initial_drift: DriftRecord::default(), epochs: vec![epoch(0.90)] };
+        let r = crate::study::build("one", serde_json::json!({}), &[ours.id.clone()], vec![ours.as_record()]);
+        let theirs = [0.91, 0.92, 0.93];
+        let per_run = ["test_acc", "train_acc"].iter().map(|m| (m.to_string(), theirs.iter().map(|&a| vec![a]).collect())).collect();
+        let logs = vec![AuthorLog { framework: "pytorch".into(), dataset: "mnist".into(), level: 0, runs: 3, duplicates: Vec::new(), per_run }];
+        let cs = compare(&r, &logs, &PaperTables::bundled().unwrap());
+        let c = cs.iter().find(|c| c.metric == "test_acc").expect("a test-accuracy row");
+        assert!(c.method.contains("one run of ours"), "{}", c.method);
+        // ȳ = 0.92, s_y = 0.01, se = 0.01·√(4/3), t(0.975, 2) = 4.302653.
+        let half = 4.302652729911275 * 0.01 * (4.0f64 / 3.0).sqrt();
+        let (lo, hi) = c.ci.expect("an interval");
+        assert!((c.diff + 0.02).abs() < 1e-12 && (lo - (-0.02 - half)).abs() < 1e-9 && (hi - (-0.02 + half)).abs() < 1e-9, "{c:?}");
     }
 }

@@ -42,8 +42,12 @@
 //!   "reproduction": [ { "dataset", "level", "anchor", "epoch", "metric",
 //!                       "ours": { "source", "n", "mean", "std" }, "theirs": { … },
 //!                       "diff", "ci": [lo, hi] | null, "method", "margin": f64 | null,
-//!                       "decision": Decision | null, "verdict" } ] }
+//!                       "decision": Decision | null, "verdict" } ],
 //!                       // the anchors against the authors' runs (crate::reproduce)
+//!   "in_progress": [ { "index", "id", "dataset", "level", "variant", "anchor", "factor",
+//!                      "seed", "epochs_planned", "initial_drift", "epochs": [ … ] } ] }
+//!                       // optional: planned cells not finished, their checkpointed epochs
+//!                       // (DIR/work/NNNN/progress.json); they enter no statistic
 //! Decision = { "p", "p_adj", "p_equiv", "p_equiv_adj", "margin",
 //!              "verdict": "equivalent" | "differs" | "inconclusive" }   // crate::stats::verdict
 //! ```
@@ -180,6 +184,60 @@ pub struct CellRecord {
     /// out of `study.json`; absent in cells run before it was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cpu_seconds: Option<f64>,
+}
+
+/// A planned cell that has not finished: the epochs it has checkpointed so far (module docs).
+/// It enters no statistic: a cell's numbers are compared only at the horizon it was planned for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InProgress {
+    /// Position in the plan.
+    pub index: usize,
+    /// Stable identity.
+    pub id: String,
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// Variant name.
+    pub variant: String,
+    /// Its anchor.
+    pub anchor: String,
+    /// The flipped factor (`None` for an anchor).
+    pub factor: Option<String>,
+    /// Seed.
+    pub seed: u64,
+    /// The epochs the cell is planned to run.
+    pub epochs_planned: usize,
+    /// Drift of the initial parameters.
+    pub initial_drift: DriftRecord,
+    /// Metrics after each epoch reached.
+    pub epochs: Vec<EpochRecord>,
+}
+
+impl InProgress {
+    /// As a cell record (no configuration, data or revision), for the plots, which draw what a
+    /// cell has reached.
+    pub fn as_record(&self) -> CellRecord {
+        CellRecord {
+            schema: CELL_SCHEMA.into(),
+            study: String::new(),
+            revision: String::new(),
+            index: self.index,
+            id: self.id.clone(),
+            dataset: self.dataset.clone(),
+            level: self.level,
+            variant: self.variant.clone(),
+            anchor: self.anchor.clone(),
+            factor: self.factor.clone(),
+            seed: self.seed,
+            config: serde_json::Value::Null,
+            data: serde_json::Value::Null,
+            initial_drift: self.initial_drift,
+            epochs: self.epochs.clone(),
+            seconds: None,
+            cpu_seconds: None,
+        }
+    }
 }
 
 /// Mean and sample standard deviation per epoch.
@@ -390,6 +448,10 @@ pub struct StudyReport {
     /// study or when the collect had no fixtures.
     #[serde(default)]
     pub reproduction: Vec<Comparison>,
+    /// Planned cells that have checkpointed some epochs but not finished, by index (absent in
+    /// files written before 2026-12-22's third session: none were recorded).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub in_progress: Vec<InProgress>,
 }
 
 fn group_key(c: &CellRecord) -> (String, u8, String) {
@@ -935,6 +997,7 @@ pub fn build(name: &str, design: serde_json::Value, planned: &[String], cells: V
         interval: INTERVAL.into(),
         cells,
         reproduction: Vec::new(),
+        in_progress: Vec::new(),
     }
 }
 
@@ -1071,7 +1134,84 @@ pub fn horizon_sentence(r: &StudyReport) -> String {
     } else {
         format!("{at_paper} of {} cells at the paper's horizon (torch protocol 50 epochs, jax 100)", r.cells.len())
     };
-    format!("Horizon: {} ({}).", horizon, epochs.join(", "))
+    let running = if r.in_progress.is_empty() {
+        String::new()
+    } else {
+        let reached: Vec<String> = r.in_progress.iter().map(|c| format!("{} of {}", c.epochs.len(), c.epochs_planned)).collect();
+        format!(" Still running, and in no statistic: {} more planned cell{} (epochs reached: {}); see \"Cells in progress\".", r.in_progress.len(), if r.in_progress.len() == 1 { "" } else { "s" }, reached.join(", "))
+    };
+    let epochs = if epochs.is_empty() { "no finished cell".to_string() } else { epochs.join(", ") };
+    format!("Horizon: {} ({}).{running}", horizon, epochs)
+}
+
+/// The section on cells still running: per cell, the last epoch it checkpointed beside the
+/// authors' runs of its anchor's framework at the same epoch (their mean and range over distinct
+/// runs). One run per cell, so no interval and no verdict. Empty when nothing is in progress.
+pub fn in_progress_markdown(r: &StudyReport, logs: &[AuthorLog]) -> String {
+    if r.in_progress.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "## Cells in progress (in no statistic)\n\n{} planned cell{} checkpointed some epochs but had not finished when this report was made. Each is one seed, so nothing here is a test: the row gives where the run stands at the last epoch it reached, beside the authors' runs of its anchor's framework at that same epoch (mean, and min–max over their distinct runs). `qcreep study --out DIR --resume` continues them from that epoch (`qcreep study restore` rebuilds DIR from this report where its `work/` checkpoints are committed beside it).\n\n| cell | epochs reached | test acc % | test loss | train acc % | train loss | ‖U†U − I‖_F | authors' test acc % at that epoch | authors' test loss at that epoch |\n|---|---|---|---|---|---|---|---|---|\n",
+        r.in_progress.len(),
+        if r.in_progress.len() == 1 { "" } else { "s" }
+    );
+    for c in &r.in_progress {
+        let Some(last) = c.epochs.last() else { continue };
+        let fw = if c.anchor == "torch" { "pytorch" } else { "jax" };
+        let log = logs.iter().find(|l| l.framework == fw && l.dataset == c.dataset && l.level == c.level);
+        let theirs = |m: &str, pct: bool| -> String {
+            let Some(l) = log else { return format!("no authors' {fw} log") };
+            let vals: Vec<f64> = l.per_run.get(m).map(|runs| runs.iter().filter_map(|r| r.get(last.epoch - 1).copied()).collect()).unwrap_or_default();
+            if vals.is_empty() {
+                return "—".into();
+            }
+            let k = if pct { 100.0 } else { 1.0 };
+            let (lo, hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+            if pct { format!("{:.2} ({:.2}–{:.2}, {fw} n = {})", k * mean, k * lo, k * hi, vals.len()) } else { format!("{mean:.4} ({lo:.4}–{hi:.4}, {fw} n = {})", vals.len()) }
+        };
+        let u = last.drift.unitarity.map(num).unwrap_or_else(|| "—".into());
+        s.push_str(&format!(
+            "| `{}` | {} of {} | {:.2} | {:.4} | {:.2} | {:.4} | {u} | {} | {} |\n",
+            c.id,
+            c.epochs.len(),
+            c.epochs_planned,
+            100.0 * last.test_acc,
+            last.test_loss,
+            100.0 * last.train_acc,
+            last.train_loss,
+            theirs("test_acc", true),
+            theirs("test_loss", false)
+        ));
+    }
+    s.push('\n');
+    // A variant beside its anchor's run of the same seed, at the last epoch both reached, where
+    // either is still running: one pair, so a difference without an interval.
+    let finished: Vec<CellRecord> = r.cells.clone();
+    let running: Vec<CellRecord> = r.in_progress.iter().map(InProgress::as_record).collect();
+    let all: Vec<(&CellRecord, bool)> = finished.iter().map(|c| (c, false)).chain(running.iter().map(|c| (c, true))).collect();
+    let mut pairs = Vec::new();
+    for &(v, v_running) in all.iter().filter(|(c, _)| c.factor.is_some()) {
+        let Some(&(a, a_running)) = all.iter().find(|(a, _)| a.factor.is_none() && a.variant == v.anchor && a.dataset == v.dataset && a.level == v.level && a.seed == v.seed) else { continue };
+        let k = a.epochs.len().min(v.epochs.len());
+        if !(v_running || a_running) || k == 0 {
+            continue;
+        }
+        let (ea, ev) = (&a.epochs[k - 1], &v.epochs[k - 1]);
+        pairs.push(format!(
+            "- `{}` − `{}`, {} level {}, seed {}, at epoch {k}: test accuracy {:+.2} points ({:.2}% against {:.2}%), test loss ×{:.3} ({:.4} against {:.4}), train loss ×{:.3}. One pair: no interval, no verdict.\n",
+            v.variant, a.variant, v.dataset, v.level, v.seed, 100.0 * (ev.test_acc - ea.test_acc), 100.0 * ev.test_acc, 100.0 * ea.test_acc, ev.test_loss / ea.test_loss, ev.test_loss, ea.test_loss, ev.train_loss / ea.train_loss
+        ));
+    }
+    if !pairs.is_empty() {
+        s.push_str("Each variant beside its anchor's run of the same seed, at the last epoch both reached:\n\n");
+        for p in pairs {
+            s.push_str(&p);
+        }
+        s.push('\n');
+    }
+    s
 }
 
 /// `report.md`: conclusion, `reproduction` (the section `crate::reproduce::markdown` writes), effects, the paper's tables beside ours, drift, per-epoch anchors
@@ -1111,6 +1251,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         s.push_str(&format!("- {line}\n"));
     }
     s.push_str("\nVerdicts from Holm-adjusted p-values over the report's family of test-metric effects and gaps; margins: ±1 accuracy point, a loss ratio within 1.1 (stats::verdict). \"Inconclusive\" is neither an effect nor its absence.\n\n");
+    s.push_str(&in_progress_markdown(r, logs));
     s.push_str("## Conclusion\n\n");
     for c in &r.conclusion {
         s.push_str(&format!("- {c}\n"));
@@ -1228,7 +1369,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         s.push('\n');
     }
     if !plots.is_empty() {
-        s.push_str("## Plots\n\nMean ± std bands over seeds per epoch; anchors thick, torch-side variants warm, jax-side cool; the authors' logs dashed (dark red PyTorch, dark blue JAX) where they exist.\n\n");
+        s.push_str("## Plots\n\nEvery seed a thin line, the median over seeds bold (one-epoch studies: every run a dot); each anchor solid and its variant dashed in the anchor's colour pair (Okabe–Ito); the authors' runs dashed with crosses (black PyTorch, bluish green JAX) where they exist; losses on a log axis, the level-2 floor drawn. Cells still in progress are drawn to the epoch they reached.\n\n");
         for p in plots {
             s.push_str(&format!("![{p}]({p})\n"));
         }

@@ -445,6 +445,38 @@ impl StudyDir {
     }
 }
 
+impl StudyDir {
+    /// The planned cells without a finished record that have checkpointed at least one epoch:
+    /// their `progress.json` (which must name the planned cell) by index. A progress file that
+    /// does not parse or names another cell is skipped, as `--resume` would not trust it either.
+    fn in_progress(&self, plan: &[Cell]) -> BTreeMap<usize, Partial> {
+        let mut out = BTreeMap::new();
+        for c in plan {
+            if self.cell(c.index).exists() {
+                continue;
+            }
+            let Ok(text) = std::fs::read_to_string(self.work(c.index).join("progress.json")) else { continue };
+            if let Some(p) = serde_json::from_str::<Partial>(&text).ok().filter(|p| p.id == c.id && !p.epochs.is_empty()) {
+                out.insert(c.index, p);
+            }
+        }
+        out
+    }
+}
+
+/// Copy a cell's work folder (`checkpoint.npz`, `progress.json`) from `from` to `to`, each file
+/// written atomically, so that a half-copied checkpoint is never resumed from.
+fn copy_work(from: &Path, to: &Path) -> Result<(), StudyError> {
+    let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
+    std::fs::create_dir_all(to).map_err(|e| io(to, e))?;
+    for name in ["checkpoint.npz", "progress.json"] {
+        let src = from.join(name);
+        let bytes = std::fs::read(&src).map_err(|e| io(&src, e))?;
+        qcreep_reports::write_atomic(&to.join(name), &bytes)?;
+    }
+    Ok(())
+}
+
 fn spec_difference(a: &StudySpec, b: &StudySpec) -> String {
     let (a, b) = (serde_json::to_value(a).unwrap_or_default(), serde_json::to_value(b).unwrap_or_default());
     let mut diffs = Vec::new();
@@ -499,6 +531,9 @@ pub struct CellProgress {
     pub step: usize,
     /// Steps of the epoch.
     pub steps: usize,
+    /// Epochs restored from the cell's checkpoint when it started (0: trained from its initial
+    /// parameters).
+    pub resumed_from: usize,
 }
 
 /// `progress.json` of an unfinished cell: its records so far (the checkpoint holds the rest).
@@ -555,10 +590,11 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             (t, Partial { id: cell.id.clone(), initial_drift, epochs: Vec::new(), seconds: 0.0, cpu_seconds: 0.0 })
         }
     };
+    let resumed_from = part.epochs.len();
     let (base, cpu_base, cpu_start) = (part.seconds, part.cpu_seconds, process_cpu_seconds());
     while t.epoch < cfg.epochs {
         let epochs = cfg.epochs;
-        t.run_epoch(train, test, &mut |p| progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps }))?;
+        t.run_epoch(train, test, &mut |p| progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps, resumed_from }))?;
         let e = t.epoch - 1;
         let m = &t.metrics;
         part.epochs.push(EpochRecord {
@@ -605,8 +641,10 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
 /// are not in `study.json`, so the restored records have none). Each record must be the plan's
 /// cell at its index. Then `collect` re-derives the reports (after a change of the statistics)
 /// and `--resume` trains the cells still missing, on a machine that never held the folder.
-/// Returns the number of cells restored; refuses a folder that already holds a study.
-pub fn restore(study_json: &Path, out: &Path) -> Result<usize, StudyError> {
+/// Unfinished cells whose `work/NNNN/` folder lies beside `study_json` (`collect
+/// --with-checkpoints`) are restored with it, so `--resume` continues them from the epoch they
+/// reached. Refuses a folder that already holds a study.
+pub fn restore(study_json: &Path, out: &Path) -> Result<Restored, StudyError> {
     let bad = |what: String| StudyError::Format { path: study_json.display().to_string(), what };
     let text = std::fs::read_to_string(study_json).map_err(|e| StudyError::Io { path: study_json.display().to_string(), source: e })?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
@@ -635,7 +673,28 @@ pub fn restore(study_json: &Path, out: &Path) -> Result<usize, StudyError> {
     for c in &cells {
         qcreep_reports::write_json(&dir.cell(c.index), c)?;
     }
-    Ok(cells.len())
+    // Unfinished cells whose last checkpoint was committed beside the report (`collect
+    // --with-checkpoints`): their work folders, so that `--resume` continues from that epoch.
+    let beside = StudyDir::new(study_json.parent().unwrap_or(Path::new(".")));
+    let finished: std::collections::BTreeSet<usize> = cells.iter().map(|c| c.index).collect();
+    let mut resumable = Vec::new();
+    for (i, p) in beside.in_progress(&plan) {
+        if finished.contains(&i) || !beside.work(i).join("checkpoint.npz").exists() {
+            continue;
+        }
+        copy_work(&beside.work(i), &dir.work(i))?;
+        resumable.push((i, p.epochs.len()));
+    }
+    Ok(Restored { cells: cells.len(), resumable })
+}
+
+/// What [`restore`] put back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Restored {
+    /// Finished cells.
+    pub cells: usize,
+    /// Unfinished cells restored with their last checkpoint: (index, epochs reached).
+    pub resumable: Vec<(usize, usize)>,
 }
 
 /// What [`collect`] wrote.
@@ -654,8 +713,17 @@ pub struct Collected {
 /// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere; `axis`: the plots' x-axis
 /// (epochs, optimizer steps or images seen).
 pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis) -> Result<Collected, StudyError> {
+    collect_with(dirs, out, fixtures, command, axis, false)
+}
+
+/// [`collect`], and with `keep_work` each unfinished cell's last checkpoint and progress file
+/// copied to `out/work/NNNN/` (the cell's folder in the study that has gone furthest), so that a
+/// committed report can be resumed on another machine: `restore` puts them back.
+pub fn collect_with(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis, keep_work: bool) -> Result<Collected, StudyError> {
     let mut spec: Option<(PathBuf, DesignFile)> = None;
     let mut cells: BTreeMap<usize, (PathBuf, CellRecord)> = BTreeMap::new();
+    // Unfinished cells: the folder and progress that reached the most epochs.
+    let mut running: BTreeMap<usize, (PathBuf, Partial)> = BTreeMap::new();
     for d in dirs {
         let sd = StudyDir::new(d);
         let Some(df) = sd.read_design()? else {
@@ -682,7 +750,15 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
             }
             cells.insert(i, (sd.cell(i), c));
         }
+        if let Some((_, df)) = &spec {
+            for (i, p) in sd.in_progress(&df.cells) {
+                if running.get(&i).is_none_or(|(_, q)| q.epochs.len() < p.epochs.len()) {
+                    running.insert(i, (sd.work(i), p));
+                }
+            }
+        }
     }
+    running.retain(|i, _| !cells.contains_key(i));
     let (_, df) = spec.ok_or_else(|| StudyError::Config { what: "no study folder given".into() })?;
     let planned: Vec<String> = df.cells.iter().map(|c| c.id.clone()).collect();
     let mut design = serde_json::to_value(&df.spec.design).unwrap_or_default();
@@ -691,6 +767,40 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let mut report = qcreep_reports::study::build(&df.spec.name, design, &planned, cells.into_values().map(|c| c.1).collect());
     let (logs, skipped_logs) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
     let paper = qcreep_reports::paper::PaperTables::bundled().map_err(|e| StudyError::Config { what: format!("the bundled paper tables: {e}") })?;
+    report.in_progress = running
+        .iter()
+        .filter_map(|(&i, (_, p))| {
+            let c = df.cells.get(i)?;
+            Some(qcreep_reports::study::InProgress {
+                index: i,
+                id: c.id.clone(),
+                dataset: c.dataset.clone(),
+                level: c.level,
+                variant: c.variant.name.clone(),
+                anchor: c.variant.anchor.clone(),
+                factor: c.variant.factor.clone(),
+                seed: c.seed,
+                epochs_planned: df.spec.config(c).epochs,
+                initial_drift: p.initial_drift,
+                epochs: p.epochs.clone(),
+            })
+        })
+        .collect();
+    if keep_work {
+        // A checkpoint copied by an earlier collect whose cell has finished since is stale.
+        for c in &report.cells {
+            let stale = StudyDir::new(out).work(c.index);
+            if stale.exists() {
+                std::fs::remove_dir_all(&stale).map_err(|e| StudyError::Io { path: stale.display().to_string(), source: e })?;
+            }
+        }
+        for (&i, (from, _)) in &running {
+            let to = StudyDir::new(out).work(i);
+            if std::fs::canonicalize(from).ok() != std::fs::canonicalize(&to).ok() {
+                copy_work(from, &to)?;
+            }
+        }
+    }
     report.reproduction = qcreep_reports::reproduce::compare(&report, &logs, &paper);
     if let Some(line) = qcreep_reports::reproduce::summary(&report.reproduction) {
         // After the smoke-test line (if any), before the per-gap lines.
@@ -701,14 +811,20 @@ pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
     let mut plots = Vec::new();
-    let keys = qcreep_reports::study::dataset_levels(&report.groups, |g| (&g.dataset, g.level));
+    let running_records: Vec<CellRecord> = report.in_progress.iter().map(|c| c.as_record()).collect();
+    let mut keys = qcreep_reports::study::dataset_levels(&report.groups, |g| (&g.dataset, g.level));
+    for k in qcreep_reports::study::dataset_levels(&running_records, |c| (&c.dataset, c.level)) {
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
     for (ds, level) in &keys {
         let ls: Vec<_> = logs.iter().filter(|l| &l.dataset == ds && l.level == *level).collect();
         // The anchors over the variants' seeds (when the variants have fewer seeds than the
         // anchors, as in `first-epoch`), for the factor panels.
         let variant_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_some()).map(|c| c.seed).collect();
         let anchor_seeds: std::collections::BTreeSet<u64> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level && c.factor.is_none()).map(|c| c.seed).collect();
-        let here: Vec<&CellRecord> = report.cells.iter().filter(|c| &c.dataset == ds && c.level == *level).collect();
+        let here: Vec<&CellRecord> = report.cells.iter().chain(&running_records).filter(|c| &c.dataset == ds && c.level == *level).collect();
         let paired_cells: Vec<&CellRecord> = if !variant_seeds.is_empty() && variant_seeds != anchor_seeds { here.iter().copied().filter(|c| c.factor.is_none() && variant_seeds.contains(&c.seed)).collect() } else { Vec::new() };
         // One epoch's images and batch per variant (and for the authors' runs: the full
         // training set with their protocol's batch), for the steps and images axes.
