@@ -18,8 +18,11 @@
 //! ```
 //! A cell is a pure function of its identity (seeded initialisation, shuffles and subsets, on
 //! the same device and dtype), so a cell resumed from its last epoch checkpoint, a cell rerun
-//! from scratch and a cell run on another node of the same build give the same record up to
-//! its wall time, and `study.json` leaves wall times out.
+//! from scratch and a cell run on another node of the same build and hardware give the same
+//! record up to its wall time, and `study.json` leaves wall times out. On a machine whose CPU
+//! caches differ, cells with complex parameters agree only to f32 rounding, which grows over many
+//! epochs (1e-8–5e-7 relative after one level-1 epoch, up to 0.8% in test loss after 50:
+//! `reports/study/final/README.md`); real-parameter and level-0 cells were bit-identical there.
 //!
 //! # `qcreep.study-design/1`
 //! `{ "schema", "spec": { "name", "design": Design, "device", "dtype" }, "cells": [Cell] }`.
