@@ -1145,31 +1145,37 @@ pub fn horizon_sentence(r: &StudyReport) -> String {
 }
 
 /// The section on cells still running: per cell, the last epoch it checkpointed beside the
-/// authors' runs of its anchor's framework at the same epoch (their mean and range over distinct
+/// authors' runs of both frameworks at the same epoch (its anchor's first) (their mean and range over distinct
 /// runs). One run per cell, so no interval and no verdict. Empty when nothing is in progress.
 pub fn in_progress_markdown(r: &StudyReport, logs: &[AuthorLog]) -> String {
     if r.in_progress.is_empty() {
         return String::new();
     }
     let mut s = format!(
-        "## Cells in progress (in no statistic)\n\n{} planned cell{} checkpointed some epochs but had not finished when this report was made. Each is one seed, so nothing here is a test: the row gives where the run stands at the last epoch it reached, beside the authors' runs of its anchor's framework at that same epoch (mean, and min–max over their distinct runs). `qcreep study --out DIR --resume` continues them from that epoch (`qcreep study restore` rebuilds DIR from this report where its `work/` checkpoints are committed beside it).\n\n| cell | epochs reached | test acc % | test loss | train acc % | train loss | ‖U†U − I‖_F | authors' test acc % at that epoch | authors' test loss at that epoch |\n|---|---|---|---|---|---|---|---|---|\n",
+        "## Cells in progress (in no statistic)\n\n{} planned cell{} checkpointed some epochs but had not finished when this report was made. Each is one seed, so nothing here is a test: the row gives where the run stands at the last epoch it reached, beside the authors' runs of both frameworks at that same epoch, its anchor's first (mean, and min–max over their distinct runs). `qcreep study --out DIR --resume` continues them from that epoch (`qcreep study restore` rebuilds DIR from this report where its `work/` checkpoints are committed beside it).\n\n| cell | epochs reached | test acc % | test loss | train acc % | train loss | ‖U†U − I‖_F | authors' test acc % at that epoch | authors' test loss at that epoch |\n|---|---|---|---|---|---|---|---|---|\n",
         r.in_progress.len(),
         if r.in_progress.len() == 1 { "" } else { "s" }
     );
     for c in &r.in_progress {
         let Some(last) = c.epochs.last() else { continue };
-        let fw = if c.anchor == "torch" { "pytorch" } else { "jax" };
-        let log = logs.iter().find(|l| l.framework == fw && l.dataset == c.dataset && l.level == c.level);
+        // The anchor's framework first, then the other: a variant flips one factor towards it.
+        let fws = if c.anchor == "torch" { ["pytorch", "jax"] } else { ["jax", "pytorch"] };
         let theirs = |m: &str, pct: bool| -> String {
-            let Some(l) = log else { return format!("no authors' {fw} log") };
-            let vals: Vec<f64> = l.per_run.get(m).map(|runs| runs.iter().filter_map(|r| r.get(last.epoch - 1).copied()).collect()).unwrap_or_default();
-            if vals.is_empty() {
-                return "—".into();
-            }
-            let k = if pct { 100.0 } else { 1.0 };
-            let (lo, hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
-            if pct { format!("{:.2} ({:.2}–{:.2}, {fw} n = {})", k * mean, k * lo, k * hi, vals.len()) } else { format!("{mean:.4} ({lo:.4}–{hi:.4}, {fw} n = {})", vals.len()) }
+            let parts: Vec<String> = fws
+                .iter()
+                .filter_map(|fw| {
+                    let l = logs.iter().find(|l| &l.framework == fw && l.dataset == c.dataset && l.level == c.level)?;
+                    let vals: Vec<f64> = l.per_run.get(m).map(|runs| runs.iter().filter_map(|r| r.get(last.epoch - 1).copied()).collect()).unwrap_or_default();
+                    if vals.is_empty() {
+                        return None;
+                    }
+                    let k = if pct { 100.0 } else { 1.0 };
+                    let (lo, hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                    let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+                    Some(if pct { format!("{fw} {:.2} ({:.2}–{:.2}, n = {})", k * mean, k * lo, k * hi, vals.len()) } else { format!("{fw} {mean:.4} ({lo:.4}–{hi:.4}, n = {})", vals.len()) })
+                })
+                .collect();
+            if parts.is_empty() { "no authors' log at that epoch".into() } else { parts.join("; ") }
         };
         let u = last.drift.unitarity.map(num).unwrap_or_else(|| "—".into());
         s.push_str(&format!(
