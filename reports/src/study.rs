@@ -1194,9 +1194,8 @@ pub fn in_progress_markdown(r: &StudyReport, logs: &[AuthorLog]) -> String {
     s.push('\n');
     // A variant beside its anchor's run of the same seed, at the last epoch both reached, where
     // either is still running: one pair, so a difference without an interval.
-    let finished: Vec<CellRecord> = r.cells.clone();
     let running: Vec<CellRecord> = r.in_progress.iter().map(InProgress::as_record).collect();
-    let all: Vec<(&CellRecord, bool)> = finished.iter().map(|c| (c, false)).chain(running.iter().map(|c| (c, true))).collect();
+    let all: Vec<(&CellRecord, bool)> = r.cells.iter().map(|c| (c, false)).chain(running.iter().map(|c| (c, true))).collect();
     let mut pairs = Vec::new();
     for &(v, v_running) in all.iter().filter(|(c, _)| c.factor.is_some()) {
         let Some(&(a, a_running)) = all.iter().find(|(a, _)| a.factor.is_none() && a.variant == v.anchor && a.dataset == v.dataset && a.level == v.level && a.seed == v.seed) else { continue };

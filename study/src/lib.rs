@@ -446,9 +446,7 @@ impl StudyDir {
         }
         Ok(out)
     }
-}
 
-impl StudyDir {
     /// The planned cells without a finished record that have checkpointed at least one epoch:
     /// their `progress.json` (which must name the planned cell) by index. A progress file that
     /// does not parse or names another cell is skipped, as `--resume` would not trust it either.
