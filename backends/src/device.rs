@@ -12,8 +12,16 @@ pub enum DeviceName {
     Flex,
     /// Burn's ndarray CPU backend.
     NdArray,
-    /// wgpu (Vulkan, Metal, …; on a machine without a GPU, Mesa's llvmpipe/lavapipe).
+    /// wgpu (Vulkan, Metal, …; on a machine without a GPU, Mesa's llvmpipe/lavapipe), without
+    /// Burn's kernel fusion and autotune: the build's default.
     Wgpu,
+    /// wgpu as Burn's defaults build it: `burn-fusion` over the cubecl backend, with autotune
+    /// (feature `wgpu-fusion`). Burn 0.22 has one cubecl backend per build (`burn_cubecl::Cube`
+    /// is `Fusion<CubeBackend>` under its `fusion` feature), so this device replaces [`Wgpu`]
+    /// in the build that has it: the two are gated by two builds, never one process.
+    ///
+    /// [`Wgpu`]: DeviceName::Wgpu
+    WgpuFusion,
     /// CubeCL's CPU runtime (feature `cpu`, off by default: its build downloads LLVM).
     Cpu,
     /// CUDA (feature `cuda`, off by default).
@@ -22,7 +30,7 @@ pub enum DeviceName {
 
 impl DeviceName {
     /// Every kind, in catalogue order.
-    pub const ALL: [DeviceName; 5] = [DeviceName::Flex, DeviceName::NdArray, DeviceName::Wgpu, DeviceName::Cpu, DeviceName::Cuda];
+    pub const ALL: [DeviceName; 6] = [DeviceName::Flex, DeviceName::NdArray, DeviceName::Wgpu, DeviceName::WgpuFusion, DeviceName::Cpu, DeviceName::Cuda];
 
     /// The CLI name.
     pub fn as_str(self) -> &'static str {
@@ -30,6 +38,7 @@ impl DeviceName {
             DeviceName::Flex => "flex",
             DeviceName::NdArray => "ndarray",
             DeviceName::Wgpu => "wgpu",
+            DeviceName::WgpuFusion => "wgpu-fusion",
             DeviceName::Cpu => "cpu",
             DeviceName::Cuda => "cuda",
         }
@@ -42,26 +51,45 @@ impl DeviceName {
 
     /// Whether this build includes the device.
     pub fn compiled(self) -> bool {
+        self.not_compiled_why().is_none()
+    }
+
+    /// Why this build does not include the device (how to get a build that does); `None` when
+    /// it does.
+    pub fn not_compiled_why(self) -> Option<&'static str> {
         match self {
-            DeviceName::Flex | DeviceName::NdArray | DeviceName::Wgpu => true,
-            DeviceName::Cpu => cfg!(feature = "cpu"),
-            DeviceName::Cuda => cfg!(feature = "cuda"),
+            DeviceName::Flex | DeviceName::NdArray => None,
+            DeviceName::Wgpu if cfg!(feature = "wgpu-fusion") => Some(
+                "this build has the cargo feature `wgpu-fusion`, which turns Burn's one cubecl backend into the fused one (wgpu-fusion); plain wgpu is the build without it",
+            ),
+            DeviceName::Wgpu => None,
+            DeviceName::WgpuFusion if cfg!(feature = "wgpu-fusion") => None,
+            DeviceName::WgpuFusion => Some("enable the cargo feature `wgpu-fusion` (Burn's fusion and autotune; that build has no plain wgpu)"),
+            DeviceName::Cpu if cfg!(feature = "cpu") => None,
+            DeviceName::Cpu => Some("enable the cargo feature `cpu` (its build downloads LLVM)"),
+            DeviceName::Cuda if cfg!(feature = "cuda") => None,
+            DeviceName::Cuda => Some("enable the cargo feature `cuda`"),
         }
     }
 
     /// The Burn device (not yet probed).
     pub fn device(self) -> Result<Device, BackendError> {
+        if let Some(why) = self.not_compiled_why() {
+            return Err(BackendError::NotCompiled { name: self.as_str(), why });
+        }
         #[allow(deprecated)] // burn-ndarray is deprecated upstream; qcreep still gates on it.
         match self {
             DeviceName::Flex => Ok(Device::flex()),
             DeviceName::NdArray => Ok(Device::ndarray()),
-            DeviceName::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            // The same constructor in both builds: with `wgpu-fusion`, Burn's dispatch device
+            // wraps the cubecl backend in `burn_fusion::Fusion`.
+            DeviceName::Wgpu | DeviceName::WgpuFusion => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
             #[cfg(feature = "cpu")]
             DeviceName::Cpu => Ok(Device::cpu()),
             #[cfg(feature = "cuda")]
             DeviceName::Cuda => Ok(Device::cuda(0)),
             #[allow(unreachable_patterns)]
-            other => Err(BackendError::NotCompiled { name: other.as_str() }),
+            other => Err(BackendError::NotCompiled { name: other.as_str(), why: "not compiled" }),
         }
     }
 

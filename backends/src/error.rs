@@ -14,16 +14,18 @@ pub enum BackendError {
         dtype: &'static str,
     },
     /// Unknown device name.
-    #[error("unknown device {name:?} (known: flex, ndarray, wgpu, cpu, cuda)")]
+    #[error("unknown device {name:?} (known: flex, ndarray, wgpu, wgpu-fusion, cpu, cuda)")]
     UnknownDevice {
         /// The name given.
         name: String,
     },
     /// The device kind is not compiled into this build.
-    #[error("device {name} is not compiled into this build (enable the cargo feature `{name}`)")]
+    #[error("device {name} is not compiled into this build: {why}")]
     NotCompiled {
         /// The device.
         name: &'static str,
+        /// Why, and which build has it.
+        why: &'static str,
     },
     /// The device is compiled in but cannot be opened here.
     #[error("device {name} is not available on this machine: {why}")]

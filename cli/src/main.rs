@@ -442,15 +442,15 @@ fn diff_sides(DiffArgs { run, a, b, json }: DiffArgs) -> Result<ExitCode> {
 /// `qcreep devices`.
 fn devices() -> Result<ExitCode> {
     for d in DeviceName::ALL {
-        let status = if !d.compiled() {
-            "not compiled (opt-in feature)".to_string()
+        let status = if let Some(why) = d.not_compiled_why() {
+            format!("not compiled: {why}")
         } else {
             match d.probe() {
                 Ok(dev) => format!("present (f64: {})", if dev.supports_dtype(Precision::F64.dtype()) { "yes" } else { "no" }),
                 Err(e) => format!("absent: {e}"),
             }
         };
-        println!("{:<8} {status}", d.as_str());
+        println!("{:<12} {status}", d.as_str());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -281,14 +281,10 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
     let spec = load_spec(&args, &dir)?;
     let cells = spec.plan();
     if args.plan {
-        // Epochs reached: all of a finished cell's, an unfinished one's from its last checkpoint.
-        let reached = |i: usize| -> usize {
-            if dir.cell(i).exists() {
-                return spec.config(&cells[i]).epochs;
-            }
-            std::fs::read_to_string(dir.work(i).join("progress.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).and_then(|v| v["epochs"].as_array().map(Vec::len)).unwrap_or(0)
-        };
-        let reached: Vec<usize> = cells.iter().map(|c| reached(c.index)).collect();
+        // Epochs reached: all of a finished cell's, an unfinished one's from its last checkpoint
+        // (a progress file that names another cell counts for nothing, as for `--resume`).
+        let progress = dir.progress(&cells);
+        let reached: Vec<usize> = cells.iter().map(|c| if dir.cell(c.index).exists() { spec.config(c).epochs } else { progress.get(&c.index).map_or(0, |p| p.epochs) }).collect();
         let rows: Vec<serde_json::Value> = cells.iter().map(|c| serde_json::json!({ "index": c.index, "id": c.id, "epochs_reached": reached[c.index], "config": spec.config(c) })).collect();
         for c in cells.iter().filter(|c| !dir.cell(c.index).exists() && reached[c.index] > 0) {
             eprintln!("cell {} ({}): unfinished, {} of {} epochs checkpointed", c.index, c.id, reached[c.index], spec.config(c).epochs);
@@ -298,10 +294,18 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             Ok(Some(d)) if d.spec == spec => dir.finished().unwrap_or_default(),
             _ => Default::default(),
         };
-        let est = study::estimate(&spec, &done);
+        let progress = match dir.read_design() {
+            Ok(Some(d)) if d.spec == spec => progress,
+            _ => Default::default(),
+        };
+        let est = study::estimate(&spec, &done, &progress);
         for e in &est {
-            let from = if e.measured_cells > 0 { format!("rates from {} finished cells in {}", e.measured_cells, dir.root.display()) } else { "built-in rates (qcreep_study::default_rate)".into() };
-            eprintln!("level {}: {} cells ({} finished), estimated CPU time {:.2} h in all, {:.2} h left ({from})", e.level, e.cells, e.done, e.cpu_hours, e.cpu_hours_left);
+            let from = match (e.measured_cells, e.in_progress) {
+                (0, 0) => "built-in rates (qcreep_study::default_rate)".to_string(),
+                (f, p) => format!("rates from {f} finished and {p} unfinished cells in {}, the built-in ones for kinds none ran", dir.root.display()),
+            };
+            let partial = if e.in_progress > 0 { format!(", {} in progress (their epochs done credited)", e.in_progress) } else { String::new() };
+            eprintln!("level {}: {} cells ({} finished{partial}), estimated CPU time {:.2} h in all, {:.2} h left ({from})", e.level, e.cells, e.done, e.cpu_hours, e.cpu_hours_left);
         }
         let (all, left): (f64, f64) = (est.iter().map(|e| e.cpu_hours).sum(), est.iter().map(|e| e.cpu_hours_left).sum());
         eprintln!("all levels: {:.2} CPU hours, {:.2} left (wall time: divide by the cores that run cells at once)", all, left);

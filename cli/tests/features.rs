@@ -87,6 +87,36 @@ fn binary_build_and_workspace_tests_resolve_the_same_features_per_context() {
     assert!(differ.is_empty(), "{} packages of `cargo build -p qcreep` have other features under `cargo test --workspace` and are built twice:\n{}", differ.len(), differ.join("\n"));
 }
 
+/// The packages whose features change with Burn's fusion and autotune (the second test command,
+/// `cargo test -p qcreep-conformance --features wgpu-fusion --test checks`, the device
+/// `wgpu-fusion`): the cubecl backend and its fusion crates, the dispatch device that wraps it, the
+/// tensor API above it, and qcreep's own crates. Those and what depends on them (burn-nn, …) are
+/// compiled again; every other package must have the test build's feature set, so its artifact is
+/// shared.
+const FUSED: [&str; 9] = ["burn ", "burn-core ", "burn-cubecl ", "burn-cubecl-fusion ", "burn-dispatch ", "burn-fusion ", "burn-tensor ", "burn-wgpu ", "qcreep-"];
+
+/// The fused build shares the rest: a package below the fusion crates with another feature set
+/// there (burn-fusion asks burn-std with its `default` features; `backends/Cargo.toml` asks them
+/// too) would make flex, ndarray, autodiff and the whole cubecl stack a second cold build.
+#[test]
+fn the_fused_build_shares_every_package_below_the_fusion_crates() {
+    let fused = tree(&["-p", "qcreep-conformance", "--features", "wgpu-fusion", "-e", "normal,build,dev"]);
+    let tests = tree(&["--workspace", "-e", "normal,build,dev"]);
+    let cubecl = fused.iter().find(|((p, c), _)| p.starts_with("burn-cubecl ") && *c == Context::Target).map(|(_, fs)| fs.clone()).expect("burn-cubecl in the fused tree");
+    assert!(cubecl.iter().any(|f| f.split(',').any(|x| x == "fusion") && f.split(',').any(|x| x == "autotune")), "the fused build's burn-cubecl lacks fusion or autotune: {cubecl:?}");
+    let mut differ = Vec::new();
+    for ((p, c), fs) in &fused {
+        if FUSED.iter().any(|f| p.starts_with(f)) {
+            continue;
+        }
+        match tests.get(&(p.clone(), *c)) {
+            Some(t) if t == fs => {}
+            t => differ.push(format!("{p} ({c:?}): fused build {fs:?}, test build {t:?}")),
+        }
+    }
+    assert!(differ.is_empty(), "{} packages below the fusion crates have other features in the `wgpu-fusion` build and are compiled twice:\n{}", differ.len(), differ.join("\n"));
+}
+
 /// The parser on a hand-written tree: a build-dependency and a proc-macro put their subtrees in
 /// the host context, and a package with other features in the other context is a separate entry
 /// (what the old subset check missed).

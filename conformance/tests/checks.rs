@@ -1,6 +1,6 @@
 //! The conformance gate as ordinary tests: each check of the catalogue is one test, run on every
-//! compiled device (flex, ndarray, wgpu) in f32 and f64 against the float64 reference, every
-//! failure of its rows collected before it fails. One more test requires every compiled device
+//! compiled device (flex, ndarray, wgpu; `--features wgpu-fusion`: flex, ndarray, wgpu-fusion) in
+//! f32 and f64 against the float64 reference, every failure of its rows collected before it fails. One more test requires every compiled device
 //! to be present — CI must have the devices it claims to gate — and one that the catalogue
 //! covers every family.
 //!

@@ -447,6 +447,14 @@ impl StudyDir {
         Ok(out)
     }
 
+    /// How far each unfinished cell of the plan has come: the epochs its last checkpoint holds and
+    /// the CPU seconds they took (across resumes), by index; what `--plan` reports and
+    /// [`estimate`] credits. The same cells as the report's "in progress" (the progress file
+    /// must name the planned cell).
+    pub fn progress(&self, plan: &[Cell]) -> BTreeMap<usize, CellProgressSoFar> {
+        self.in_progress(plan).into_iter().map(|(i, p)| (i, CellProgressSoFar { epochs: p.epochs.len(), cpu_seconds: (p.cpu_seconds > 0.0).then_some(p.cpu_seconds) })).collect()
+    }
+
     /// The planned cells without a finished record that have checkpointed at least one epoch:
     /// their `progress.json` (which must name the planned cell) by index. A progress file that
     /// does not parse or names another cell is skipped, as `--resume` would not trust it either.
@@ -535,6 +543,15 @@ pub struct CellProgress {
     /// Epochs restored from the cell's checkpoint when it started (0: trained from its initial
     /// parameters).
     pub resumed_from: usize,
+}
+
+/// How far an unfinished cell has come ([`StudyDir::progress`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellProgressSoFar {
+    /// Epochs its last checkpoint holds.
+    pub epochs: usize,
+    /// CPU seconds they took, all sessions together (`None`: not recorded, older progress files).
+    pub cpu_seconds: Option<f64>,
 }
 
 /// `progress.json` of an unfinished cell: its records so far (the checkpoint holds the rest).
@@ -1025,24 +1042,37 @@ pub struct LevelEstimate {
     pub cpu_hours_left: f64,
     /// How many finished cells the rates come from (0: [`default_rate`] only).
     pub measured_cells: usize,
+    /// Unfinished cells with checkpointed epochs: their epochs done are credited (only the epochs
+    /// left count in `cpu_hours_left`) and, where they recorded CPU time, their rate is measured
+    /// too.
+    #[serde(default)]
+    pub in_progress: usize,
 }
 
 /// The estimated CPU time per level: each cell's training images × epochs times a rate, the
-/// rate measured from the folder's finished cells of the same level, parameter dtype and batch
-/// (CPU seconds where recorded, else wall seconds) and [`default_rate`] where none is finished.
-pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>) -> Vec<LevelEstimate> {
+/// rate measured from the folder's cells of the same level, parameter dtype and batch — the
+/// finished ones (CPU seconds where recorded, else wall seconds) and the epochs checkpointed by
+/// unfinished ones (`progress`, CPU seconds only) — and [`default_rate`] where none has run. An
+/// unfinished cell's epochs done are taken off what is left.
+pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>, progress: &BTreeMap<usize, CellProgressSoFar>) -> Vec<LevelEstimate> {
     let units = image_epochs;
     let kind = |cfg: &qcreep_train::TrainConfig| (cfg.level, param_dtype_name(cfg), cfg.batch);
+    // Per kind: seconds, image-epochs, finished cells measured.
     let mut measured: BTreeMap<(u8, String, usize), (f64, f64, usize)> = BTreeMap::new();
     let cells = spec.plan();
     for c in &cells {
-        let Some(r) = done.get(&c.index) else { continue };
-        let Some(sec) = r.cpu_seconds.or(r.seconds) else { continue };
         let cfg = spec.config(c);
-        let e = measured.entry(kind(&cfg)).or_default();
-        e.0 += sec;
-        e.1 += units(&cfg);
-        e.2 += 1;
+        if let Some(r) = done.get(&c.index) {
+            let Some(sec) = r.cpu_seconds.or(r.seconds) else { continue };
+            let e = measured.entry(kind(&cfg)).or_default();
+            e.0 += sec;
+            e.1 += units(&cfg);
+            e.2 += 1;
+        } else if let Some(CellProgressSoFar { epochs, cpu_seconds: Some(sec) }) = progress.get(&c.index).copied() {
+            let e = measured.entry(kind(&cfg)).or_default();
+            e.0 += sec;
+            e.1 += units(&cfg) * epochs.min(cfg.epochs) as f64 / cfg.epochs.max(1) as f64;
+        }
     }
     let mut out: Vec<LevelEstimate> = Vec::new();
     for &level in &crate::design::blocks(&spec.design).iter().flat_map(|b| b.levels.clone()).fold(Vec::new(), |mut v, l| {
@@ -1051,16 +1081,19 @@ pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>) -> Vec<Lev
         }
         v
     }) {
-        let mut est = LevelEstimate { level, cells: 0, done: 0, cpu_hours: 0.0, cpu_hours_left: 0.0, measured_cells: 0 };
+        let mut est = LevelEstimate { level, cells: 0, done: 0, cpu_hours: 0.0, cpu_hours_left: 0.0, measured_cells: 0, in_progress: 0 };
         for c in cells.iter().filter(|c| c.level == level) {
             let cfg = spec.config(c);
             let k = kind(&cfg);
-            let rate = measured.get(&k).map_or_else(|| default_rate(k.0, &k.1, k.2), |m| m.0 / m.1);
+            let rate = measured.get(&k).filter(|m| m.1 > 0.0).map_or_else(|| default_rate(k.0, &k.1, k.2), |m| m.0 / m.1);
             let h = rate * units(&cfg) / 3600.0;
             est.cells += 1;
             est.cpu_hours += h;
             if done.contains_key(&c.index) {
                 est.done += 1;
+            } else if let Some(p) = progress.get(&c.index) {
+                est.in_progress += 1;
+                est.cpu_hours_left += h * (1.0 - p.epochs.min(cfg.epochs) as f64 / cfg.epochs.max(1) as f64);
             } else {
                 est.cpu_hours_left += h;
             }

@@ -187,3 +187,40 @@ fn slurm_scripts_are_valid_shell_and_cover_every_cell() {
     let _ = std::fs::remove_dir_all(&root);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// `--plan`'s cost to finish credits the epochs an unfinished cell has checkpointed, and measures
+/// its kind's rate from them: a cell half done at 100 CPU s an epoch leaves half of its cost, and
+/// the other cells of its kind are costed at that rate instead of the built-in one. Without a
+/// recorded CPU time the epochs are still credited, at the built-in rate.
+#[test]
+fn the_estimate_credits_the_epochs_an_unfinished_cell_has_done() {
+    use qcreep_study::{CellProgressSoFar, default_cost, estimate};
+    use std::collections::BTreeMap;
+    let spec = StudySpec::preset("final-level2").unwrap();
+    let plan = spec.plan();
+    let none = estimate(&spec, &BTreeMap::new(), &BTreeMap::new());
+    assert_eq!((none.len(), none[0].in_progress, none[0].done), (1, 0, 0));
+    let cfg0 = spec.config(&plan[0]);
+    let kind = |c: &qcreep_study::design::Cell| {
+        let k = spec.config(c);
+        (k.level, format!("{:?}", k.param_dtype), k.batch)
+    };
+    let same = plan.iter().filter(|c| kind(c) == kind(&plan[0])).count();
+    assert!(same >= 2 && same < plan.len(), "cell 0's kind has {same} of {} cells", plan.len());
+    let half = cfg0.epochs / 2;
+    assert!(half > 0 && cfg0.epochs % 2 == 0);
+    let (cell_h, default_h) = (100.0 * cfg0.epochs as f64 / 3600.0, default_cost(&cfg0) / 3600.0);
+    assert!((cell_h - default_h).abs() > 1e-3, "the test's rate must differ from the built-in one");
+
+    let measured = BTreeMap::from([(0, CellProgressSoFar { epochs: half, cpu_seconds: Some(100.0 * half as f64) })]);
+    let est = estimate(&spec, &BTreeMap::new(), &measured);
+    let want = none[0].cpu_hours_left - same as f64 * default_h + (same as f64 - 0.5) * cell_h;
+    assert!((est[0].cpu_hours_left - want).abs() < 1e-9, "left {} h, want {want} h", est[0].cpu_hours_left);
+    assert!((est[0].cpu_hours - (none[0].cpu_hours - same as f64 * (default_h - cell_h))).abs() < 1e-9);
+    assert_eq!((est[0].in_progress, est[0].measured_cells, est[0].done), (1, 0, 0));
+
+    let unmeasured = BTreeMap::from([(0, CellProgressSoFar { epochs: half, cpu_seconds: None })]);
+    let est = estimate(&spec, &BTreeMap::new(), &unmeasured);
+    assert!((est[0].cpu_hours_left - (none[0].cpu_hours_left - 0.5 * default_h)).abs() < 1e-9, "left {} h", est[0].cpu_hours_left);
+    assert!((est[0].cpu_hours - none[0].cpu_hours).abs() < 1e-9);
+}
