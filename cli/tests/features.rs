@@ -51,10 +51,19 @@ fn parse_tree(out: &str) -> BTreeMap<(String, Context), BTreeSet<String>> {
 }
 
 fn tree(args: &[&str]) -> BTreeMap<(String, Context), BTreeSet<String>> {
+    tree_with(args, true)
+}
+
+/// `offline: false` lets cargo download the sources of packages the test build never compiled
+/// (`cargo tree` reads every package's manifest): the fused build's burn-fusion and
+/// burn-cubecl-fusion are not in a fresh `CARGO_HOME` after `cargo test --workspace`.
+fn tree_with(args: &[&str], offline: bool) -> BTreeMap<(String, Context), BTreeSet<String>> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.toml");
     let o = Command::new(cargo)
-        .args(["tree", "--offline", "--locked", "--manifest-path", manifest, "-f", "{p}|{f}"])
+        .arg("tree")
+        .args(if offline { &["--offline"][..] } else { &[][..] })
+        .args(["--locked", "--manifest-path", manifest, "-f", "{p}|{f}"])
         .args(args)
         .output()
         .expect("cargo tree runs");
@@ -100,7 +109,7 @@ const FUSED: [&str; 9] = ["burn ", "burn-core ", "burn-cubecl ", "burn-cubecl-fu
 /// too) would make flex, ndarray, autodiff and the whole cubecl stack a second cold build.
 #[test]
 fn the_fused_build_shares_every_package_below_the_fusion_crates() {
-    let fused = tree(&["-p", "qcreep-conformance", "--features", "wgpu-fusion", "-e", "normal,build,dev"]);
+    let fused = tree_with(&["-p", "qcreep-conformance", "--features", "wgpu-fusion", "-e", "normal,build,dev"], false);
     let tests = tree(&["--workspace", "-e", "normal,build,dev"]);
     let cubecl = fused.iter().find(|((p, c), _)| p.starts_with("burn-cubecl ") && *c == Context::Target).map(|(_, fs)| fs.clone()).expect("burn-cubecl in the fused tree");
     assert!(cubecl.iter().any(|f| f.split(',').any(|x| x == "fusion") && f.split(',').any(|x| x == "autotune")), "the fused build's burn-cubecl lacks fusion or autotune: {cubecl:?}");
