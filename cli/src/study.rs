@@ -290,12 +290,8 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             eprintln!("cell {} ({}): unfinished, {} of {} epochs checkpointed", c.index, c.id, reached[c.index], spec.config(c).epochs);
         }
         // Measured cell costs from --out when it holds this study, else the built-in rates.
-        let done = match dir.read_design() {
-            Ok(Some(d)) if d.spec == spec => dir.finished().unwrap_or_default(),
-            _ => Default::default(),
-        };
-        let progress = match dir.read_design() {
-            Ok(Some(d)) if d.spec == spec => progress,
+        let (done, progress) = match dir.read_design() {
+            Ok(Some(d)) if d.spec == spec => (dir.finished().unwrap_or_default(), progress),
             _ => Default::default(),
         };
         let est = study::estimate(&spec, &done, &progress);

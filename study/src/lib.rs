@@ -1071,7 +1071,7 @@ pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>, progress: 
         } else if let Some(CellProgressSoFar { epochs, cpu_seconds: Some(sec) }) = progress.get(&c.index).copied() {
             let e = measured.entry(kind(&cfg)).or_default();
             e.0 += sec;
-            e.1 += units(&cfg) * epochs.min(cfg.epochs) as f64 / cfg.epochs.max(1) as f64;
+            e.1 += units(&cfg) * share_done(epochs, &cfg);
         }
     }
     let mut out: Vec<LevelEstimate> = Vec::new();
@@ -1093,7 +1093,7 @@ pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>, progress: 
                 est.done += 1;
             } else if let Some(p) = progress.get(&c.index) {
                 est.in_progress += 1;
-                est.cpu_hours_left += h * (1.0 - p.epochs.min(cfg.epochs) as f64 / cfg.epochs.max(1) as f64);
+                est.cpu_hours_left += h * (1.0 - share_done(p.epochs, &cfg));
             } else {
                 est.cpu_hours_left += h;
             }
@@ -1102,6 +1102,11 @@ pub fn estimate(spec: &StudySpec, done: &BTreeMap<usize, CellRecord>, progress: 
         out.push(est);
     }
     out
+}
+
+/// The share of a cell's epochs that `epochs` checkpointed ones make (at most 1).
+fn share_done(epochs: usize, cfg: &qcreep_train::TrainConfig) -> f64 {
+    epochs.min(cfg.epochs) as f64 / cfg.epochs.max(1) as f64
 }
 
 /// Threads for each of `workers` processes running cells side by side on this machine: the
