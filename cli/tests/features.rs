@@ -97,7 +97,7 @@ fn binary_build_and_workspace_tests_resolve_the_same_features_per_context() {
 }
 
 /// The packages whose features change with Burn's fusion and autotune (the second test command,
-/// `cargo test -p qcreep-conformance --features wgpu-fusion --test checks`, the device
+/// `cargo test -p qcreep-conformance --features wgpu-fusion --test fused`, the device
 /// `wgpu-fusion`): the cubecl backend and its fusion crates, the dispatch device that wraps it, the
 /// tensor API above it, and qcreep's own crates. Those and what depends on them (burn-nn, …) are
 /// compiled again; every other package must have the test build's feature set, so its artifact is
