@@ -3,9 +3,10 @@
 //! and f64 against the float64 reference (flex and ndarray are the same code in either build and
 //! are gated by `checks.rs` in the plain one).
 //!
-//! On lavapipe the fused device is about 12× slower than plain wgpu (docs/testing.md), so CI runs
-//! the checks of [`IN_CI`] — every family, the forward pass and the gradient at every level — and
-//! every other check is an *ignored* test, listed as such in the output, never silently absent:
+//! On lavapipe the fused device spends minutes compiling shaders and autotuning before the Mesa
+//! shader cache is warm (docs/testing.md: CI's list 754 s cold, 187 s warm), so CI runs the checks
+//! of [`IN_CI`] — every family, the forward pass and the gradient at every level — and every other
+//! check is an *ignored* test, listed as such in the output, never silently absent:
 //!
 //! ```sh
 //! cargo test -p qcreep-conformance --features wgpu-fusion --test fused                      # CI's part
@@ -35,6 +36,9 @@ const IN_CI: &[&str] = &[
     "forward.level0",
     "forward.level1",
     "forward.level2",
+    // Levels 0 and 1 compute their gradient on the host in closed form (the collapsed affine
+    // map); Burn's autodiff through the device at those levels is `grad.level*.single_pass` and
+    // `grad.level*.layered`, ignored here: ~300 s cold each (docs/testing.md).
     "grad.level0",
     "grad.level1",
     "grad.level2",
