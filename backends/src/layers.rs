@@ -425,6 +425,9 @@ pub struct DataReUploadingLinear {
     pub bias_re: Param<Tensor<1>>,
     /// `Im bias` in the complex-parameter mode (ignored, as in PyTorch).
     pub bias_im: Option<Param<Tensor<1>>>,
+    /// The learnable output scale `s`, `(1,)`, of the readout-scale control (`z = s·p + b`,
+    /// state-dict key `layers.3.scale`); `None` in the authors' model (`s = 1`).
+    pub scale: Option<Param<Tensor<1>>>,
     /// Number of qubits.
     #[module(skip)]
     pub qubits: usize,
@@ -555,7 +558,8 @@ impl DataReUploadingLinear {
         run(psi, &step).map(|t| t.reshape([b, d]))
     }
 
-    /// The readout of the final states.
+    /// The readout of the final states: `z = p + b`, or `z = s·p + b` with the output scale
+    /// ([`Self::scale`]), `p` the masses of the convention.
     ///
     /// # Shapes
     /// `(B, 2^n)` complex → `(B, K)`.
@@ -567,6 +571,10 @@ impl DataReUploadingLinear {
         let p = match self.convention {
             Convention::Code => prob.slice([0..b, 0..k]),
             Convention::Paper => prob.reshape([b, 16, d / 16]).sum_dim(2).reshape([b, 16]).slice([0..b, 0..k]),
+        };
+        let p = match &self.scale {
+            Some(s) => p * s.val().unsqueeze::<2>(),
+            None => p,
         };
         p + self.bias_re.val().unsqueeze::<2>()
     }

@@ -178,6 +178,7 @@ impl HybridNet {
                 omega_im: om.im.as_ref().map(|im| param(im, &om.shape, device, precision)),
                 bias_re: param(&bias.re, &bias.shape, device, precision),
                 bias_im: bias.im.as_ref().map(|im| param(im, &bias.shape, device, precision)),
+                scale: sd.get(qcreep_params::state::READOUT_SCALE).map(|s| param(&s.re, &s.shape, device, precision)),
                 qubits: 7,
                 convention: opts.convention,
                 prims: opts.prims.clone(),
@@ -521,6 +522,9 @@ impl HybridNet {
             Head::Dru(d) => {
                 v.push(("layers.3.params".into(), PRef::T2(&d.omega_re), d.omega_im.as_ref().map(PRef::T2)));
                 v.push(("layers.3.bias".into(), PRef::T1(&d.bias_re), d.bias_im.as_ref().map(PRef::T1)));
+                if let Some(s) = &d.scale {
+                    v.push((qcreep_params::state::READOUT_SCALE.into(), PRef::T1(s), None));
+                }
             }
         }
         v

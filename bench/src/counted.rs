@@ -271,6 +271,7 @@ fn hostdru(_: bool) -> Result<Box<dyn FnMut() -> f64>, BenchError> {
         omega_im: None,
         bias_re: burn::module::Param::from_tensor(tensor(values(10, 2, 1.0), [10], &ad)),
         bias_im: None,
+        scale: None,
         qubits: 7,
         convention: Convention::Code,
         prims: Primitives::default(),

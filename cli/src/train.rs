@@ -69,6 +69,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last completed epoch.
     #[arg(long)]
     resume: bool,
+    /// Level 2: train a learnable output scale s on the readout, z = s·p + b (from s = 1; the
+    /// study's readout-scale control).
+    #[arg(long)]
+    readout_scale: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -130,6 +134,7 @@ impl TrainArgs {
         c.device = self.device.as_str().into();
         c.dtype = self.dtype.name().into();
         (c.embedding, c.expm, c.conv) = self.prims.options();
+        c.readout_scale = self.readout_scale;
         c
     }
 }
@@ -141,7 +146,9 @@ fn config_difference(a: &TrainConfig, b: &TrainConfig) -> Option<String> {
         v.as_object_mut()?.remove("epochs");
     }
     let (a, b) = (a.as_object()?, b.as_object()?);
-    a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| format!("{k}: the run has {v}, the command asks for {}", b.get(k).cloned().unwrap_or_default()))
+    // Both ways: a field written only where it is set (`readout_scale`) is absent from the other.
+    let absent = serde_json::Value::Bool(false);
+    a.keys().chain(b.keys()).find(|k| a.get(*k).unwrap_or(&absent) != b.get(*k).unwrap_or(&absent)).map(|k| format!("{k}: the run has {}, the command asks for {}", a.get(k).unwrap_or(&absent), b.get(k).unwrap_or(&absent)))
 }
 
 pub fn train(args: TrainArgs) -> Result<ExitCode> {
@@ -174,12 +181,13 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
     let load_s = loading.elapsed().as_secs_f64();
     let device = name.probe()?;
     let mut t = Trainer::new(cfg.clone(), train_ds.c, device)?;
-    let (mut seconds, mut rates) = (Vec::new(), Vec::new());
+    let (mut seconds, mut rates, mut readouts) = (Vec::new(), Vec::new(), Vec::new());
     if args.resume && files.checkpoint.exists() {
         t.load(&files.checkpoint)?;
         if let Some(m) = &previous {
             seconds = m.epoch_seconds.iter().copied().take(t.epoch).collect();
             rates = m.train_samples_per_s.iter().copied().take(t.epoch).collect();
+            readouts = m.test_readouts.iter().take(t.epoch).cloned().collect();
         }
         eprintln!("resuming {} at epoch {} of {}", args.out.display(), t.epoch + 1, cfg.epochs);
     } else if args.resume {
@@ -229,6 +237,7 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
         }
         seconds.push(start.elapsed().as_secs_f64());
         rates.push(rate);
+        readouts.extend(t.readout.clone());
         t.save(&files.checkpoint)?;
         let m = MetricsFile {
             schema: TRAIN_SCHEMA.into(),
@@ -241,12 +250,14 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
             epoch_seconds: seconds.clone(),
             train_samples_per_s: rates.clone(),
             data: data.clone(),
+            test_readouts: readouts.clone(),
         };
         qcreep_reports::write_json(&files.metrics, &m)?;
         let e = t.epoch - 1;
+        let scale = t.readout.as_ref().and_then(|r| r.scale).map(|s| format!(" | readout scale {s:.4}")).unwrap_or_default();
         bar.suspend(|| {
             eprintln!(
-                "epoch {}/{}: train loss {:.4} acc {:.2}% | test loss {:.4} acc {:.2}% | {:.1}s, {rate:.0} samples/s",
+                "epoch {}/{}: train loss {:.4} acc {:.2}% | test loss {:.4} acc {:.2}%{scale} | {:.1}s, {rate:.0} samples/s",
                 t.epoch,
                 cfg.epochs,
                 t.metrics.train_losses[e],
@@ -273,6 +284,9 @@ pub fn export(checkpoint: &Path, out: &Path, dtype: Precision) -> Result<ExitCod
     };
     let dtype = dtype.name();
     let (params, _, epoch, _) = read_checkpoint(&path, None)?;
+    if params.contains_key(qcreep_params::state::READOUT_SCALE) {
+        bail!("{}: the model has a readout scale ({}, trained with --readout-scale), which the authors' PyTorch model and its state_dict layout do not have; nothing written", path.display(), qcreep_params::state::READOUT_SCALE);
+    }
     let level = qcreep_params::state::infer_level(&params);
     let arrays: BTreeMap<String, NpyArray> = params.into_iter().map(|(k, a)| (k, a.into())).collect();
     write_npz_as(out, &arrays, width)?;

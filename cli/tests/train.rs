@@ -235,6 +235,56 @@ fn cifar10_binary_batches_train_and_bad_files_exit_2() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
+/// `--readout-scale` (the study's readout-scale control) as a user runs it: the scale is a
+/// parameter of the checkpoint, trained away from 1; each epoch's test readout records it;
+/// `--resume` refuses a command without the flag; `export` refuses the model (the authors'
+/// layout has no scale) and writes nothing.
+#[test]
+fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
+    need_fashion_mnist();
+    let d = tmpdir("scale");
+    let out = d.join("run");
+    let base = ["train", "--dataset", "fashion-mnist", "--level", "2", "--protocol", "jax", "--batch", "20", "--lr", "0.02", "--limit-train", "40", "--limit-test", "20", "--readout-scale"];
+    ok(&run(&[&base[..], &["--epochs", "1"]].concat(), &out), "level 2 with --readout-scale");
+    let ck = read_npz(&out.join("checkpoint.npz")).unwrap();
+    let s = match ck.get("layers.3.scale").map(|a| (&a.shape[..], &a.data)) {
+        Some(([1], qcreep_data::npz::NpyData::Real(v))) => v[0],
+        other => panic!("checkpoint: layers.3.scale {other:?}"),
+    };
+    let mut failures = Vec::new();
+    if s == 1.0 || !s.is_finite() {
+        failures.push(format!("the scale did not train: {s}"));
+    }
+    let m = metrics(&out);
+    if m["config"]["readout_scale"] != serde_json::json!(true) {
+        failures.push(format!("config.readout_scale: {}", m["config"]["readout_scale"]));
+    }
+    let r = &m["test_readouts"];
+    // serde_json prints the shortest decimal that reads back to the double only with its
+    // `float_roundtrip` feature; without it the last bit may differ.
+    if r.as_array().map(Vec::len) != Some(1) || r[0]["scale"].as_f64().is_none_or(|x| (x - s).abs() > 1e-15 * s.abs()) || r[0]["images"].as_u64() != Some(20) {
+        failures.push(format!("test_readouts: {r}"));
+    }
+    // Without the flag the command is another configuration.
+    let o = run(&["train", "--dataset", "fashion-mnist", "--level", "2", "--protocol", "jax", "--batch", "20", "--lr", "0.02", "--limit-train", "40", "--limit-test", "20", "--epochs", "2", "--resume"], &out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    if o.status.code() != Some(2) || !err.contains("readout_scale") {
+        failures.push(format!("--resume without --readout-scale: exit {:?}: {err}", o.status.code()));
+    }
+    ok(&run(&[&base[..], &["--epochs", "2", "--resume"]].concat(), &out), "--resume with --readout-scale");
+    if metrics(&out)["test_readouts"].as_array().map(Vec::len) != Some(2) {
+        failures.push(format!("after the resume, test_readouts: {}", metrics(&out)["test_readouts"]));
+    }
+    let p = d.join("P.npz");
+    let o = bin().args(["export", "--checkpoint"]).arg(&out).arg("--out").arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    if o.status.success() || !err.contains("layers.3.scale") || p.exists() {
+        failures.push(format!("export of a scaled model: exit {:?}, wrote {}: {err}", o.status.code(), p.exists()));
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
 #[test]
 fn bad_csv_and_bad_flags_exit_2_with_one_line() {
     let d = tmpdir("csv");
@@ -270,7 +320,8 @@ fn bad_csv_and_bad_flags_exit_2_with_one_line() {
     let o = bin().args(["train", "--dataset", "mnist", "--level", "0", "--protocol", "torch", "--epochs", "1", "--batch", "10"]).arg("--data").arg(&data).arg("--out").arg(&out).output().unwrap();
     ok(&o, "header line skipped");
     // Flags.
-    let flags: [(&[&str], &str); 6] = [
+    let flags: [(&[&str], &str); 7] = [
+        (&["--readout-scale"], "--readout-scale: the readout scale is a level-2 head's"),
         (&["--batch", "0"], "--batch"),
         (&["--epochs", "0"], "--epochs"),
         (&["--lr=-1"], "--lr"),

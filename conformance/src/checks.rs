@@ -592,6 +592,7 @@ fn readout_sum(ctx: &Ctx) -> Result<Measured, ConformanceError> {
             omega_im: None,
             bias_re: Param::from_tensor(tensor(vec![0.0; 10], [10], d, p)),
             bias_im: None,
+            scale: None,
             qubits: 7,
             convention: if case % 2 == 0 { qcreep_backends::layers::Convention::Code } else { qcreep_backends::layers::Convention::Paper },
             prims: Primitives::default(),

@@ -72,6 +72,16 @@ pub fn expected_keys(level: u8, c: usize) -> Vec<KeySpec> {
     v
 }
 
+/// The learnable output scale of the level-2 readout, `z = s·p + b` (the readout-scale control
+/// of the study, `qcreep train --readout-scale`): an optional key of shape `(1,)`, real, at level 2
+/// only. The authors' models have none; a state dict without it is the plain readout (`s = 1`).
+pub const READOUT_SCALE: &str = "layers.3.scale";
+
+/// The keys a level may have besides [`expected_keys`]: [`READOUT_SCALE`] at level 2.
+pub fn optional_keys(level: u8) -> Vec<KeySpec> {
+    if level == 2 { vec![KeySpec { name: READOUT_SCALE, shape: vec![1], quantum: false }] } else { Vec::new() }
+}
+
 /// The number of input channels a state dict implies (from `layers.0.weight`).
 pub fn channels(sd: &StateDict) -> Result<usize, ParamsError> {
     let w = sd.get("layers.0.weight").ok_or_else(|| ParamsError::MissingKey { key: "layers.0.weight".into() })?;
@@ -86,15 +96,17 @@ pub fn channels(sd: &StateDict) -> Result<usize, ParamsError> {
 }
 
 /// Check a state dict against a level: every key present, none unknown, shapes exact,
-/// complex values only on quantum parameters, every value finite.
+/// complex values only on quantum parameters, every value finite. The [`optional_keys`] are
+/// checked the same way where present.
 pub fn validate(level: u8, sd: &StateDict) -> Result<usize, ParamsError> {
     if level > 2 {
         return Err(ParamsError::Level { level });
     }
     let c = channels(sd)?;
     let specs = expected_keys(level, c);
+    let optional = optional_keys(level);
     for key in sd.keys() {
-        if !specs.iter().any(|s| s.name == key) {
+        if !specs.iter().chain(&optional).any(|s| s.name == key) {
             return Err(ParamsError::UnknownKey {
                 key: key.clone(),
                 level,
@@ -102,7 +114,8 @@ pub fn validate(level: u8, sd: &StateDict) -> Result<usize, ParamsError> {
             });
         }
     }
-    for s in &specs {
+    let present = optional.iter().filter(|s| sd.contains_key(s.name));
+    for s in specs.iter().chain(present) {
         let a = sd.get(s.name).ok_or_else(|| ParamsError::MissingKey { key: s.name.into() })?;
         if a.shape != s.shape {
             return Err(ParamsError::Shape { key: s.name.into(), expected: format!("{:?}", s.shape), found: a.shape.clone() });

@@ -122,10 +122,15 @@ pub struct ReadoutRecord {
     pub psi_norm_sq_max: f64,
     /// The head's bias (real part).
     pub bias: Vec<f64>,
-    /// The floor for normalised states: mean of `log(1 + Σ_{j≠y} e^{b_j − b_y − 1})`.
+    /// The floor for normalised states: mean of `log(1 + Σ_{j≠y} e^{b_j − b_y − 1})` (with a
+    /// [`Self::scale`] `s`, `− |s|` in place of `− 1`).
     pub ce_floor_unit: f64,
     /// The floor with each image's own `‖ψ‖²`.
     pub ce_floor: f64,
+    /// The head's learnable output scale `s` (`z = s·p + b`, the readout-scale control); absent
+    /// for the authors' readout (`s = 1`). With it both floors take `r = |s|·‖ψ‖²`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
 }
 
 impl EpochRecord {

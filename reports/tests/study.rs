@@ -290,6 +290,7 @@ fn the_readout_sentence_reads_the_loss_against_the_floor() {
         bias: vec![0.0; 10],
         ce_floor_unit: unit,
         ce_floor: own,
+        scale: None,
     };
     let mut cells = Vec::new();
     for seed in 1..=3 {

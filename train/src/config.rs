@@ -91,6 +91,11 @@ pub struct TrainConfig {
     /// Convolution path.
     #[serde(default = "default_conv", with = "by_name")]
     pub conv: ConvPath,
+    /// The readout-scale control (level 2 only): a learnable output scale `s` on the head's
+    /// readout, `z = s·p + b`, starting at 1 and trained with the rest (`layers.3.scale`). Absent
+    /// (false) in every file written before it existed and in the authors' model.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub readout_scale: bool,
 }
 
 // Files written before these fields existed were trained with the defaults of their day, which
@@ -164,6 +169,7 @@ impl TrainConfig {
             embedding: default_embedding(),
             expm: default_expm(),
             conv: default_conv(),
+            readout_scale: false,
         }
     }
 
@@ -214,6 +220,9 @@ impl TrainConfig {
         }
         if self.limit_train == Some(0) || self.limit_test == Some(0) {
             return bad("limit-train/--limit-test", "expected at least 1, found 0".into());
+        }
+        if self.readout_scale && self.level != 2 {
+            return bad("readout-scale", format!("the readout scale is a level-2 head's (its readout of a normalised state); level {} has a linear head", self.level));
         }
         Precision::parse(&self.dtype)?;
         Ok(())

@@ -152,7 +152,7 @@ pub fn evaluate(model: &HybridNet, ds: &Dataset, idx: &[usize], batch: usize, de
         Head::Dru(d) => Some(d),
         Head::Linear(_) => None,
     };
-    let readout = dru.map(|d| crate::readout::ReadoutAcc::new(host(&d.bias_re.val())));
+    let readout = dru.map(|d| crate::readout::ReadoutAcc::new(host(&d.bias_re.val()), d.scale.as_ref().map(|s| host(&s.val())[0])));
     let frozen = model.frozen();
     score(ds, idx, batch, readout, progress, &mut |chunk| {
         let x = batch_tensor(ds, chunk, device, p);

@@ -44,7 +44,10 @@ impl Metrics {
 ///                                         // of a run: everything else is bit-identical on resume)
 ///   "train_samples_per_s": [f64],
 ///   "data": [ { "split": "train"|"test", "files": [{ "path", "bytes", "sha256_prefix" }],
-///               "images_available", "images_used", "subset_seed": u64|null } ] }
+///               "images_available", "images_used", "subset_seed": u64|null } ],
+///   "test_readouts": [ ReadoutRecord ] }  // level 2: one an epoch, the test pass's readout
+///                                         // (loss, floors, ‖ψ‖², logit range, bias, scale);
+///                                         // absent below level 2 and in files written before it
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MetricsFile {
@@ -70,6 +73,9 @@ pub struct MetricsFile {
     /// The data the run used: files, counts, subset seeds (train, then test).
     #[serde(default)]
     pub data: Vec<SplitRecord>,
+    /// At level 2, the readout of each epoch's test pass ([`crate::readout`]); empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub test_readouts: Vec<crate::readout::Readout>,
 }
 
 /// Which data a split of a run (or an evaluation) really used: the files, how many images they

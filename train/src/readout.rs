@@ -54,6 +54,7 @@ pub use qcreep_reports::study::ReadoutRecord as Readout;
 #[derive(Debug, Clone)]
 pub struct ReadoutAcc {
     bias: Vec<f64>,
+    scale: Option<f64>,
     n: usize,
     loss: f64,
     range: f64,
@@ -67,10 +68,13 @@ pub struct ReadoutAcc {
 }
 
 impl ReadoutAcc {
-    /// An empty sum for a head with this bias (its real part).
-    pub fn new(bias: Vec<f64>) -> Self {
+    /// An empty sum for a head with this bias (its real part) and output scale (`None`: the
+    /// plain readout, `s = 1`). With a scale the masses are `s·p`, of total at most `|s|·‖ψ‖²`,
+    /// so both floors take `r = |s|·‖ψ‖²` (for `s < 0` the bound still holds: then
+    /// `z_y ≤ b_y` and `z_j ≥ b_j − |s|r`; it is no longer attained).
+    pub fn new(bias: Vec<f64>, scale: Option<f64>) -> Self {
         let k = bias.len();
-        Self { bias, n: 0, loss: 0.0, range: 0.0, floor_unit: 0.0, floor: 0.0, norm_min: f64::INFINITY, norm_max: f64::NEG_INFINITY, norm_sum: 0.0, sum: vec![0.0; k], sum_sq: vec![0.0; k] }
+        Self { bias, scale, n: 0, loss: 0.0, range: 0.0, floor_unit: 0.0, floor: 0.0, norm_min: f64::INFINITY, norm_max: f64::NEG_INFINITY, norm_sum: 0.0, sum: vec![0.0; k], sum_sq: vec![0.0; k] }
     }
 
     /// One batch: its logits (row-major, one row of K a image), each image's `‖ψ‖²` and label.
@@ -89,8 +93,9 @@ impl ReadoutAcc {
             self.norm_min = self.norm_min.min(r);
             self.norm_max = self.norm_max.max(r);
             self.norm_sum += r;
-            self.floor_unit += ce_floor(&self.bias, y, 1.0);
-            self.floor += ce_floor(&self.bias, y, r);
+            let s = self.scale.map_or(1.0, f64::abs);
+            self.floor_unit += ce_floor(&self.bias, y, s);
+            self.floor += ce_floor(&self.bias, y, s * r);
             self.n += 1;
         }
     }
@@ -110,6 +115,7 @@ impl ReadoutAcc {
             bias: self.bias,
             ce_floor_unit: self.floor_unit / nf,
             ce_floor: self.floor / nf,
+            scale: self.scale,
         }
     }
 }
@@ -166,6 +172,47 @@ mod tests {
         big[0] = 800.0;
         assert!((ce_floor(&big, 1, 1.0) - (800.0 - 1.0)).abs() < 1e-9);
         assert!(ce_floor(&big, 0, 1.0) < 1e-300);
+        assert!(failures.is_empty(), "{} failures, first: {}", failures.len(), failures[0]);
+    }
+
+    #[test]
+    fn the_floor_of_a_scaled_readout() {
+        // z = s·p + b with p ≥ 0, Σp ≤ r: the loss never goes under ce_floor(b, y, |s|·r), for
+        // either sign of s, and for s > 0 it reaches it at p = r·e_y; ReadoutAcc records it.
+        let mut rng = SplitMix64(31);
+        let mut failures = Vec::new();
+        for case in 0..300 {
+            let bias: Vec<f64> = (0..10).map(|_| 2.0 * (rng.uniform() - 0.5)).collect();
+            let y = rng.below(10) as usize;
+            let r = 0.5 + 2.0 * rng.uniform();
+            let s = if case % 3 == 0 { -4.0 * rng.uniform() } else { 8.0 * rng.uniform() };
+            let f = ce_floor(&bias, y, s.abs() * r);
+            if s > 0.0 {
+                let mut z = bias.clone();
+                z[y] += s * r;
+                if (ce(&z, y) - f).abs() > 1e-12 * f.max(1.0) {
+                    failures.push(format!("case {case}: at p = r e_y the loss is {} but the floor says {f}", ce(&z, y)));
+                }
+            }
+            for _ in 0..100 {
+                let w: Vec<f64> = (0..10).map(|_| -rng.uniform().max(1e-300).ln()).collect();
+                let mass = r * rng.uniform();
+                let sum: f64 = w.iter().sum();
+                let z: Vec<f64> = bias.iter().zip(&w).map(|(b, wi)| b + s * mass * wi / sum).collect();
+                if ce(&z, y) < f - 1e-12 {
+                    failures.push(format!("case {case}: s = {s}: a point of the set has loss {} below the floor {f}", ce(&z, y)));
+                }
+            }
+            let mut acc = ReadoutAcc::new(bias.clone(), Some(s));
+            let mut z = bias.clone();
+            z[(y + 1) % 10] += s * r;
+            acc.add(&z, &[r], &[y]);
+            let rec = acc.finish();
+            let unit = ce_floor(&bias, y, s.abs());
+            if (rec.ce_floor - f).abs() > 1e-15 * f.max(1.0) || (rec.ce_floor_unit - unit).abs() > 1e-15 * unit.max(1.0) || rec.scale != Some(s) {
+                failures.push(format!("case {case}: ReadoutAcc recorded floors {} / {} and scale {:?}, expected {f} / {unit} and {s}", rec.ce_floor, rec.ce_floor_unit, rec.scale));
+            }
+        }
         assert!(failures.is_empty(), "{} failures, first: {}", failures.len(), failures[0]);
     }
 

@@ -85,7 +85,12 @@ impl Trainer {
         if !device.supports_dtype(precision.dtype()) {
             return Err(qcreep_backends::BackendError::DtypeUnsupported { dtype: precision.name() }.into());
         }
-        let params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
+        let mut params = init_params(cfg.level, c, cfg.param_dtype, cfg.init, cfg.seed, precision);
+        if cfg.readout_scale {
+            // s = 1: the run starts as the authors' model and learns the scale (the init streams
+            // of every other parameter are untouched, so it pairs with the run without it).
+            params.insert(qcreep_params::state::READOUT_SCALE.into(), HostArray::real(vec![1], vec![1.0]));
+        }
         let opts = ModelOptions { convention: cfg.convention, prims: cfg.primitives() };
         Ok(Self { adam: Adam::new(&params), params, epoch: 0, metrics: Metrics::default(), readout: None, precision, opts, device, cfg })
     }
@@ -236,6 +241,9 @@ impl Trainer {
     pub fn load(&mut self, path: &Path) -> Result<(), TrainError> {
         let (params, adam, epoch, metrics) = read_checkpoint(path, Some(self.cfg.level))?;
         let bad = |what: String| TrainError::format(path.display(), what);
+        if let Some(k) = params.keys().filter(|k| !self.params.contains_key(*k)).chain(self.params.keys().filter(|k| !params.contains_key(*k))).next() {
+            return Err(bad(format!("{k}: in one of the checkpoint and this run but not the other (--readout-scale differs?)")));
+        }
         for (k, p) in &params {
             let mine = &self.params[k];
             if p.shape != mine.shape || p.im.is_some() != mine.im.is_some() {

@@ -15,6 +15,7 @@ fn layer(device: &burn::tensor::Device, prims: Primitives) -> DataReUploadingLin
         omega_im: None,
         bias_re: Param::from_tensor(uniform([10], 2, device)),
         bias_im: None,
+        scale: None,
         qubits: 7,
         convention: Convention::Code,
         prims,
