@@ -227,7 +227,11 @@ pub fn time_gemm(device: &Device, n: usize, reps: usize) -> f64 {
     for _ in 0..reps + 1 {
         let s = Instant::now();
         let c = a.clone().matmul(b.clone());
-        let _ = c.slice([0..1, 0..1]).into_data();
+        // Read a value, not only `into_data()`: with its result dropped unread, a 1024² GEMM on
+        // wgpu (lavapipe) timed 0.03 ms, 61,500 GFLOP/s on 2 cores, where reading the value
+        // takes ~200 ms (~10 GFLOP/s; 2026-12-25, `cargo run -p qcreep-bench --example gemm_sync -- wgpu`). The
+        // `% peak` of `bench step` on wgpu was that impossible peak's until then.
+        std::hint::black_box(c.slice([0..1, 0..1]).into_data().iter::<f64>().next());
         t.push(s.elapsed().as_secs_f64());
     }
     quantile(&t[1..], 0.5)
