@@ -120,6 +120,23 @@ enum StudyCmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The readout-scale control: `qcreep train --readout-scale` runs beside the finished study
+    /// cell each pairs with (the same configuration without the scale), that cell's anchor and
+    /// the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/1), OUT/report.md and
+    /// OUT/plots/*.svg.
+    Control {
+        /// The study.json holding the pairs (a collected study).
+        #[arg(long)]
+        study: PathBuf,
+        /// A run folder (metrics.json) trained with --readout-scale; repeat for more.
+        #[arg(long, required = true)]
+        run: Vec<PathBuf>,
+        /// Where to write.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        fixtures: Option<PathBuf>,
+    },
     /// Score every authors' JAX checkpoint of a folder on its dataset's whole test split, beside
     /// the log published with it (copies found by SHA-256 and scored once): a markdown table and
     /// `qcreep.checkpoints/1` JSON.
@@ -252,6 +269,25 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
             bail!("--temperature-train: expected at least 1, found 0");
         }
         return checkpoints(folder, json, markdown, data, limit, temperature.then_some(temperature_train), device, dtype);
+    }
+    if let Some(StudyCmd::Control { study, run, out, fixtures: fx }) = &args.cmd {
+        let command = format!("qcreep study control --study {} {} --out {}", study.display(), run.iter().map(|r| format!("--run {}", r.display())).collect::<Vec<_>>().join(" "), out.display());
+        let (r, plots) = study::control::control(study, run, fixtures(fx.clone()).as_deref(), out, &command)?;
+        for run in &r.runs {
+            let e = run.epochs.last().expect("a run has an epoch");
+            println!(
+                "{}: epoch {} of {}, test accuracy {:.2}% (pair {}: {}), scale {}",
+                run.run,
+                run.epochs_reached,
+                run.epochs_planned,
+                100.0 * e.control.test_acc,
+                run.pair,
+                e.pair.map_or("–".into(), |p| format!("{:.2}%", 100.0 * p.test_acc)),
+                e.scale.map_or("–".into(), |s| format!("{s:.3}"))
+            );
+        }
+        println!("{}: report.md, control.json, {} plots", out.display(), plots.len());
+        return Ok(ExitCode::SUCCESS);
     }
     if let Some(StudyCmd::Restore { study_json, out }) = &args.cmd {
         let r = study::restore(study_json, out)?;

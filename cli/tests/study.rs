@@ -438,3 +438,86 @@ fn two_workers_on_one_folder_give_the_study_of_one() {
     assert_eq!(o.status.code(), Some(2), "--workers 0 is bad input");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The readout-scale control's pair: the torch-protocol cell with real parameters, 2 epochs on
+/// 40 images (one step an epoch), and its anchor.
+const CONTROL: &str = r#"
+name = "control"
+datasets = ["fashion-mnist"]
+levels = [2]
+seeds = [1]
+epochs = 2
+limit_train = 40
+limit_test = 20
+variants = ["torch", "torch+param_dtype"]
+"#;
+
+/// `qcreep study control` as a user runs it: a `--readout-scale` run of a cell's configuration
+/// finds that cell and its anchor; its first step is the cell's first step to the bit (at `s = 1`
+/// the same model; one step an epoch, so epoch 1's train loss and accuracy are that step's); the
+/// report, JSON and plots are written; a run without the scale, a study without the pair and a
+/// truncated study.json are refused with exit 2 and nothing written.
+#[test]
+fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
+    need_fashion_mnist();
+    let root = tmpdir("control");
+    let toml = root.join("control.toml");
+    std::fs::write(&toml, CONTROL).unwrap();
+    let sdir = root.join("study");
+    ok(&study(&["--preset", toml.to_str().unwrap(), "--out", sdir.to_str().unwrap()]), "control study");
+    let train = |out: &Path, extra: &[&str]| {
+        let mut a = vec!["train", "--dataset", "fashion-mnist", "--level", "2", "--protocol", "torch", "--param-dtype", "real", "--seed", "1", "--subset-seed", "1701", "--limit-train", "40", "--limit-test", "20", "--epochs", "2"];
+        a.extend_from_slice(extra);
+        bin().args(&a).arg("--out").arg(out).output().unwrap()
+    };
+    let run = root.join("scaled");
+    ok(&train(&run, &["--readout-scale"]), "the control run");
+    let out = root.join("report");
+    let sj = sdir.join("study.json");
+    let control = |s: &Path, r: &Path, o: &Path| study(&["control", "--study", s.to_str().unwrap(), "--run", r.to_str().unwrap(), "--out", o.to_str().unwrap()]);
+    ok(&control(&sj, &run, &out), "study control");
+    let c: serde_json::Value = serde_json::from_str(&read(&out.join("control.json"))).unwrap();
+    let cell: serde_json::Value = serde_json::from_str(&read(&sj)).unwrap();
+    let pair = cell["cells"].as_array().unwrap().iter().find(|c| c["variant"] == "torch+param_dtype").unwrap();
+    let mut failures = Vec::new();
+    let r = &c["runs"][0];
+    if c["schema"] != "qcreep.control/1" || r["pair"] != pair["id"] || r["anchor"] != "fashion-mnist/level2/torch/seed1" || r["epochs"].as_array().map(Vec::len) != Some(2) {
+        failures.push(format!("control.json: schema {}, pair {}, anchor {}, {} epochs", c["schema"], r["pair"], r["anchor"], r["epochs"].as_array().map_or(0, Vec::len)));
+    }
+    for k in ["train_loss", "train_acc"] {
+        let (mine, theirs) = (&r["epochs"][0]["control"][k], &pair["epochs"][0][k]);
+        if mine != theirs || !mine.is_number() {
+            failures.push(format!("epoch 1 {k}: control {mine} against the pair's {theirs} (one step at s = 1: the same bits)"));
+        }
+    }
+    if r["epochs"][1]["scale"].as_f64().is_none_or(|s| s == 1.0) || r["epochs"][1]["pair"]["test_acc"] != pair["epochs"][1]["test_acc"] {
+        failures.push(format!("epoch 2: {}", r["epochs"][1]));
+    }
+    let md = read(&out.join("report.md"));
+    if !md.contains("descriptive") || !md.contains("| 2 |") {
+        failures.push(format!("report.md:\n{md}"));
+    }
+    let plots = std::fs::read_dir(out.join("plots")).map(|d| d.count()).unwrap_or(0);
+    if plots != 4 {
+        failures.push(format!("{plots} plots, expected 4 (test and train accuracy and loss)"));
+    }
+    // Refusals: exit 2, one named reason, nothing written.
+    let plain = root.join("plain");
+    ok(&train(&plain, &[]), "a run without the scale");
+    let bad_study = root.join("bad.json");
+    std::fs::write(&bad_study, &read(&sj)[..200]).unwrap();
+    let other = root.join("other.json");
+    let mut v = cell.clone();
+    v["cells"].as_array_mut().unwrap().retain(|c| c["variant"] != "torch+param_dtype");
+    std::fs::write(&other, serde_json::to_string(&v).unwrap()).unwrap();
+    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no finished cell")] {
+        let o_dir = root.join("refused");
+        let o = control(s, r, &o_dir);
+        let err = String::from_utf8_lossy(&o.stderr);
+        if o.status.code() != Some(2) || !err.contains(needle) || o_dir.exists() {
+            failures.push(format!("{needle}: exit {:?}, wrote {}: {err}", o.status.code(), o_dir.exists()));
+        }
+    }
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -326,10 +326,13 @@ pub fn panels(title: &str, metric: &str, curves: &[Curve], paired: &[Curve], log
     let cols = panels.len().min(3);
     let rows = panels.len().div_ceil(cols);
     let (pw, ph) = (440u32, 330u32);
+    // The legend column: 270 px, wider where a label would not fit (~7 px a character at 13 px).
+    let longest = curves.iter().map(|c| c.variant.chars().count() + " (99 seeds)".len()).chain(authors.iter().map(|(_, n)| n.chars().count())).max().unwrap_or(0);
+    let lw = (60 + 7 * longest as u32).max(270);
     let mut out = String::new();
     {
         let e = |x: &dyn std::fmt::Display| x.to_string();
-        let root = SVGBackend::with_string(&mut out, (pw * cols as u32 + 270, ph * rows as u32 + 40)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut out, (pw * cols as u32 + lw, ph * rows as u32 + 40)).into_drawing_area();
         root.fill(&WHITE).map_err(|x| e(&x))?;
         let (head, body) = root.split_vertically(40);
         head.draw(&Text::new(title.to_string(), (14, 10), ("sans-serif", 20))).map_err(|x| e(&x))?;

@@ -5,7 +5,9 @@
 //! - this module: `qcreep study` — presets and study files, running cells resumably, collecting
 //!   them into `study.json`, `report.md` and SVG plots ([`qcreep_reports::study`]), cost
 //!   estimates and Slurm job arrays;
-//! - [`claim`]: claims on cells, so that no cell is run by two processes at once.
+//! - [`claim`]: claims on cells, so that no cell is run by two processes at once;
+//! - [`control`]: `qcreep study control`, the readout-scale control runs beside the cells they
+//!   pair with.
 //!
 //! # A study folder
 //! ```text
@@ -49,6 +51,7 @@
 #![forbid(unsafe_code)]
 
 pub mod checkpoints;
+pub mod control;
 pub mod claim;
 pub mod design;
 
