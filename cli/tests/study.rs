@@ -455,8 +455,9 @@ variants = ["torch", "torch+param_dtype"]
 /// `qcreep study control` as a user runs it: a `--readout-scale` run of a cell's configuration
 /// finds that cell and its anchor; its first step is the cell's first step to the bit (at `s = 1`
 /// the same model; one step an epoch, so epoch 1's train loss and accuracy are that step's); the
-/// report, JSON and plots are written; a run without the scale, a study without the pair and a
-/// truncated study.json are refused with exit 2 and nothing written.
+/// report, JSON and plots are written; a run without the scale, a study without the pair, a
+/// truncated study.json and a metrics.json short of its epochs are refused with exit 2 and
+/// nothing written.
 #[test]
 fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     need_fashion_mnist();
@@ -510,7 +511,13 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     let mut v = cell.clone();
     v["cells"].as_array_mut().unwrap().retain(|c| c["variant"] != "torch+param_dtype");
     std::fs::write(&other, serde_json::to_string(&v).unwrap()).unwrap();
-    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no finished cell")] {
+    // A metrics.json that claims more epochs than it holds.
+    let short = root.join("short");
+    std::fs::create_dir_all(&short).unwrap();
+    let mut mv: serde_json::Value = serde_json::from_str(&read(&run.join("metrics.json"))).unwrap();
+    mv["epochs_completed"] = serde_json::json!(5);
+    std::fs::write(short.join("metrics.json"), serde_json::to_string(&mv).unwrap()).unwrap();
+    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no finished cell"), (&sj, &short, "epochs_completed is 5 but the metrics hold [2, 2, 2, 2] values")] {
         let o_dir = root.join("refused");
         let o = control(s, r, &o_dir);
         let err = String::from_utf8_lossy(&o.stderr);

@@ -152,7 +152,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
     let running: Vec<CellRecord> = study.in_progress.iter().map(|c| c.as_record()).collect();
     let (logs, _) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
     let mut report = ControlReport { schema: CONTROL_SCHEMA.into(), revision: qcreep_reports::revision(), study: study_json.display().to_string(), command: command.into(), runs: Vec::new() };
-    let mut pairs: Vec<(MetricsFile, &CellRecord, Option<&CellRecord>)> = Vec::new();
+    let mut pairs: Vec<(&CellRecord, Option<&CellRecord>)> = Vec::new();
     for dir in runs {
         let path = dir.join("metrics.json");
         let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
@@ -166,17 +166,26 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
         if m.epochs_completed == 0 {
             return Err(format_err(&path, "no epoch completed yet".into()));
         }
+        let mt = &m.metrics;
+        let lens = [mt.train_losses.len(), mt.test_losses.len(), mt.train_accs.len(), mt.test_accs.len()];
+        if lens.iter().any(|&l| l < m.epochs_completed) {
+            return Err(format_err(&path, format!("epochs_completed is {} but the metrics hold {lens:?} values", m.epochs_completed)));
+        }
         let want = identity(serde_json::to_value(&m.config).map_err(|e| format_err(&path, e.to_string()))?);
         let pair = study.cells.iter().find(|c| identity(c.config.clone()) == want).ok_or_else(|| {
             format_err(&path, format!("no finished cell of {} has this run's configuration without the scale (dataset {}, level {}, seed {}, param_dtype {:?}, protocol {:?})", study_json.display(), m.config.dataset, m.config.level, m.config.seed, m.config.param_dtype, m.config.protocol))
         })?;
         let anchor = study.cells.iter().chain(&running).find(|c| c.dataset == pair.dataset && c.level == pair.level && c.seed == pair.seed && c.factor.is_none() && c.variant == pair.anchor && c.id != pair.id);
-        let authors = |fw: &str, e: usize| -> Option<Point> {
+        // The mean over the authors' distinct runs, per framework and metric, once per run.
+        let means = |fw: &str| -> Option<[Vec<f64>; 4]> {
             let l = logs.iter().find(|l| l.framework == fw && l.dataset == pair.dataset && l.level == pair.level)?;
-            let at = |metric: &str| l.mean(metric).and_then(|v| v.get(e).copied());
-            Some(Point { train_loss: at("train_loss")?, test_loss: at("test_loss")?, train_acc: at("train_acc")?, test_acc: at("test_acc")? })
+            Some([l.mean("train_loss")?, l.mean("test_loss")?, l.mean("train_acc")?, l.mean("test_acc")?])
         };
-        let mt = &m.metrics;
+        let (torch_means, jax_means) = (means("pytorch"), means("jax"));
+        let authors = |means: &Option<[Vec<f64>; 4]>, e: usize| -> Option<Point> {
+            let [tl, vl, ta, va] = means.as_ref()?;
+            Some(Point { train_loss: *tl.get(e)?, test_loss: *vl.get(e)?, train_acc: *ta.get(e)?, test_acc: *va.get(e)? })
+        };
         let epochs = (0..m.epochs_completed)
             .map(|e| {
                 let r = m.test_readouts.get(e);
@@ -187,8 +196,8 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
                     floor: r.map(|r| r.ce_floor_unit),
                     pair: pair.epochs.get(e).map(Point::of),
                     anchor: anchor.and_then(|a| a.epochs.get(e)).map(Point::of),
-                    authors_pytorch: authors("pytorch", e),
-                    authors_jax: authors("jax", e),
+                    authors_pytorch: authors(&torch_means, e),
+                    authors_jax: authors(&jax_means, e),
                 }
             })
             .collect();
@@ -204,12 +213,12 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             anchor: anchor.map(|a| a.id.clone()),
             epochs,
         });
-        pairs.push((m, pair, anchor));
+        pairs.push((pair, anchor));
     }
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
     let mut plots = Vec::new();
-    for (i, (run, (m, pair, anchor))) in report.runs.iter().zip(&pairs).enumerate() {
+    for (i, (run, (pair, anchor))) in report.runs.iter().zip(&pairs).enumerate() {
         let ls: Vec<&AuthorLog> = logs.iter().filter(|l| l.dataset == pair.dataset && l.level == pair.level).collect();
         for metric in ["test_acc", "test_loss", "train_acc", "train_loss"] {
             // The pair drawn as an anchor of its own (solid) and the control as its variant
@@ -223,7 +232,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             curves.push(Curve { variant: format!("{}+readout_scale", pair.variant), anchor: pair.variant.clone(), factor: Some("readout_scale".into()), runs: vec![run.epochs.iter().map(|e| e.control.get(metric)).collect()] });
             // Every series cut at the control's epochs: the plot compares like with like.
             for c in &mut curves {
-                c.runs.iter_mut().for_each(|r| r.truncate(m.epochs_completed));
+                c.runs.iter_mut().for_each(|r| r.truncate(run.epochs_reached));
             }
             let title = format!("{}, level {}, seed {}: {} (readout-scale control, one run each)", pair.dataset, pair.level, pair.seed, qcreep_reports::plot::label(metric));
             let floor = (pair.level == 2 && metric.ends_with("loss")).then_some((qcreep_reports::plot::FLOOR_ZERO_BIAS, "floor of a normalised state at s = 1, zero biases: 1.461"));
@@ -237,7 +246,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
         }
     }
     qcreep_reports::write_json(&out.join("control.json"), &report)?;
-    qcreep_reports::write_atomic(&out.join("report.md"), markdown(&report, &pairs.iter().map(|(_, p, a)| (*p, *a)).collect::<Vec<_>>(), &plots).as_bytes())?;
+    qcreep_reports::write_atomic(&out.join("report.md"), markdown(&report, &pairs, &plots).as_bytes())?;
     Ok((report, plots))
 }
 
