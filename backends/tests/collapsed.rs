@@ -13,10 +13,8 @@ use qcreep_backends::loss::backward_cross_entropy;
 use qcreep_params::init::{Init, ParamDtype, init_params};
 use qcreep_backends::Precision;
 
-fn rel(a: &[f64], b: &[f64]) -> f64 {
-    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
-    d / b.iter().map(|y| y * y).sum::<f64>().sqrt().max(f64::MIN_POSITIVE)
-}
+mod common;
+use common::rel;
 
 #[test]
 fn collapsed_stack_equals_the_layers_in_value_and_gradient() {

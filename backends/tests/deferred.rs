@@ -16,10 +16,8 @@ use qcreep_params::rng::SplitMix64;
 use qcreep_backends::loss::backward_cross_entropy;
 use qcreep_params::init::{Init, ParamDtype, init_params};
 
-fn rel(a: &[f64], b: &[f64]) -> f64 {
-    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
-    d / b.iter().map(|y| y * y).sum::<f64>().sqrt().max(f64::MIN_POSITIVE)
-}
+mod common;
+use common::rel;
 
 #[test]
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(e <= bound)`: a NaN fails
