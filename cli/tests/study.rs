@@ -92,6 +92,17 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
     if !(drift("torch") > 1e-3 && drift("torch+param_dtype") == 0.0) {
         failures.push(format!("‖G − G†‖_F: torch {} (complex), torch+param_dtype {} (real)", drift("torch"), drift("torch+param_dtype")));
     }
+    // Every epoch names the binary that trained it (here the one that finished the cell), and
+    // the report's header says so.
+    for c in s["cells"].as_array().unwrap() {
+        if c["epochs"].as_array().unwrap().iter().any(|e| e["revision"] != c["revision"] || !e["revision"].is_string()) {
+            failures.push(format!("cell {}: an epoch without the cell's revision {}", c["index"], c["revision"]));
+        }
+    }
+    let rev = s["cells"][0]["revision"].as_str().unwrap_or_default().to_string();
+    if !report.contains(&format!("Epochs by the binary that trained them: `{rev}` cell 0 epochs 1–2, cell 1 epochs 1–2")) {
+        failures.push("report.md: no line saying which binary trained which epochs".into());
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 
     // A committed study.json restores into a folder whose collect gives the same study.json,

@@ -341,7 +341,7 @@ mod tests {
     #[test]
     fn one_run_of_ours_is_judged_by_their_spread() {
         use crate::study::{DriftRecord, EpochRecord, InProgress};
-        let epoch = |acc: f64| EpochRecord { epoch: 1, train_loss: 1.0, test_loss: 1.0, train_acc: acc, test_acc: acc, drift: DriftRecord::default(), readout: None };
+        let epoch = |acc: f64| EpochRecord { epoch: 1, train_loss: 1.0, test_loss: 1.0, train_acc: acc, test_acc: acc, drift: DriftRecord::default(), readout: None, revision: None };
         let ours = InProgress { index: 0, id: "mnist/level0/torch/seed1".into(), dataset: "mnist".into(), level: 0, variant: "torch".into(), anchor: "torch".into(), factor: None, seed: 1, epochs_planned: 1, initial_drift: DriftRecord::default(), epochs: vec![epoch(0.90)] };
         let r = crate::study::build("one", serde_json::json!({}), &[ours.id.clone()], vec![ours.as_record()]);
         let theirs = [0.91, 0.92, 0.93];

@@ -11,6 +11,8 @@
 //!   "initial_drift": { "psi_norm", "unitarity", "hermiticity" },   // before the first step
 //!   "epochs": [ { "epoch", "train_loss", "test_loss", "train_acc", "test_acc",
 //!                 "psi_norm", "unitarity", "hermiticity",        // after each epoch
+//!                 "revision",                    // the binary that trained it (optional:
+//!                                                // absent in epochs trained before 2026-12-25)
 //!                 "readout": { "images", "loss", "logit_range", "logit_std",
 //!                              "psi_norm_sq_min", "psi_norm_sq_mean", "psi_norm_sq_max",
 //!                              "bias": [f64], "ce_floor_unit", "ce_floor" } } ],
@@ -100,6 +102,11 @@ pub struct EpochRecord {
     /// absent below level 2 and in cells run before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub readout: Option<ReadoutRecord>,
+    /// Git revision of the binary that trained this epoch. A cell resumed across sessions can be
+    /// trained by several binaries, and the cell's own `revision` names only the one that
+    /// finished it. Absent in epochs trained before it was recorded (2026-12-25).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<String>,
 }
 
 /// The level-2 readout over the test sample (`qcreep_train::readout::Readout`, whose docs derive
@@ -1224,6 +1231,47 @@ pub fn in_progress_markdown(r: &StudyReport, logs: &[AuthorLog]) -> String {
     s
 }
 
+/// Which binary trained which epochs, from the epochs' own revisions ([`EpochRecord::revision`]):
+/// per revision (in order of first appearance) the cells and epoch ranges it trained, finished
+/// cells and cells in progress alike; cells none of whose epochs carries a revision are counted at
+/// the end. `None` when no epoch carries one (every cell trained before it was recorded).
+pub fn provenance(r: &StudyReport) -> Option<String> {
+    let mut by: Vec<(String, Vec<String>)> = Vec::new();
+    let mut unrecorded = 0usize;
+    let cells = r.cells.iter().map(|c| (c.index, &c.epochs)).chain(r.in_progress.iter().map(|p| (p.index, &p.epochs)));
+    for (index, epochs) in cells {
+        if epochs.iter().all(|e| e.revision.is_none()) {
+            unrecorded += 1;
+            continue;
+        }
+        // Runs of consecutive epochs trained by one binary.
+        let mut runs: Vec<(String, usize, usize)> = Vec::new();
+        for e in epochs {
+            let rev = e.revision.clone().unwrap_or_else(|| "not recorded".into());
+            match runs.last_mut() {
+                Some((r0, _, hi)) if *r0 == rev && *hi + 1 == e.epoch => *hi = e.epoch,
+                _ => runs.push((rev, e.epoch, e.epoch)),
+            }
+        }
+        for (rev, lo, hi) in runs {
+            let range = if lo == hi { format!("epoch {lo}") } else { format!("epochs {lo}–{hi}") };
+            let part = format!("cell {index} {range}");
+            match by.iter_mut().find(|(r0, _)| *r0 == rev) {
+                Some((_, parts)) => parts.push(part),
+                None => by.push((rev, vec![part])),
+            }
+        }
+    }
+    if by.is_empty() {
+        return None;
+    }
+    let mut s = by.iter().map(|(rev, parts)| format!("`{rev}` {}", parts.join(", "))).collect::<Vec<_>>().join("; ");
+    if unrecorded > 0 {
+        s.push_str(&format!("; {unrecorded} cell{} with no epoch's revision recorded", if unrecorded == 1 { "" } else { "s" }));
+    }
+    Some(s)
+}
+
 /// `report.md`: conclusion, `reproduction` (the section `crate::reproduce::markdown` writes), effects, the paper's tables beside ours, drift, per-epoch anchors
 /// beside the authors' logs, plots.
 pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots: &[String], command: &str, reproduction: &str) -> String {
@@ -1231,7 +1279,7 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
     let d = &r.design;
     s.push_str(&format!("# Discrepancy study `{}`\n\n", r.name));
     s.push_str(&format!(
-        "Made by `{command}` (qcreep at revision `{}`) from cells trained at revision `{}`: {} of {} cells done. Design: datasets {}, levels {}, seeds {}, epochs {}, training sample {}, test sample {} (class-balanced, subset seed {}), device {} {}.\n\n",
+        "Made by `{command}` (qcreep at revision `{}`) from cells finished at revision `{}`: {} of {} cells done. Design: datasets {}, levels {}, seeds {}, epochs {}, training sample {}, test sample {} (class-balanced, subset seed {}), device {} {}.\n\n",
         crate::revision(),
         r.revision,
         r.cells_done,
@@ -1246,6 +1294,9 @@ pub fn markdown(r: &StudyReport, paper: &PaperTables, logs: &[AuthorLog], plots:
         d["device"].as_str().unwrap_or("?"),
         d["dtype"].as_str().unwrap_or("?"),
     ));
+    if let Some(p) = provenance(r) {
+        s.push_str(&format!("Epochs by the binary that trained them: {p}.\n\n"));
+    }
     if let Some(w) = smoke_test(&r.design) {
         s.push_str(&format!("> **{w}**\n\n"));
     }

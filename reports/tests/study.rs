@@ -2,7 +2,7 @@
 //! answers are known: a factor that shifts every seed by a constant, one that adds only noise,
 //! one that does not act at all.
 use qcreep_reports::plot::XAxis::Epochs;
-use qcreep_reports::study::{CellRecord, DriftRecord, EpochRecord, build, conclusion, dataset_levels, markdown, mean_std, t975, t_interval};
+use qcreep_reports::study::{CellRecord, DriftRecord, EpochRecord, build, conclusion, dataset_levels, markdown, mean_std, provenance, t975, t_interval};
 
 fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], unitarity: Option<f64>) -> CellRecord {
     let (anchor, factor) = match variant.split_once('+') {
@@ -12,7 +12,7 @@ fn cell(index: usize, level: u8, variant: &str, seed: u64, test_loss: [f64; 2], 
     let epochs = test_loss
         .iter()
         .enumerate()
-        .map(|(e, &l)| EpochRecord { epoch: e + 1, train_loss: l * 0.9, test_loss: l, train_acc: 1.0 - l / 4.0, test_acc: 1.0 - l / 3.0, drift: DriftRecord { psi_norm: unitarity, unitarity, hermiticity: unitarity.map(|u| 2.0 * u) }, readout: None })
+        .map(|(e, &l)| EpochRecord { epoch: e + 1, train_loss: l * 0.9, test_loss: l, train_acc: 1.0 - l / 4.0, test_acc: 1.0 - l / 3.0, drift: DriftRecord { psi_norm: unitarity, unitarity, hermiticity: unitarity.map(|u| 2.0 * u) }, readout: None, revision: None })
         .collect();
     CellRecord {
         schema: qcreep_reports::study::CELL_SCHEMA.into(),
@@ -194,6 +194,35 @@ fn missing_cells_are_listed_and_the_report_has_the_paper_beside_ours() {
         failures.push("the horizon sentence");
     }
     assert!(failures.is_empty(), "missing from report.md: {failures:?}\n{md}");
+}
+
+#[test]
+fn the_report_says_which_binary_trained_which_epochs() {
+    let design = serde_json::json!({"datasets": ["fashion-mnist"], "levels": [2], "seeds": [1, 2, 3, 4], "epochs": 2, "limit_train": 100, "limit_test": null, "subset_seed": 5, "device": "flex", "dtype": "f32"});
+    let planned: Vec<String> = synthetic().iter().map(|c| c.id.clone()).collect();
+    let paper = qcreep_reports::paper::PaperTables::bundled().unwrap();
+    // Records made before epochs carried a revision: no line, and the header says which binary
+    // finished the cells, not that it trained them.
+    let r = build("synthetic", design.clone(), &planned, synthetic());
+    assert_eq!(provenance(&r), None);
+    let md = markdown(&r, &paper, &[], &[], "qcreep study collect D", "");
+    assert!(md.contains("from cells finished at revision `r`") && !md.contains("Epochs by the binary"), "{}", &md[..600.min(md.len())]);
+    // Cell 0 resumed across two binaries, cell 1 by one, cell 2 with its first epoch unrecorded.
+    let mut cells = synthetic();
+    cells[0].epochs[0].revision = Some("aaa".into());
+    cells[0].epochs[1].revision = Some("bbb".into());
+    for e in &mut cells[1].epochs {
+        e.revision = Some("aaa".into());
+    }
+    cells[2].epochs[1].revision = Some("bbb".into());
+    let r = build("synthetic", design, &planned, cells);
+    let want = "`aaa` cell 0 epoch 1, cell 1 epochs 1–2; `bbb` cell 0 epoch 2, cell 2 epoch 2; `not recorded` cell 2 epoch 1; 13 cells with no epoch's revision recorded";
+    assert_eq!(provenance(&r).as_deref(), Some(want));
+    let md = markdown(&r, &paper, &[], &[], "qcreep study collect D", "");
+    assert!(md.contains(&format!("Epochs by the binary that trained them: {want}.")), "{}", &md[..900.min(md.len())]);
+    // The revision survives study.json's round trip (restore and collect read it back).
+    let back: qcreep_reports::study::StudyReport = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+    assert_eq!(provenance(&back).as_deref(), Some(want));
 }
 
 /// Render an SVG and count pixels close to a colour.

@@ -626,6 +626,7 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
             test_acc: m.test_accs[e],
             drift: drift_record(t.drift(test, &drift_idx)?),
             readout: t.readout.take(),
+            revision: Some(qcreep_reports::revision()),
         });
         part.seconds = base + start.elapsed().as_secs_f64();
         part.cpu_seconds = cpu_base + process_cpu_seconds().zip(cpu_start).map_or(0.0, |(now, then)| now - then);
