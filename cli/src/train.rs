@@ -73,6 +73,10 @@ pub struct TrainArgs {
     /// study's readout-scale control).
     #[arg(long)]
     readout_scale: bool,
+    /// With --readout-scale: the scale's own Adam learning rate (else the protocol's lr, with
+    /// which the scale can grow by only about lr a step).
+    #[arg(long, value_name = "LR")]
+    readout_scale_lr: Option<f64>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -135,6 +139,7 @@ impl TrainArgs {
         c.dtype = self.dtype.name().into();
         (c.embedding, c.expm, c.conv) = self.prims.options();
         c.readout_scale = self.readout_scale;
+        c.readout_scale_lr = self.readout_scale_lr;
         c
     }
 }

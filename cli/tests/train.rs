@@ -275,6 +275,27 @@ fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
     if metrics(&out)["test_readouts"].as_array().map(Vec::len) != Some(2) {
         failures.push(format!("after the resume, test_readouts: {}", metrics(&out)["test_readouts"]));
     }
+    // The scale's own learning rate: Adam moves it by about that rate a step (two steps here;
+    // at least 0.13 in all even if the second step's gradient reverses and dwarfs the first's),
+    // far more than the protocol's 0.02 allows (at most 0.04); a resume must ask for the same
+    // rate; and the rate without the scale is refused.
+    let fast = d.join("fast");
+    ok(&run(&[&base[..], &["--epochs", "1", "--readout-scale-lr", "0.5"]].concat(), &fast), "--readout-scale-lr 0.5");
+    let s_fast = match read_npz(&fast.join("checkpoint.npz")).unwrap().get("layers.3.scale").map(|a| a.data.clone()) {
+        Some(qcreep_data::npz::NpyData::Real(v)) => v[0],
+        other => panic!("checkpoint: layers.3.scale {other:?}"),
+    };
+    if !((s_fast - 1.0).abs() > 0.1 && (s_fast - 1.0).abs() > 5.0 * (s - 1.0).abs()) || metrics(&fast)["config"]["readout_scale_lr"] != serde_json::json!(0.5) {
+        failures.push(format!("--readout-scale-lr 0.5: scale {s_fast} after one epoch (at the protocol's rate {s}), config {}", metrics(&fast)["config"]));
+    }
+    let o = run(&[&base[..], &["--epochs", "2", "--resume"]].concat(), &fast);
+    if o.status.code() != Some(2) || !String::from_utf8_lossy(&o.stderr).contains("readout_scale_lr") {
+        failures.push(format!("--resume without --readout-scale-lr: exit {:?}: {}", o.status.code(), String::from_utf8_lossy(&o.stderr)));
+    }
+    let o = run(&["train", "--dataset", "fashion-mnist", "--level", "2", "--protocol", "jax", "--limit-train", "40", "--limit-test", "20", "--epochs", "1", "--readout-scale-lr", "0.5"], &d.join("never"));
+    if o.status.code() != Some(2) || !String::from_utf8_lossy(&o.stderr).contains("needs --readout-scale") || d.join("never").join("metrics.json").exists() {
+        failures.push(format!("--readout-scale-lr without --readout-scale: exit {:?}: {}", o.status.code(), String::from_utf8_lossy(&o.stderr)));
+    }
     let p = d.join("P.npz");
     let o = bin().args(["export", "--checkpoint"]).arg(&out).arg("--out").arg(&p).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

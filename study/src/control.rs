@@ -19,6 +19,8 @@
 //!   "study": path, "command",
 //!   "runs": [ { "run": folder, "revision",       // qcreep that trained the run
 //!               "dataset", "level", "seed", "epochs_planned", "epochs_reached",
+//!               "scale_lr": f64,                 // optional: the scale's own learning rate
+//!                                                // (`--readout-scale-lr`), absent for the protocol's
 //!               "pair": cell id, "anchor": cell id | null,
 //!               "epochs": [ { "epoch",           // 1-based
 //!                   "control": Point, "scale": f64 | null, "floor": f64 | null,
@@ -105,6 +107,10 @@ pub struct ControlRun {
     pub epochs_planned: usize,
     /// Epochs completed.
     pub epochs_reached: usize,
+    /// The scale's own Adam learning rate (`qcreep train --readout-scale-lr`); `None`: the
+    /// protocol's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_lr: Option<f64>,
     /// The pair's cell id.
     pub pair: String,
     /// The pair's anchor's cell id (same seed), where the study has it.
@@ -133,11 +139,12 @@ fn format_err(path: &Path, what: String) -> StudyError {
 }
 
 /// A configuration as compared for pairing: without `epochs` (a run may be shorter or longer)
-/// and without `readout_scale` (the one difference).
+/// and without `readout_scale` and its learning rate (the one difference).
 fn identity(mut v: serde_json::Value) -> serde_json::Value {
     if let Some(o) = v.as_object_mut() {
         o.remove("epochs");
         o.remove("readout_scale");
+        o.remove("readout_scale_lr");
     }
     v
 }
@@ -209,6 +216,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             seed: pair.seed,
             epochs_planned: m.config.epochs,
             epochs_reached: m.epochs_completed,
+            scale_lr: m.config.readout_scale_lr,
             pair: pair.id.clone(),
             anchor: anchor.map(|a| a.id.clone()),
             epochs,
@@ -229,7 +237,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
                 curves.push(Curve { variant: a.variant.clone(), anchor: a.anchor.clone(), factor: None, runs: vec![a.epochs.iter().map(|e| Point::of(e).get(metric)).collect()] });
             }
             curves.push(Curve { variant: pair.variant.clone(), anchor: pair.variant.clone(), factor: None, runs: vec![pair.epochs.iter().map(|e| Point::of(e).get(metric)).collect()] });
-            curves.push(Curve { variant: format!("{}+readout_scale", pair.variant), anchor: pair.variant.clone(), factor: Some("readout_scale".into()), runs: vec![run.epochs.iter().map(|e| e.control.get(metric)).collect()] });
+            curves.push(Curve { variant: format!("{}+{}", pair.variant, scale_name(run.scale_lr)), anchor: pair.variant.clone(), factor: Some("readout_scale".into()), runs: vec![run.epochs.iter().map(|e| e.control.get(metric)).collect()] });
             // Every series cut at the control's epochs: the plot compares like with like.
             for c in &mut curves {
                 c.runs.iter_mut().for_each(|r| r.truncate(run.epochs_reached));
@@ -250,6 +258,12 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
     Ok((report, plots))
 }
 
+/// The control's name in plots: `readout_scale`, or with its own learning rate
+/// `readout_scale(lr X)`.
+fn scale_name(lr: Option<f64>) -> String {
+    lr.map_or("readout_scale".into(), |lr| format!("readout_scale(lr {lr})"))
+}
+
 fn pct(x: f64) -> String {
     format!("{:.2}", 100.0 * x)
 }
@@ -263,12 +277,12 @@ fn opt(p: Option<Point>, f: impl Fn(Point) -> String) -> String {
 pub fn markdown(r: &ControlReport, cells: &[(&CellRecord, Option<&CellRecord>)], plots: &[String]) -> String {
     let mut s = String::from("# The readout-scale control, trained\n\n");
     s += &format!(
-        "Made by `{}` (qcreep at revision `{}`) from `{}`. Each control run is `qcreep train --readout-scale`: the configuration of its **pair**, a finished cell of that study, with a learnable output scale `s` on the level-2 readout (`z = s·p + b`, from `s = 1`; same initial parameters and shuffles, so at `s = 1` the same model to the bit). One run per pair: **descriptive**, no interval, no verdict. Accuracies in percent; the authors' columns are the means of their distinct runs at that epoch.\n\n",
+        "Made by `{}` (qcreep at revision `{}`) from `{}`. Each control run is `qcreep train --readout-scale`: the configuration of its **pair**, a finished cell of that study, with a learnable output scale `s` on the level-2 readout (`z = s·p + b`, from `s = 1`; same initial parameters and shuffles, so at `s = 1` the same model to the bit), trained at the protocol's learning rate unless its section names its own (`--readout-scale-lr`). One run per pair: **descriptive**, no interval, no verdict. Accuracies in percent; the authors' columns are the means of their distinct runs at that epoch.\n\n",
         r.command, r.revision, r.study
     );
     for (run, (pair, anchor)) in r.runs.iter().zip(cells) {
         let last = run.epochs.last().expect("at least one epoch (checked when read)");
-        s += &format!("## `{}` + readout scale (`{}`)\n\n", pair.variant, run.run);
+        s += &format!("## `{}` + readout scale{} (`{}`)\n\n", pair.variant, run.scale_lr.map_or(String::new(), |lr| format!(" at its own learning rate {lr}")), run.run);
         s += &format!(
             "Trained at revision `{}`; **epoch {} of {}** (horizon: that epoch; the pair ran {} epochs{}).\n\n",
             run.revision,

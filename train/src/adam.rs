@@ -24,7 +24,9 @@ impl Adam {
     }
 
     /// One update: `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
-    /// `p ← p − lr·(m/(1−β₁ᵗ)) / (√(v/(1−β₂ᵗ)) + ε)`, then `p` rounded to the model dtype.
+    /// `p ← p − lr·(m/(1−β₁ᵗ)) / (√(v/(1−β₂ᵗ)) + ε)`, then `p` rounded to the model dtype;
+    /// `lr` is the configuration's, or for the readout scale its own where one is set
+    /// ([`TrainConfig::readout_scale_lr`]).
     pub fn step(&mut self, params: &mut StateDict, grads: &StateDict, cfg: &TrainConfig, prec: Precision) {
         self.t += 1;
         let (b1, b2) = (cfg.beta1, cfg.beta2);
@@ -44,7 +46,11 @@ impl Adam {
                     *p = round(*p - lr * (*m / bc1) / ((*v / bc2).sqrt() + eps));
                 }
             }
-            let c = [b1, b2, bc1, bc2, cfg.lr, cfg.eps];
+            let lr = match cfg.readout_scale_lr {
+                Some(lr) if k == qcreep_params::state::READOUT_SCALE => lr,
+                _ => cfg.lr,
+            };
+            let c = [b1, b2, bc1, bc2, lr, cfg.eps];
             let upd = |p: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64]| match prec {
                 Precision::F32 => upd(p, g, m, v, c, |x| x as f32 as f64),
                 Precision::F64 => upd(p, g, m, v, c, |x| x),
@@ -57,3 +63,34 @@ impl Adam {
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Adam's first step moves every parameter by its learning rate (`m̂ = g`, `v̂ = g²`, so the
+    /// step is `lr·g/(|g| + ε)`): the readout scale by its own rate where one is set, every other
+    /// parameter by the configuration's.
+    #[test]
+    fn the_readout_scale_takes_its_own_learning_rate() {
+        let key = qcreep_params::state::READOUT_SCALE;
+        let one = |v: f64| HostArray::real(vec![1], vec![v]);
+        let params: StateDict = [(key.to_string(), one(1.0)), ("layers.3.bias_re".to_string(), one(0.0))].into_iter().collect();
+        let grads: StateDict = [(key.to_string(), one(-2.0)), ("layers.3.bias_re".to_string(), one(3.0))].into_iter().collect();
+        let mut failures = Vec::new();
+        for (own, want_s) in [(None, 1.0 + 1e-3), (Some(0.25), 1.25)] {
+            let mut cfg = TrainConfig::new("fashion-mnist", 2, crate::config::Protocol::Torch);
+            cfg.lr = 1e-3;
+            cfg.readout_scale = true;
+            cfg.readout_scale_lr = own;
+            let mut p = params.clone();
+            Adam::new(&p).step(&mut p, &grads, &cfg, Precision::F64);
+            let (s, b) = (p[key].re[0], p["layers.3.bias_re"].re[0]);
+            // ε = 1e-8 against |g| = 2 and 3 leaves the steps short by ~lr·ε/|g|.
+            if (s - want_s).abs() > 1e-8 || (b + 1e-3).abs() > 1e-8 {
+                failures.push(format!("own rate {own:?}: scale {s} (expected {want_s}), bias {b} (expected -1e-3)"));
+            }
+        }
+        assert!(failures.is_empty(), "{failures:#?}");
+    }
+}

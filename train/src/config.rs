@@ -96,6 +96,14 @@ pub struct TrainConfig {
     /// (false) in every file written before it existed and in the authors' model.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub readout_scale: bool,
+    /// The readout scale's own Adam learning rate (with `readout_scale` only; `None`: the
+    /// protocol's `lr`). Adam moves a parameter by about its learning rate a step whatever the
+    /// gradient's size, so at the torch protocol's 5e-4 the scale can grow by only ~0.15 an
+    /// epoch of 300 steps: the trained control's scale rose at that rate for all 50 epochs
+    /// (`reports/study/readout-scale/`). A larger rate lets it reach its optimum within an epoch
+    /// or two. Absent in every file written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub readout_scale_lr: Option<f64>,
 }
 
 // Files written before these fields existed were trained with the defaults of their day, which
@@ -170,6 +178,7 @@ impl TrainConfig {
             expm: default_expm(),
             conv: default_conv(),
             readout_scale: false,
+            readout_scale_lr: None,
         }
     }
 
@@ -223,6 +232,14 @@ impl TrainConfig {
         }
         if self.readout_scale && self.level != 2 {
             return bad("readout-scale", format!("the readout scale is a level-2 head's (its readout of a normalised state); level {} has a linear head", self.level));
+        }
+        if let Some(lr) = self.readout_scale_lr {
+            if !self.readout_scale {
+                return bad("readout-scale-lr", "the readout scale's learning rate needs --readout-scale".into());
+            }
+            if !(lr.is_finite() && lr > 0.0) {
+                return bad("readout-scale-lr", format!("expected a positive finite number, found {lr}"));
+            }
         }
         Precision::parse(&self.dtype)?;
         Ok(())
