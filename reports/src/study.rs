@@ -366,15 +366,38 @@ pub struct Gap {
     /// Runs of the torch and the jax anchor.
     pub n: (usize, usize),
     /// `mean(jax) − mean(torch)` on the test's scale.
+    #[serde(deserialize_with = "null_as_nan::one")]
     pub estimate: f64,
-    /// Its standard error.
+    /// Its standard error (NaN, written `null`, with one run a side).
+    #[serde(deserialize_with = "null_as_nan::one")]
     pub se: f64,
-    /// Welch–Satterthwaite degrees of freedom.
+    /// Welch–Satterthwaite degrees of freedom (NaN, written `null`, with one run a side).
+    #[serde(deserialize_with = "null_as_nan::one")]
     pub df: f64,
-    /// 95% interval.
+    /// 95% interval (NaN, written `null`, with one run a side).
+    #[serde(deserialize_with = "null_as_nan::pair")]
     pub ci: (f64, f64),
     /// p-values and verdict.
     pub decision: Option<crate::stats::verdict::Decision>,
+}
+
+/// `serde_json` writes a non-finite float as `null`; these read such a `null` back as NaN, so
+/// that a `study.json` whose gap has one run a side (no standard error, df or interval) reads
+/// back (`study restore`, `study control`). Before, it did not: found on 2026-12-25 when
+/// `final-level2` first held both anchors with one seed each.
+mod null_as_nan {
+    use serde::{Deserialize, Deserializer};
+
+    /// A float or `null` (NaN).
+    pub fn one<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+
+    /// Two floats, each possibly `null`.
+    pub fn pair<'de, D: Deserializer<'de>>(d: D) -> Result<(f64, f64), D::Error> {
+        let (a, b) = <(Option<f64>, Option<f64>)>::deserialize(d)?;
+        Ok((a.unwrap_or(f64::NAN), b.unwrap_or(f64::NAN)))
+    }
 }
 
 /// How the intervals are computed (stored in `study.json`).

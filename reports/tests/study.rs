@@ -225,6 +225,22 @@ fn the_report_says_which_binary_trained_which_epochs() {
     assert_eq!(provenance(&back).as_deref(), Some(want));
 }
 
+#[test]
+fn a_study_with_one_run_an_anchor_reads_back() {
+    // One seed of each anchor: the gap between them has no standard error, df or interval
+    // (NaN, which serde_json writes as null); study.json must still read back.
+    let design = serde_json::json!({"datasets": ["fashion-mnist"], "levels": [2], "seeds": [1], "epochs": 2, "limit_train": 100, "limit_test": null, "subset_seed": 5, "device": "flex", "dtype": "f32"});
+    let cells = vec![cell(0, 2, "torch", 1, [1.1, 0.9], Some(1e-3)), cell(1, 2, "jax", 1, [2.1, 1.8], Some(1e-6))];
+    let planned: Vec<String> = cells.iter().map(|c| c.id.clone()).collect();
+    let r = build("one-seed", design, &planned, cells);
+    assert!(!r.gaps.is_empty() && r.gaps.iter().all(|g| g.se.is_nan() && g.ci.0.is_nan()), "gaps: {:?}", r.gaps);
+    let text = serde_json::to_string(&r).unwrap();
+    assert!(text.contains("\"se\":null"), "NaN is written as null");
+    let back: qcreep_reports::study::StudyReport = serde_json::from_str(&text).unwrap_or_else(|e| panic!("study.json with one run an anchor does not read back: {e}"));
+    let g = &back.gaps[0];
+    assert!(g.se.is_nan() && g.df.is_nan() && g.ci.0.is_nan() && g.ci.1.is_nan() && g.estimate == r.gaps[0].estimate, "read back: {g:?}");
+}
+
 /// Render an SVG and count pixels close to a colour.
 fn pixels_near(svg: &str, rgb: (u8, u8, u8)) -> usize {
     let tree = resvg::usvg::Tree::from_str(svg, &resvg::usvg::Options::default()).expect("the SVG parses");
