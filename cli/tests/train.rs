@@ -239,6 +239,15 @@ fn cifar10_binary_batches_train_and_bad_files_exit_2() {
 /// parameter of the checkpoint, trained away from 1; each epoch's test readout records it;
 /// `--resume` refuses a command without the flag; `export` refuses the model (the authors'
 /// layout has no scale) and writes nothing.
+/// The trained readout scale in a run folder's checkpoint (shape `(1,)`, real).
+fn scale_of(run: &Path) -> f64 {
+    let ck = read_npz(&run.join("checkpoint.npz")).unwrap();
+    match ck.get("layers.3.scale").map(|a| (&a.shape[..], &a.data)) {
+        Some(([1], qcreep_data::npz::NpyData::Real(v))) => v[0],
+        other => panic!("{}: layers.3.scale {other:?}", run.display()),
+    }
+}
+
 #[test]
 fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
     need_fashion_mnist();
@@ -246,11 +255,7 @@ fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
     let out = d.join("run");
     let base = ["train", "--dataset", "fashion-mnist", "--level", "2", "--protocol", "jax", "--batch", "20", "--lr", "0.02", "--limit-train", "40", "--limit-test", "20", "--readout-scale"];
     ok(&run(&[&base[..], &["--epochs", "1"]].concat(), &out), "level 2 with --readout-scale");
-    let ck = read_npz(&out.join("checkpoint.npz")).unwrap();
-    let s = match ck.get("layers.3.scale").map(|a| (&a.shape[..], &a.data)) {
-        Some(([1], qcreep_data::npz::NpyData::Real(v))) => v[0],
-        other => panic!("checkpoint: layers.3.scale {other:?}"),
-    };
+    let s = scale_of(&out);
     let mut failures = Vec::new();
     if s == 1.0 || !s.is_finite() {
         failures.push(format!("the scale did not train: {s}"));
@@ -281,10 +286,7 @@ fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
     // rate; and the rate without the scale is refused.
     let fast = d.join("fast");
     ok(&run(&[&base[..], &["--epochs", "1", "--readout-scale-lr", "0.5"]].concat(), &fast), "--readout-scale-lr 0.5");
-    let s_fast = match read_npz(&fast.join("checkpoint.npz")).unwrap().get("layers.3.scale").map(|a| a.data.clone()) {
-        Some(qcreep_data::npz::NpyData::Real(v)) => v[0],
-        other => panic!("checkpoint: layers.3.scale {other:?}"),
-    };
+    let s_fast = scale_of(&fast);
     if !((s_fast - 1.0).abs() > 0.1 && (s_fast - 1.0).abs() > 5.0 * (s - 1.0).abs()) || metrics(&fast)["config"]["readout_scale_lr"] != serde_json::json!(0.5) {
         failures.push(format!("--readout-scale-lr 0.5: scale {s_fast} after one epoch (at the protocol's rate {s}), config {}", metrics(&fast)["config"]));
     }

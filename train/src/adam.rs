@@ -63,7 +63,6 @@ impl Adam {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
