@@ -122,7 +122,7 @@ enum StudyCmd {
     },
     /// The readout-scale control: `qcreep train --readout-scale` runs beside the finished study
     /// cell each pairs with (the same configuration without the scale), that cell's anchor and
-    /// the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/1), OUT/report.md and
+    /// the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/2), OUT/report.md and
     /// OUT/plots/*.svg.
     Control {
         /// The study.json holding the pairs (a collected study).

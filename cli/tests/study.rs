@@ -493,7 +493,7 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     let pair = cell["cells"].as_array().unwrap().iter().find(|c| c["variant"] == "torch+param_dtype").unwrap();
     let mut failures = Vec::new();
     let r = &c["runs"][0];
-    if c["schema"] != "qcreep.control/1" || r["pair"] != pair["id"] || r["anchor"] != "fashion-mnist/level2/torch/seed1" || r["epochs"].as_array().map(Vec::len) != Some(2) {
+    if c["schema"] != "qcreep.control/2" || r["pair"] != pair["id"] || r["anchor"] != "fashion-mnist/level2/torch/seed1" || r["epochs"].as_array().map(Vec::len) != Some(2) {
         failures.push(format!("control.json: schema {}, pair {}, anchor {}, {} epochs", c["schema"], r["pair"], r["anchor"], r["epochs"].as_array().map_or(0, Vec::len)));
     }
     for k in ["train_loss", "train_acc"] {

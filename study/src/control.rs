@@ -10,14 +10,22 @@
 //! normalised. If the control reaches the anchor's (complex-parameter) accuracy and loss, the
 //! floor is what separates them; if not, something else is.
 //!
-//! One run per pair: the report is descriptive (differences at each epoch, no interval, no share
-//! of a gap), and says so.
+//! Each run alone is descriptive (differences at each epoch, no interval). Runs of one pair
+//! variant, scale rate, dataset and level with different seeds are also taken **together**
+//! ([`summarise`]): at the runs' planned horizon (the paper's; runs not there yet, or whose pair
+//! or anchor is not, are left out and named), the paired differences control − anchor and
+//! control − pair over seeds, test accuracy (margin [`ACCURACY`]) and test loss as a log ratio
+//! (margin [`LOSS_LOG`]), at the horizon epoch and as the mean of the last ten epochs, each a
+//! paired t-test with its 95% interval, Holm-adjusted over the report's family and given a
+//! verdict ([`qcreep_reports::stats::verdict`]). With one seed there is no test, and the report
+//! says so.
 //!
-//! # `qcreep.control/1` (`OUT/control.json`)
+//! # `qcreep.control/2` (`OUT/control.json`)
 //! ```text
-//! { "schema": "qcreep.control/1", "revision",   // qcreep that wrote it
+//! { "schema": "qcreep.control/2", "revision",   // qcreep that wrote it
 //!   "study": path, "command",
 //!   "runs": [ { "run": folder, "revision",       // qcreep that trained the run
+//!               "variant": pair's variant,
 //!               "dataset", "level", "seed", "epochs_planned", "epochs_reached",
 //!               "scale_lr": f64,                 // optional: the scale's own learning rate
 //!                                                // (`--readout-scale-lr`), absent for the protocol's
@@ -25,7 +33,21 @@
 //!               "epochs": [ { "epoch",           // 1-based
 //!                   "control": Point, "scale": f64 | null, "floor": f64 | null,
 //!                   "pair": Point | null, "anchor": Point | null,
-//!                   "authors_pytorch": Point | null, "authors_jax": Point | null } ] } ] }
+//!                   "authors_pytorch": Point | null, "authors_jax": Point | null } ] } ],
+//!   "together": [ { "variant", "dataset", "level", "scale_lr": f64 | absent,
+//!                   "horizon",                   // epoch compared (the runs' planned epochs)
+//!                   "window",                    // epochs in the late-window mean (≤ 10)
+//!                   "seeds": [u64],              // the seeds compared
+//!                   "left_out": [ { "seed", "why" } ],
+//!                   "comparisons": [ { "against": "anchor" | "pair",
+//!                       "metric": "test_acc" | "test_loss",
+//!                       "at": "horizon" | "window",
+//!                       "scale": "absolute" | "log", // accuracy as a fraction; loss as ln ratio
+//!                       "differences": [f64],    // control − other, per seed, in `seeds` order
+//!                       "estimate", "interval": [lo, hi] | null,  // 95%, unadjusted
+//!                       "decision": Decision | null } ] } ] }   // null below two seeds
+//! Decision = { "p", "p_adj", "p_equiv", "p_equiv_adj", "margin", "verdict" }  // Holm over
+//!            // every comparison of the report; verdict "equivalent" | "differs" | "inconclusive"
 //! Point = { "train_loss", "test_loss", "train_acc", "test_acc" }   // accuracies as fractions;
 //!                                                                  // the authors' are means over
 //!                                                                  // their distinct runs
@@ -34,13 +56,15 @@
 //! `log(1 + Σ_{j≠y} e^{b_j − b_y − |s|})`).
 use crate::StudyError;
 use qcreep_reports::plot::{Curve, XAxis};
+use qcreep_reports::stats::verdict::{ACCURACY, Decision, LOSS_LOG, Verdict, decide, fmt_p};
+use qcreep_reports::stats::{TTest, paired};
 use qcreep_reports::study::{AuthorLog, CellRecord, EpochRecord, StudyReport};
 use qcreep_train::MetricsFile;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The schema of `control.json`.
-pub const CONTROL_SCHEMA: &str = "qcreep.control/1";
+pub const CONTROL_SCHEMA: &str = "qcreep.control/2";
 
 /// The metrics of one epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -97,6 +121,8 @@ pub struct ControlRun {
     pub run: String,
     /// Revision that trained it.
     pub revision: String,
+    /// The pair's variant.
+    pub variant: String,
     /// Dataset.
     pub dataset: String,
     /// Level.
@@ -132,6 +158,186 @@ pub struct ControlReport {
     pub command: String,
     /// The runs.
     pub runs: Vec<ControlRun>,
+    /// Runs of one pair variant, scale rate, dataset and level taken together over seeds.
+    pub together: Vec<Together>,
+}
+
+/// Runs of one pair variant, scale rate, dataset and level, compared over their seeds
+/// ([`summarise`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Together {
+    /// The pair's variant.
+    pub variant: String,
+    /// Dataset.
+    pub dataset: String,
+    /// Level.
+    pub level: u8,
+    /// The scale's own learning rate, as [`ControlRun::scale_lr`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_lr: Option<f64>,
+    /// The epoch compared: the runs' planned horizon.
+    pub horizon: usize,
+    /// Epochs in the late-window mean (the last ten, or all if fewer).
+    pub window: usize,
+    /// The seeds compared.
+    pub seeds: Vec<u64>,
+    /// Seeds left out, and why.
+    pub left_out: Vec<LeftOut>,
+    /// Each comparison.
+    pub comparisons: Vec<Comparison>,
+}
+
+/// A seed left out of a [`Together`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeftOut {
+    /// Its seed.
+    pub seed: u64,
+    /// Why.
+    pub why: String,
+}
+
+/// What a control is compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Against {
+    /// The pair's anchor (complex parameters at the torch protocol).
+    Anchor,
+    /// The pair (the control without its scale).
+    Pair,
+}
+
+/// Where along the run a comparison is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum At {
+    /// At the horizon epoch.
+    Horizon,
+    /// The mean of the late window.
+    Window,
+}
+
+/// How a difference is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DiffScale {
+    /// Plain difference (accuracy, as a fraction).
+    Absolute,
+    /// Difference of natural logs (a loss ratio).
+    Log,
+}
+
+/// One paired comparison over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// What the control is compared with.
+    pub against: Against,
+    /// `test_acc` or `test_loss`.
+    pub metric: String,
+    /// Where.
+    pub at: At,
+    /// How the difference is measured.
+    pub scale: DiffScale,
+    /// Control − other, per seed (in [`Together::seeds`] order).
+    pub differences: Vec<f64>,
+    /// Their mean.
+    pub estimate: f64,
+    /// The unadjusted 95% interval of the mean (paired t), below two seeds `None`.
+    pub interval: Option<(f64, f64)>,
+    /// The decision over the report's family, below two seeds `None`.
+    pub decision: Option<Decision>,
+}
+
+/// The metrics compared over seeds and their margins: accuracy as a difference, the loss as a
+/// log ratio (a diverging seed would swamp a plain mean; the study's effect margins).
+const COMPARED: [(&str, DiffScale); 2] = [("test_acc", DiffScale::Absolute), ("test_loss", DiffScale::Log)];
+
+/// Take the runs together over seeds (module docs): one [`Together`] per pair variant, scale
+/// rate, dataset and level, in the order first met, its comparisons decided as one family with
+/// every other group's.
+pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
+    let mut groups: Vec<(Together, Vec<&ControlRun>)> = Vec::new();
+    for r in runs {
+        let key = |t: &Together| t.variant == r.variant && t.dataset == r.dataset && t.level == r.level && t.scale_lr == r.scale_lr;
+        match groups.iter_mut().find(|(t, _)| key(t)) {
+            Some((_, members)) => members.push(r),
+            None => groups.push((Together { variant: r.variant.clone(), dataset: r.dataset.clone(), level: r.level, scale_lr: r.scale_lr, horizon: 0, window: 0, seeds: Vec::new(), left_out: Vec::new(), comparisons: Vec::new() }, vec![r])),
+        }
+    }
+    let mut family: Vec<(Option<TTest>, f64)> = Vec::new();
+    for (t, members) in &mut groups {
+        // The horizon: the planned epochs (the paper's horizon for the study's runs); runs planned
+        // differently are compared at the smallest.
+        t.horizon = members.iter().map(|r| r.epochs_planned).min().unwrap_or(0);
+        t.window = t.horizon.min(10);
+        let mut used: Vec<&ControlRun> = Vec::new();
+        for r in members.iter() {
+            // Every epoch up to the horizon (the late window lies within them).
+            let at = |f: fn(&ControlEpoch) -> bool| r.epochs.len() >= t.horizon && r.epochs[..t.horizon].iter().all(f);
+            let why = if used.iter().any(|u| u.seed == r.seed) {
+                Some("another run of this seed is compared".to_string())
+            } else if r.epochs_reached < t.horizon {
+                Some(format!("at epoch {} of {}", r.epochs_reached, t.horizon))
+            } else if !at(|e| e.anchor.is_some()) {
+                Some(format!("its anchor has not reached epoch {}", t.horizon))
+            } else if !at(|e| e.pair.is_some()) {
+                Some(format!("its pair has not reached epoch {}", t.horizon))
+            } else {
+                None
+            };
+            match why {
+                Some(why) => t.left_out.push(LeftOut { seed: r.seed, why }),
+                None => used.push(r),
+            }
+        }
+        used.sort_by_key(|r| r.seed);
+        t.seeds = used.iter().map(|r| r.seed).collect();
+        for against in [Against::Anchor, Against::Pair] {
+            for (metric, scale) in COMPARED {
+                for at in [At::Horizon, At::Window] {
+                    let value = |p: &Point| {
+                        let v = p.get(metric);
+                        if scale == DiffScale::Log { v.ln() } else { v }
+                    };
+                    let differences: Vec<f64> = used
+                        .iter()
+                        .map(|r| {
+                            let range = match at {
+                                At::Horizon => t.horizon - 1..t.horizon,
+                                At::Window => t.horizon - t.window..t.horizon,
+                            };
+                            let n = range.len() as f64;
+                            range
+                                .map(|e| {
+                                    let ep = &r.epochs[e];
+                                    let other = match against {
+                                        Against::Anchor => ep.anchor,
+                                        Against::Pair => ep.pair,
+                                    }
+                                    .expect("checked above");
+                                    value(&ep.control) - value(&other)
+                                })
+                                .sum::<f64>()
+                                / n
+                        })
+                        .collect();
+                    let test = paired(&differences);
+                    let estimate = differences.iter().sum::<f64>() / differences.len().max(1) as f64;
+                    let margin = if scale == DiffScale::Log { LOSS_LOG.value } else { ACCURACY.value };
+                    family.push((test, margin));
+                    t.comparisons.push(Comparison { against, metric: metric.into(), at, scale, differences, estimate: if used.is_empty() { f64::NAN } else { estimate }, interval: test.map(|t| t.interval(0.95)), decision: None });
+                }
+            }
+        }
+    }
+    let decisions = decide(&family);
+    let mut k = 0;
+    for (t, _) in &mut groups {
+        for c in &mut t.comparisons {
+            c.decision = decisions[k];
+            k += 1;
+        }
+    }
+    groups.into_iter().map(|(t, _)| t).collect()
 }
 
 fn format_err(path: &Path, what: String) -> StudyError {
@@ -158,7 +364,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
     let study: StudyReport = serde_json::from_str(&text).map_err(|e| format_err(study_json, format!("not a qcreep.study/2 file: {e}")))?;
     let running: Vec<CellRecord> = study.in_progress.iter().map(|c| c.as_record()).collect();
     let (logs, _) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
-    let mut report = ControlReport { schema: CONTROL_SCHEMA.into(), revision: qcreep_reports::revision(), study: study_json.display().to_string(), command: command.into(), runs: Vec::new() };
+    let mut report = ControlReport { schema: CONTROL_SCHEMA.into(), revision: qcreep_reports::revision(), study: study_json.display().to_string(), command: command.into(), runs: Vec::new(), together: Vec::new() };
     let mut pairs: Vec<(&CellRecord, Option<&CellRecord>)> = Vec::new();
     for dir in runs {
         let path = dir.join("metrics.json");
@@ -211,6 +417,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
         report.runs.push(ControlRun {
             run: dir.display().to_string(),
             revision: m.revision.clone(),
+            variant: pair.variant.clone(),
             dataset: pair.dataset.clone(),
             level: pair.level,
             seed: pair.seed,
@@ -223,6 +430,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
         });
         pairs.push((pair, anchor));
     }
+    report.together = summarise(&report.runs);
     let plot_dir = out.join("plots");
     std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
     let mut plots = Vec::new();
@@ -264,6 +472,93 @@ fn scale_name(lr: Option<f64>) -> String {
     lr.map_or("readout_scale".into(), |lr| format!("readout_scale(lr {lr})"))
 }
 
+/// The "Seeds together" section: per group, each seed's differences, then the paired tests.
+fn together_markdown(groups: &[Together]) -> String {
+    let mut s = String::from("## Seeds together\n\n");
+    if groups.is_empty() {
+        return s + "No runs.\n\n";
+    }
+    s += &format!(
+        "Per pair variant and scale rate: control − anchor and control − pair over seeds, at the runs' planned horizon and as the mean of its last epochs; accuracy in points (margin ±{:.0} point: {}), test loss as a log ratio (Δ ln loss, margin ±ln 1.1 = ±{:.4}: {}). Paired t (df = seeds − 1), 95% intervals unadjusted; p and the TOST p Holm-adjusted over {}; verdict *equivalent* (interval within the margin, adjusted), *differs* (interval excludes 0, adjusted) or *inconclusive*. Below two seeds: no test.\n\n",
+        100.0 * ACCURACY.value,
+        ACCURACY.reason,
+        LOSS_LOG.value,
+        LOSS_LOG.reason,
+        match groups.iter().map(|g| g.comparisons.iter().filter(|c| c.decision.is_some()).count()).sum::<usize>() {
+            0 => "the report's tested comparisons (none yet: no group has two seeds at its horizon)".to_string(),
+            n => format!("all {n} tested comparisons of this report"),
+        }
+    );
+    for g in groups {
+        s += &format!(
+            "### `{}` + readout scale{}, {} level {}: {} seed{} at epoch {}\n\n",
+            g.variant,
+            g.scale_lr.map_or(String::new(), |lr| format!(" at its own learning rate {lr}")),
+            g.dataset,
+            g.level,
+            g.seeds.len(),
+            if g.seeds.len() == 1 { "" } else { "s" },
+            g.horizon
+        );
+        let mut line: Vec<String> = Vec::new();
+        if !g.seeds.is_empty() {
+            line.push(format!("Seeds compared: {}.", g.seeds.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")));
+        }
+        line.extend(g.left_out.iter().map(|l| format!("Seed {} left out: {}.", l.seed, l.why)));
+        s += &line.join(" ");
+        s += "\n\n";
+        if g.seeds.is_empty() {
+            continue;
+        }
+        s += "| against | metric | at | per seed | mean | 95% interval | p | p (Holm) | p equiv (Holm) | verdict |\n|---|---|---|---|---:|---|---:|---:|---:|---|\n";
+        for c in &g.comparisons {
+            let (unit, k) = match c.scale {
+                DiffScale::Absolute => ("points", 100.0),
+                DiffScale::Log => ("Δ ln", 1.0),
+            };
+            let at = match c.at {
+                At::Horizon => format!("epoch {}", g.horizon),
+                At::Window => format!("epochs {}–{}", g.horizon + 1 - g.window, g.horizon),
+            };
+            let against = match c.against {
+                Against::Anchor => "anchor",
+                Against::Pair => "pair",
+            };
+            let per: Vec<String> = c.differences.iter().map(|d| format!("{:+.3}", k * d)).collect();
+            let (p, pa, pe, verdict) = match c.decision {
+                Some(d) => (
+                    fmt_p(d.p),
+                    fmt_p(d.p_adj),
+                    fmt_p(d.p_equiv_adj),
+                    match d.verdict {
+                        Verdict::Equivalent => "**equivalent**",
+                        Verdict::Differs => "**differs**",
+                        Verdict::Inconclusive => "inconclusive",
+                        Verdict::Untested => "no test",
+                    },
+                ),
+                None => ("—".into(), "—".into(), "—".into(), "no test (one seed)"),
+            };
+            s += &format!(
+                "| {} | {} ({}) | {} | {} | {:+.3} | {} | {} | {} | {} | {} |\n",
+                against,
+                c.metric,
+                unit,
+                at,
+                per.join(", "),
+                k * c.estimate,
+                c.interval.map_or("—".into(), |(lo, hi)| format!("[{:+.3}, {:+.3}]", k * lo, k * hi)),
+                p,
+                pa,
+                pe,
+                verdict
+            );
+        }
+        s += "\n";
+    }
+    s
+}
+
 fn pct(x: f64) -> String {
     format!("{:.2}", 100.0 * x)
 }
@@ -277,9 +572,10 @@ fn opt(p: Option<Point>, f: impl Fn(Point) -> String) -> String {
 pub fn markdown(r: &ControlReport, cells: &[(&CellRecord, Option<&CellRecord>)], plots: &[String]) -> String {
     let mut s = String::from("# The readout-scale control, trained\n\n");
     s += &format!(
-        "Made by `{}` (qcreep at revision `{}`) from `{}`. Each control run is `qcreep train --readout-scale`: the configuration of its **pair**, a finished cell of that study, with a learnable output scale `s` on the level-2 readout (`z = s·p + b`, from `s = 1`; same initial parameters and shuffles, so at `s = 1` the same model to the bit), trained at the protocol's learning rate unless its section names its own (`--readout-scale-lr`). One run per pair: **descriptive**, no interval, no verdict. Accuracies in percent; the authors' columns are the means of their distinct runs at that epoch.\n\n",
+        "Made by `{}` (qcreep at revision `{}`) from `{}`. Each control run is `qcreep train --readout-scale`: the configuration of its **pair**, a finished cell of that study, with a learnable output scale `s` on the level-2 readout (`z = s·p + b`, from `s = 1`; same initial parameters and shuffles, so at `s = 1` the same model to the bit), trained at the protocol's learning rate unless its section names its own (`--readout-scale-lr`). Each run's own section is **descriptive** (one run, no interval); runs of one pair and scale rate with different seeds are compared together first, by paired t-tests over seeds. Accuracies in percent; the authors' columns are the means of their distinct runs at that epoch.\n\n",
         r.command, r.revision, r.study
     );
+    s += &together_markdown(&r.together);
     for (run, (pair, anchor)) in r.runs.iter().zip(cells) {
         let last = run.epochs.last().expect("at least one epoch (checked when read)");
         s += &format!("## `{}` + readout scale{} (`{}`)\n\n", pair.variant, run.scale_lr.map_or(String::new(), |lr| format!(" at its own learning rate {lr}")), run.run);
@@ -338,4 +634,101 @@ pub fn markdown(r: &ControlReport, cells: &[(&CellRecord, Option<&CellRecord>)],
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(acc: f64, loss: f64) -> Point {
+        Point { train_loss: loss, test_loss: loss, train_acc: acc, test_acc: acc }
+    }
+
+    /// A run of `reached` of `planned` epochs whose control, anchor and pair sit at constant
+    /// accuracies and losses (anchor `None` after `anchor_epochs`).
+    fn run(seed: u64, scale_lr: Option<f64>, planned: usize, reached: usize, anchor_epochs: usize, c: (f64, f64), a: (f64, f64), p: (f64, f64)) -> ControlRun {
+        ControlRun {
+            run: format!("r{seed}"),
+            revision: "x".into(),
+            variant: "torch+param_dtype".into(),
+            dataset: "fashion-mnist".into(),
+            level: 2,
+            seed,
+            epochs_planned: planned,
+            epochs_reached: reached,
+            scale_lr,
+            pair: format!("fashion-mnist/level2/torch+param_dtype/seed{seed}"),
+            anchor: Some(format!("fashion-mnist/level2/torch/seed{seed}")),
+            epochs: (0..reached)
+                .map(|e| ControlEpoch { epoch: e + 1, control: point(c.0, c.1), scale: Some(1.0), floor: Some(1.0), pair: Some(point(p.0, p.1)), anchor: (e < anchor_epochs).then(|| point(a.0, a.1)), authors_pytorch: None, authors_jax: None })
+                .collect(),
+        }
+    }
+
+    fn find<'a>(t: &'a Together, against: Against, metric: &str, at: At) -> &'a Comparison {
+        t.comparisons.iter().find(|c| c.against == against && c.metric == metric && c.at == at).expect("every comparison is made")
+    }
+
+    /// Two seeds: the paired mean, its t interval (df 1, t₀.₉₇₅ = 12.7062) and the log ratio of
+    /// the losses, by hand; a run short of the horizon, one whose anchor is short of it, and a
+    /// run at another scale rate are kept apart and named.
+    #[test]
+    fn seeds_are_paired_at_the_planned_horizon_and_the_short_runs_named() {
+        let runs = vec![
+            run(1, Some(0.01), 5, 5, 5, (0.86, 0.40), (0.85, 0.42), (0.79, 1.77)),
+            run(2, Some(0.01), 5, 5, 5, (0.87, 0.38), (0.85, 0.40), (0.80, 1.76)),
+            run(3, Some(0.01), 5, 3, 5, (0.10, 9.0), (0.85, 0.40), (0.80, 1.76)),
+            run(4, Some(0.01), 5, 5, 4, (0.10, 9.0), (0.85, 0.40), (0.80, 1.76)),
+            run(1, None, 5, 5, 5, (0.84, 0.52), (0.85, 0.42), (0.79, 1.77)),
+        ];
+        let t = summarise(&runs);
+        let mut failures = Vec::new();
+        if t.len() != 2 {
+            failures.push(format!("{} groups, expected 2 (the two scale rates)", t.len()));
+        }
+        let g = &t[0];
+        if g.seeds != [1, 2] || g.horizon != 5 || g.window != 5 {
+            failures.push(format!("seeds {:?}, horizon {}, window {}", g.seeds, g.horizon, g.window));
+        }
+        let why: Vec<(u64, &str)> = g.left_out.iter().map(|l| (l.seed, l.why.as_str())).collect();
+        if why != [(3, "at epoch 3 of 5"), (4, "its anchor has not reached epoch 5")] {
+            failures.push(format!("left out {why:?}"));
+        }
+        let acc = find(g, Against::Anchor, "test_acc", At::Horizon);
+        // d = 0.01, 0.02: mean 0.015, sd 0.00707, se 0.005, half-width 12.7062 × 0.005.
+        let (lo, hi) = acc.interval.unwrap_or((f64::NAN, f64::NAN));
+        if (acc.estimate - 0.015).abs() > 1e-12 || (lo - (0.015 - 0.063531)).abs() > 1e-5 || (hi - (0.015 + 0.063531)).abs() > 1e-5 {
+            failures.push(format!("control − anchor accuracy {} [{lo}, {hi}]", acc.estimate));
+        }
+        let loss = find(g, Against::Pair, "test_loss", At::Window);
+        let want = ((0.40f64 / 1.77).ln() + (0.38f64 / 1.76).ln()) / 2.0;
+        if (loss.estimate - want).abs() > 1e-12 || loss.scale != DiffScale::Log {
+            failures.push(format!("control − pair log loss {} against {want}", loss.estimate));
+        }
+        // Holm over both groups' tested comparisons: the adjusted p is never below the raw one,
+        // and the one-seed group takes no part.
+        for c in &g.comparisons {
+            match c.decision {
+                Some(d) if d.p_adj >= d.p && d.p_equiv_adj >= d.p_equiv => {}
+                d => failures.push(format!("{:?} {} {:?}: decision {d:?}", c.against, c.metric, c.at)),
+            }
+        }
+        if t.get(1).is_none_or(|g| g.seeds != [1] || g.comparisons.iter().any(|c| c.decision.is_some() || c.interval.is_some())) {
+            failures.push("the one-seed group (protocol rate) has a test".into());
+        }
+        assert!(failures.is_empty(), "{failures:#?}");
+    }
+
+    /// The verdicts: five seeds within a tenth of a point of their anchors are equivalent to
+    /// them (±1 point) and differ from a pair seven points below; the markdown says both.
+    #[test]
+    fn five_close_seeds_are_equivalent_to_the_anchor_and_differ_from_the_pair() {
+        let runs: Vec<ControlRun> = (1..=5).map(|s| run(s, Some(0.01), 3, 3, 3, (0.860 + 0.001 * s as f64, 0.40), (0.860, 0.40 + 0.001 * s as f64), (0.79, 1.77))).collect();
+        let t = summarise(&runs);
+        let verdict = |a, m| find(&t[0], a, m, At::Horizon).decision.map(|d| d.verdict);
+        let got = [verdict(Against::Anchor, "test_acc"), verdict(Against::Anchor, "test_loss"), verdict(Against::Pair, "test_acc"), verdict(Against::Pair, "test_loss")];
+        assert_eq!(got, [Some(Verdict::Equivalent), Some(Verdict::Equivalent), Some(Verdict::Differs), Some(Verdict::Differs)]);
+        let md = together_markdown(&t);
+        assert!(md.contains("5 seeds at epoch 3") && md.contains("**equivalent**") && md.contains("**differs**"), "{md}");
+    }
 }
