@@ -678,13 +678,14 @@ fn ratio(r: f64) -> String {
     if r >= 1e4 || r < 1e-3 { format!("{r:.2e}") } else { format!("{r:.3}") }
 }
 
-/// `estimate [lo, hi]` on the test's scale.
+/// `estimate [lo, hi]` on the test's scale. An interval that is not finite (a side with one
+/// seed: no standard error) is written as none.
 fn fmt_ci(x: f64, ci: Option<(f64, f64)>, log: bool, pct: bool) -> String {
-    match ci {
+    match ci.filter(|(lo, hi)| lo.is_finite() && hi.is_finite()) {
         Some((lo, hi)) if log => format!("×{} [{}, {}]", ratio(x.exp()), ratio(lo.exp()), ratio(hi.exp())),
         Some((lo, hi)) if pct => format!("{:+.2} pt [{:+.2}, {:+.2}]", 100.0 * x, 100.0 * lo, 100.0 * hi),
         Some((lo, hi)) => format!("{x:+.3} [{lo:+.3}, {hi:+.3}]"),
-        None => format!("{} (one seed: no interval)", fmt_est(x, log, pct)),
+        None => format!("{} (one seed on a side: no interval)", fmt_est(x, log, pct)),
     }
 }
 

@@ -239,6 +239,15 @@ fn a_study_with_one_run_an_anchor_reads_back() {
     let back: qcreep_reports::study::StudyReport = serde_json::from_str(&text).unwrap_or_else(|e| panic!("study.json with one run an anchor does not read back: {e}"));
     let g = &back.gaps[0];
     assert!(g.se.is_nan() && g.df.is_nan() && g.ci.0.is_nan() && g.ci.1.is_nan() && g.estimate == r.gaps[0].estimate, "read back: {g:?}");
+    // Two seeds of one anchor, one of the other: the gap still has no interval, and the report
+    // says so instead of printing `[NaN, NaN]` (final-level2 did, once cell 1 finished).
+    let design = serde_json::json!({"datasets": ["fashion-mnist"], "levels": [2], "seeds": [1, 2], "epochs": 2, "limit_train": 100, "limit_test": null, "subset_seed": 5, "device": "flex", "dtype": "f32"});
+    let cells = vec![cell(0, 2, "torch", 1, [1.1, 0.9], Some(1e-3)), cell(1, 2, "torch", 2, [1.2, 0.8], Some(1e-3)), cell(2, 2, "jax", 1, [2.1, 1.8], Some(1e-6))];
+    let planned: Vec<String> = cells.iter().map(|c| c.id.clone()).collect();
+    let r = build("two-and-one", design, &planned, cells);
+    let paper = qcreep_reports::paper::PaperTables::bundled().unwrap();
+    let md = markdown(&r, &paper, &[], &[], "qcreep study collect D", "");
+    assert!(!md.contains("NaN") && md.contains("(one seed on a side: no interval)"), "{}", &md[..1500.min(md.len())]);
 }
 
 /// Render an SVG and count pixels close to a colour.
