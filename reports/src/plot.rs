@@ -162,11 +162,14 @@ pub fn curves(cells: &[&CellRecord], metric: &str) -> Vec<Curve> {
         .collect()
 }
 
-/// The per-epoch median over runs (runs cut to the shortest).
+/// The per-epoch median over the runs that reached that epoch, to the longest run. Cutting every
+/// run to the shortest hid a finished seed's last 38 epochs behind an unfinished one's 12
+/// (`final-level2`, `torch+param_dtype`, 2026-12-25); the thin lines show where the runs end.
 fn median_series(runs: &[Vec<f64>]) -> Vec<f64> {
-    let len = runs.iter().map(Vec::len).min().unwrap_or(0);
-    (0..len).map(|e| crate::stats::robust::median(&runs.iter().map(|r| r[e]).collect::<Vec<_>>())).collect()
+    let len = runs.iter().map(Vec::len).max().unwrap_or(0);
+    (0..len).map(|e| crate::stats::robust::median(&runs.iter().filter_map(|r| r.get(e).copied()).collect::<Vec<_>>())).collect()
 }
+
 
 /// A series as drawn: colour, width, dashed, the runs and their median (transformed), x per epoch.
 struct Drawn {
@@ -463,4 +466,16 @@ fn legend_column(legend: &Area, curves: &[Curve], authors: &[(Drawn, String)], d
         y += 20;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// A finished run of 4 epochs and an unfinished one of 2: the median of both for two epochs,
+    /// then the finished run's values, not a curve cut at epoch 2.
+    #[test]
+    fn the_median_runs_to_the_longest_run() {
+        let m = super::median_series(&[vec![1.0, 2.0, 3.0, 4.0], vec![3.0, 4.0]]);
+        assert_eq!(m, [2.0, 3.0, 3.0, 4.0]);
+        assert!(super::median_series(&[]).is_empty());
+    }
 }
