@@ -170,7 +170,6 @@ fn median_series(runs: &[Vec<f64>]) -> Vec<f64> {
     (0..len).map(|e| crate::stats::robust::median(&runs.iter().filter_map(|r| r.get(e).copied()).collect::<Vec<_>>())).collect()
 }
 
-
 /// A series as drawn: colour, width, dashed, the runs and their median (transformed), x per epoch.
 struct Drawn {
     name: String,

@@ -56,7 +56,7 @@
 //! `log(1 + Σ_{j≠y} e^{b_j − b_y − |s|})`).
 use crate::StudyError;
 use qcreep_reports::plot::{Curve, XAxis};
-use qcreep_reports::stats::verdict::{ACCURACY, Decision, LOSS_LOG, Verdict, decide, fmt_p};
+use qcreep_reports::stats::verdict::{ACCURACY, Decision, LOSS_LOG, Scale, Verdict, decide, effect_margin, fmt_p};
 use qcreep_reports::stats::{TTest, paired};
 use qcreep_reports::study::{AuthorLog, CellRecord, EpochRecord, StudyReport};
 use qcreep_train::MetricsFile;
@@ -247,9 +247,10 @@ pub struct Comparison {
     pub decision: Option<Decision>,
 }
 
-/// The metrics compared over seeds and their margins: accuracy as a difference, the loss as a
-/// log ratio (a diverging seed would swamp a plain mean; the study's effect margins).
-const COMPARED: [(&str, DiffScale); 2] = [("test_acc", DiffScale::Absolute), ("test_loss", DiffScale::Log)];
+/// The metrics compared over seeds, each with the study's effect margin
+/// ([`effect_margin`]: accuracy as a difference, the loss as a log ratio, where a diverging seed
+/// would swamp a plain mean).
+const COMPARED: [&str; 2] = ["test_acc", "test_loss"];
 
 /// Take the runs together over seeds (module docs): one [`Together`] per pair variant, scale
 /// rate, dataset and level, in the order first met, its comparisons decided as one family with
@@ -272,14 +273,14 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
         let mut used: Vec<&ControlRun> = Vec::new();
         for r in members.iter() {
             // Every epoch up to the horizon (the late window lies within them).
-            let at = |f: fn(&ControlEpoch) -> bool| r.epochs.len() >= t.horizon && r.epochs[..t.horizon].iter().all(f);
+            let reaches = |f: fn(&ControlEpoch) -> bool| r.epochs.len() >= t.horizon && r.epochs[..t.horizon].iter().all(f);
             let why = if used.iter().any(|u| u.seed == r.seed) {
                 Some("another run of this seed is compared".to_string())
             } else if r.epochs_reached < t.horizon {
                 Some(format!("at epoch {} of {}", r.epochs_reached, t.horizon))
-            } else if !at(|e| e.anchor.is_some()) {
+            } else if !reaches(|e| e.anchor.is_some()) {
                 Some(format!("its anchor has not reached epoch {}", t.horizon))
-            } else if !at(|e| e.pair.is_some()) {
+            } else if !reaches(|e| e.pair.is_some()) {
                 Some(format!("its pair has not reached epoch {}", t.horizon))
             } else {
                 None
@@ -292,21 +293,24 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
         used.sort_by_key(|r| r.seed);
         t.seeds = used.iter().map(|r| r.seed).collect();
         for against in [Against::Anchor, Against::Pair] {
-            for (metric, scale) in COMPARED {
+            for metric in COMPARED {
+                let margin = effect_margin(metric);
+                let scale = if margin.scale == Scale::Log { DiffScale::Log } else { DiffScale::Absolute };
+                let value = |p: &Point| {
+                    let v = p.get(metric);
+                    if scale == DiffScale::Log { v.ln() } else { v }
+                };
                 for at in [At::Horizon, At::Window] {
-                    let value = |p: &Point| {
-                        let v = p.get(metric);
-                        if scale == DiffScale::Log { v.ln() } else { v }
+                    let range = match at {
+                        At::Horizon => t.horizon - 1..t.horizon,
+                        At::Window => t.horizon - t.window..t.horizon,
                     };
+                    let n = range.len() as f64;
                     let differences: Vec<f64> = used
                         .iter()
                         .map(|r| {
-                            let range = match at {
-                                At::Horizon => t.horizon - 1..t.horizon,
-                                At::Window => t.horizon - t.window..t.horizon,
-                            };
-                            let n = range.len() as f64;
                             range
+                                .clone()
                                 .map(|e| {
                                     let ep = &r.epochs[e];
                                     let other = match against {
@@ -321,10 +325,9 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
                         })
                         .collect();
                     let test = paired(&differences);
-                    let estimate = differences.iter().sum::<f64>() / differences.len().max(1) as f64;
-                    let margin = if scale == DiffScale::Log { LOSS_LOG.value } else { ACCURACY.value };
-                    family.push((test, margin));
-                    t.comparisons.push(Comparison { against, metric: metric.into(), at, scale, differences, estimate: if used.is_empty() { f64::NAN } else { estimate }, interval: test.map(|t| t.interval(0.95)), decision: None });
+                    let estimate = if differences.is_empty() { f64::NAN } else { differences.iter().sum::<f64>() / differences.len() as f64 };
+                    family.push((test, margin.value));
+                    t.comparisons.push(Comparison { against, metric: metric.into(), at, scale, differences, estimate, interval: test.map(|t| t.interval(0.95)), decision: None });
                 }
             }
         }
