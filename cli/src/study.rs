@@ -378,8 +378,8 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
         eprintln!("cell {n}: {} (claimed by {})", cell.id, claim::Holder::me(&cell.id).describe());
         return match study::run_cell(&spec, cell, &dir, &mut data, &mut |p| {
             held.beat();
-            if p.step == p.steps {
-                eprintln!("{}: epoch {}/{} done", cell.id, p.epoch, p.epochs);
+            if let Some(d) = &p.done {
+                eprintln!("{}", epoch_line(&cell.id, p, d));
             }
         }) {
             Ok(r) => {
@@ -463,6 +463,11 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
                 said_resumed = true;
                 line(&bar, format!("     {}: resumed from epoch {} of {} (its checkpoint)", cell.id, p.resumed_from, p.epochs));
             }
+            // A log (the bar hidden: Slurm output, CI) gets each checkpointed epoch; a terminal
+            // has the bar's message.
+            if let Some(d) = p.done.as_ref().filter(|_| bar.is_hidden()) {
+                eprintln!("     {}", epoch_line(&cell.id, p, d));
+            }
             let frac = ((p.epoch - 1) as f64 + p.step as f64 / p.steps.max(1) as f64) / p.epochs.max(1) as f64;
             bar.set_position(base + (frac * w as f64) as u64);
             bar.set_message(format!("{} epoch {}/{} step {}/{}", cell.id, p.epoch, p.epochs, p.step, p.steps));
@@ -510,6 +515,23 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
 fn summary(r: &qcreep_reports::study::CellRecord) -> String {
     let last = r.epochs.last();
     format!("{}: test loss {:.4}, acc {:.2}% ({:.1} s)", r.id, last.map_or(f64::NAN, |e| e.test_loss), 100.0 * last.map_or(f64::NAN, |e| e.test_acc), r.seconds.unwrap_or(0.0))
+}
+
+/// A cell's epoch, trained, tested and checkpointed: what a log of a long cell (a `--cell` run, a
+/// Slurm task's output) shows, and when it may be killed without losing the epoch.
+fn epoch_line(id: &str, p: &study::CellProgress, d: &study::EpochDone) -> String {
+    let eta = if d.epochs_left == 0 { "the last epoch".to_string() } else { format!("{} to go, ETA {}", d.epochs_left, hms(d.eta_seconds())) };
+    format!(
+        "{id}: epoch {}/{} done (checkpointed): train loss {:.4} acc {:.2}% | test loss {:.4} acc {:.2}% | {:.1} s ({:.1} s an epoch in this run); {eta}",
+        p.epoch,
+        p.epochs,
+        d.train_loss,
+        100.0 * d.train_acc,
+        d.test_loss,
+        100.0 * d.test_acc,
+        d.seconds,
+        d.mean_seconds
+    )
 }
 
 fn hms(s: f64) -> String {

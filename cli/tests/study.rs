@@ -180,6 +180,19 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
         let dir = if i % 2 == 0 { &c1 } else { &c2 };
         let o = study(&["--preset", t, "--out", dir.to_str().unwrap(), "--cell", &i.to_string()]);
         ok(&o, &format!("--cell {i}"));
+        if i == 0 {
+            // Each epoch is logged once, after its checkpoint, with the numbers its record keeps.
+            let (err, rec) = (String::from_utf8_lossy(&o.stderr).to_string(), read(&c1.join("cells/0000.json")));
+            let rec: serde_json::Value = serde_json::from_str(&rec).unwrap();
+            for (k, e) in rec["epochs"].as_array().unwrap().iter().enumerate() {
+                let (loss, acc) = (e["test_loss"].as_f64().unwrap(), 100.0 * e["test_acc"].as_f64().unwrap());
+                let head = format!("fashion-mnist/level0/torch/seed1: epoch {}/2 done (checkpointed): ", k + 1);
+                let lines: Vec<&str> = err.lines().filter(|l| l.starts_with(&head)).collect();
+                assert_eq!(lines.len(), 1, "one line for epoch {}:\n{err}", k + 1);
+                let (tail, rest) = (if k == 0 { "; 1 to go, ETA 0:00:" } else { "; the last" }, format!("| test loss {loss:.4} acc {acc:.2}% |"));
+                assert!(lines[0].contains(&rest) && lines[0].contains(tail), "epoch {} logged with its record's test loss and accuracy ({rest}) and what is left ({tail}):\n{}", k + 1, lines[0]);
+            }
+        }
     }
     let o = study(&["collect", c1.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "collect of half the cells exits 1");

@@ -546,6 +546,37 @@ pub struct CellProgress {
     /// Epochs restored from the cell's checkpoint when it started (0: trained from its initial
     /// parameters).
     pub resumed_from: usize,
+    /// Set once, after the epoch's test pass, when its checkpoint and `progress.json` are
+    /// written (`step == steps` then): what the epoch measured and how long it took, so that a
+    /// log can say an epoch is done only when a kill would no longer lose it.
+    pub done: Option<EpochDone>,
+}
+
+/// An epoch of a cell, trained, tested and checkpointed ([`CellProgress::done`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochDone {
+    /// Mean training loss and accuracy (fraction) of the epoch.
+    pub train_loss: f64,
+    /// See `train_loss`.
+    pub train_acc: f64,
+    /// Test loss and accuracy (fraction) after the epoch.
+    pub test_loss: f64,
+    /// See `test_loss`.
+    pub test_acc: f64,
+    /// Wall seconds of this epoch: training, test pass, drift and checkpoint.
+    pub seconds: f64,
+    /// Mean wall seconds an epoch over the epochs this process has run (what an estimate of the
+    /// rest should use: a resumed cell's earlier epochs may have run beside other work).
+    pub mean_seconds: f64,
+    /// Epochs still to run after this one.
+    pub epochs_left: usize,
+}
+
+impl EpochDone {
+    /// Wall seconds the cell's remaining epochs should take at this process's rate so far.
+    pub fn eta_seconds(&self) -> f64 {
+        self.mean_seconds * self.epochs_left as f64
+    }
 }
 
 /// How far an unfinished cell has come ([`StudyDir::progress`]).
@@ -613,9 +644,13 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
     };
     let resumed_from = part.epochs.len();
     let (base, cpu_base, cpu_start) = (part.seconds, part.cpu_seconds, process_cpu_seconds());
+    let (mut steps, run_start) = (0, std::time::Instant::now());
     while t.epoch < cfg.epochs {
-        let epochs = cfg.epochs;
-        t.run_epoch(train, test, &mut |p| progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps, resumed_from }))?;
+        let (epochs, epoch_start) = (cfg.epochs, std::time::Instant::now());
+        t.run_epoch(train, test, &mut |p| {
+            steps = p.steps;
+            progress(&CellProgress { epoch: p.epoch, epochs, step: p.step, steps: p.steps, resumed_from, done: None })
+        })?;
         let e = t.epoch - 1;
         let m = &t.metrics;
         part.epochs.push(EpochRecord {
@@ -632,6 +667,17 @@ pub fn run_cell(spec: &StudySpec, cell: &Cell, dir: &StudyDir, data: &mut Data, 
         part.cpu_seconds = cpu_base + process_cpu_seconds().zip(cpu_start).map_or(0.0, |(now, then)| now - then);
         t.save(&ckpt)?;
         qcreep_reports::write_json(&part_path, &part)?;
+        let (last, ran) = (part.epochs.last().expect("pushed above"), part.epochs.len() - resumed_from);
+        let done = EpochDone {
+            train_loss: last.train_loss,
+            train_acc: last.train_acc,
+            test_loss: last.test_loss,
+            test_acc: last.test_acc,
+            seconds: epoch_start.elapsed().as_secs_f64(),
+            mean_seconds: run_start.elapsed().as_secs_f64() / ran as f64,
+            epochs_left: cfg.epochs - t.epoch,
+        };
+        progress(&CellProgress { epoch: t.epoch, epochs: cfg.epochs, step: steps, steps, resumed_from, done: Some(done) });
     }
     let data_rec = vec![SplitRecord::new("train", train, &cfg.train_subset(train), cfg.subset_seed()), SplitRecord::new("test", test, &test_idx, cfg.subset_seed())];
     let rec = CellRecord {
