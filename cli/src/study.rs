@@ -120,10 +120,10 @@ enum StudyCmd {
         #[arg(long)]
         out: PathBuf,
     },
-    /// The readout-scale control: `qcreep train --readout-scale` runs beside the finished study
-    /// cell each pairs with (the same configuration without the scale), that cell's anchor and
-    /// the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/2), OUT/report.md and
-    /// OUT/plots/*.svg.
+    /// The readout-scale control: `qcreep train --readout-scale` runs beside the study cell each
+    /// pairs with (the same configuration without the scale; finished or in progress), that
+    /// cell's anchor and the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/3),
+    /// OUT/report.md and OUT/plots/*.svg.
     Control {
         /// The study.json holding the pairs (a collected study).
         #[arg(long)]

@@ -506,7 +506,7 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     let pair = cell["cells"].as_array().unwrap().iter().find(|c| c["variant"] == "torch+param_dtype").unwrap();
     let mut failures = Vec::new();
     let r = &c["runs"][0];
-    if c["schema"] != "qcreep.control/2" || r["pair"] != pair["id"] || r["anchor"] != "fashion-mnist/level2/torch/seed1" || r["epochs"].as_array().map(Vec::len) != Some(2) {
+    if c["schema"] != "qcreep.control/3" || r["pair"] != pair["id"] || r["anchor"] != "fashion-mnist/level2/torch/seed1" || r["epochs"].as_array().map(Vec::len) != Some(2) {
         failures.push(format!("control.json: schema {}, pair {}, anchor {}, {} epochs", c["schema"], r["pair"], r["anchor"], r["epochs"].as_array().map_or(0, Vec::len)));
     }
     for k in ["train_loss", "train_acc"] {
@@ -526,6 +526,35 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     if plots != 4 {
         failures.push(format!("{plots} plots, expected 4 (test and train accuracy and loss)"));
     }
+    // The pair still training (moved to the study's cells in progress at epoch 1 of 2, as a
+    // collect of a running study writes it): paired by the design's configuration of that cell,
+    // its epoch 1 beside the control's; the seed is compared with its anchor only.
+    let running = root.join("running.json");
+    let mut v = cell.clone();
+    let mut p = pair.clone();
+    p["epochs"].as_array_mut().unwrap().truncate(1);
+    let keep = ["index", "id", "dataset", "level", "variant", "anchor", "factor", "seed", "initial_drift", "epochs"];
+    p.as_object_mut().unwrap().retain(|k, _| keep.contains(&k.as_str()));
+    p["epochs_planned"] = serde_json::json!(2);
+    v["cells"].as_array_mut().unwrap().retain(|c| c["variant"] != "torch+param_dtype");
+    v["in_progress"] = serde_json::json!([p]);
+    std::fs::write(&running, serde_json::to_string(&v).unwrap()).unwrap();
+    let out_running = root.join("report-running");
+    ok(&control(&running, &run, &out_running), "study control with the pair in progress");
+    let c: serde_json::Value = serde_json::from_str(&read(&out_running.join("control.json"))).unwrap();
+    let (r, g) = (&c["runs"][0], &c["together"][0]);
+    if r["pair"] != pair["id"] || r["epochs"][0]["pair"]["test_acc"] != pair["epochs"][0]["test_acc"] || !r["epochs"][1]["pair"].is_null() {
+        failures.push(format!("paired with the cell in progress: pair {}, epochs {}", r["pair"], r["epochs"]));
+    }
+    let sides: Vec<(String, Vec<u64>)> = g["comparisons"].as_array().unwrap().iter().map(|c| (c["against"].as_str().unwrap().to_string(), c["seeds"].as_array().unwrap().iter().filter_map(|s| s.as_u64()).collect())).collect();
+    if g["left_out"][0]["compared_with"] != "anchor" || sides.iter().any(|(a, s)| s.len() != usize::from(a == "anchor")) {
+        failures.push(format!("seed 1 with its pair at epoch 1 of 2: left out {}, comparisons' seeds {sides:?}", g["left_out"]));
+    }
+    // The same with a design that does not read: the cells in progress cannot be searched, and
+    // the refusal says why.
+    let undesigned = root.join("undesigned.json");
+    v["design"] = serde_json::json!({ "levels": "two" });
+    std::fs::write(&undesigned, serde_json::to_string(&v).unwrap()).unwrap();
     // Refusals: exit 2, one named reason, nothing written.
     let plain = root.join("plain");
     ok(&train(&plain, &[]), "a run without the scale");
@@ -541,7 +570,7 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     let mut mv: serde_json::Value = serde_json::from_str(&read(&run.join("metrics.json"))).unwrap();
     mv["epochs_completed"] = serde_json::json!(5);
     std::fs::write(short.join("metrics.json"), serde_json::to_string(&mv).unwrap()).unwrap();
-    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no finished cell"), (&sj, &short, "epochs_completed is 5 but the metrics hold [2, 2, 2, 2] values")] {
+    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no cell of"), (&undesigned, &run, "its cells in progress were not searched"), (&sj, &short, "epochs_completed is 5 but the metrics hold [2, 2, 2, 2] values")] {
         let o_dir = root.join("refused");
         let o = control(s, r, &o_dir);
         let err = String::from_utf8_lossy(&o.stderr);

@@ -2,7 +2,8 @@
 //!
 //! A control run is a `qcreep train --readout-scale` run (a learnable output scale `s` on the
 //! level-2 readout, `z = s·p + b`, from `s = 1`) whose configuration is, but for the scale, that
-//! of a finished cell of a study: its **pair** (same initial parameters to the bit, same shuffles;
+//! of a cell of a study, finished or in progress (an unfinished cell's configuration is the
+//! design's for its index): its **pair** (same initial parameters to the bit, same shuffles;
 //! `backends/tests/readout_scale.rs`). The pair's anchor with the same seed (finished or in
 //! progress) and the authors' runs of that dataset and level are put beside it, epoch by epoch.
 //! With real parameters the pair's state is normalised and its loss sits over the floor of
@@ -12,17 +13,18 @@
 //!
 //! Each run alone is descriptive (differences at each epoch, no interval). Runs of one pair
 //! variant, scale rate, dataset and level with different seeds are also taken **together**
-//! ([`summarise`]): at the runs' planned horizon (the paper's; runs not there yet, or whose pair
-//! or anchor is not, are left out and named), the paired differences control − anchor and
+//! ([`summarise`]): at the runs' planned horizon (the paper's; runs not there yet are left out
+//! and named, and a seed whose anchor or pair is not there yet is compared with the other side
+//! only, and named), the paired differences control − anchor and
 //! control − pair over seeds, test accuracy (margin [`ACCURACY`]) and test loss as a log ratio
 //! (margin [`LOSS_LOG`]), at the horizon epoch and as the mean of the last ten epochs, each a
 //! paired t-test with its 95% interval, Holm-adjusted over the report's family and given a
 //! verdict ([`qcreep_reports::stats::verdict`]). With one seed there is no test, and the report
 //! says so.
 //!
-//! # `qcreep.control/2` (`OUT/control.json`)
+//! # `qcreep.control/3` (`OUT/control.json`)
 //! ```text
-//! { "schema": "qcreep.control/2", "revision",   // qcreep that wrote it
+//! { "schema": "qcreep.control/3", "revision",   // qcreep that wrote it
 //!   "study": path, "command",
 //!   "runs": [ { "run": folder, "revision",       // qcreep that trained the run
 //!               "variant": pair's variant,
@@ -37,13 +39,15 @@
 //!   "together": [ { "variant", "dataset", "level", "scale_lr": f64 | absent,
 //!                   "horizon",                   // epoch compared (the runs' planned epochs)
 //!                   "window",                    // epochs in the late-window mean (≤ 10)
-//!                   "seeds": [u64],              // the seeds compared
-//!                   "left_out": [ { "seed", "why" } ],
+//!                   "seeds": [u64],              // the seeds compared with either side
+//!                   "left_out": [ { "seed", "why",  // of the group, or of one side:
+//!                                   "compared_with": "anchor" | "pair" | absent } ],
 //!                   "comparisons": [ { "against": "anchor" | "pair",
 //!                       "metric": "test_acc" | "test_loss",
 //!                       "at": "horizon" | "window",
 //!                       "scale": "absolute" | "log", // accuracy as a fraction; loss as ln ratio
-//!                       "differences": [f64],    // control − other, per seed, in `seeds` order
+//!                       "seeds": [u64],          // the seeds whose `against` reached the horizon
+//!                       "differences": [f64],    // control − other, per seed, in these `seeds`' order
 //!                       "estimate", "interval": [lo, hi] | null,  // 95%, unadjusted
 //!                       "decision": Decision | null } ] } ] }   // null below two seeds
 //! Decision = { "p", "p_adj", "p_equiv", "p_equiv_adj", "margin", "verdict" }  // Holm over
@@ -64,7 +68,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The schema of `control.json`.
-pub const CONTROL_SCHEMA: &str = "qcreep.control/2";
+pub const CONTROL_SCHEMA: &str = "qcreep.control/3";
 
 /// The metrics of one epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -179,21 +183,25 @@ pub struct Together {
     pub horizon: usize,
     /// Epochs in the late-window mean (the last ten, or all if fewer).
     pub window: usize,
-    /// The seeds compared.
+    /// The seeds compared with the anchor, the pair or both ([`Comparison::seeds`] says which).
     pub seeds: Vec<u64>,
-    /// Seeds left out, and why.
+    /// Seeds left out, and why: of the group (their run short of the horizon, a second run of a
+    /// seed, neither side there), or of one side's comparisons (the other side's still made).
     pub left_out: Vec<LeftOut>,
     /// Each comparison.
     pub comparisons: Vec<Comparison>,
 }
 
-/// A seed left out of a [`Together`].
+/// A seed left out of a [`Together`], or of one side's comparisons.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LeftOut {
     /// Its seed.
     pub seed: u64,
     /// Why.
     pub why: String,
+    /// The side it is still compared with (absent: left out of the group).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compared_with: Option<Against>,
 }
 
 /// What a control is compared with.
@@ -237,7 +245,10 @@ pub struct Comparison {
     pub at: At,
     /// How the difference is measured.
     pub scale: DiffScale,
-    /// Control − other, per seed (in [`Together::seeds`] order).
+    /// The seeds compared: those of [`Together::seeds`] whose anchor (or pair) reached the
+    /// horizon.
+    pub seeds: Vec<u64>,
+    /// Control − other, per seed (in `seeds` order).
     pub differences: Vec<f64>,
     /// Their mean.
     pub estimate: f64,
@@ -270,29 +281,38 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
         // differently are compared at the smallest.
         t.horizon = members.iter().map(|r| r.epochs_planned).min().unwrap_or(0);
         t.window = t.horizon.min(10);
-        let mut used: Vec<&ControlRun> = Vec::new();
+        // Each seed with the sides (anchor, pair) that reached the horizon: a seed is compared
+        // with each side that is there, so that a pair still training does not hold back the
+        // comparison with the anchor.
+        let mut used: Vec<(&ControlRun, [bool; 2])> = Vec::new();
         for r in members.iter() {
             // Every epoch up to the horizon (the late window lies within them).
             let reaches = |f: fn(&ControlEpoch) -> bool| r.epochs.len() >= t.horizon && r.epochs[..t.horizon].iter().all(f);
-            let why = if used.iter().any(|u| u.seed == r.seed) {
-                Some("another run of this seed is compared".to_string())
-            } else if r.epochs_reached < t.horizon {
-                Some(format!("at epoch {} of {}", r.epochs_reached, t.horizon))
-            } else if !reaches(|e| e.anchor.is_some()) {
-                Some(format!("its anchor has not reached epoch {}", t.horizon))
-            } else if !reaches(|e| e.pair.is_some()) {
-                Some(format!("its pair has not reached epoch {}", t.horizon))
+            let sides = [reaches(|e| e.anchor.is_some()), reaches(|e| e.pair.is_some())];
+            let h = t.horizon;
+            let why = if used.iter().any(|(u, _)| u.seed == r.seed) {
+                Some(("another run of this seed is compared".to_string(), None))
+            } else if r.epochs_reached < h {
+                Some((format!("at epoch {} of {h}", r.epochs_reached), None))
             } else {
-                None
+                match sides {
+                    [false, false] => Some((format!("neither its anchor nor its pair has reached epoch {h}"), None)),
+                    [false, true] => Some((format!("its anchor has not reached epoch {h}"), Some(Against::Pair))),
+                    [true, false] => Some((format!("its pair has not reached epoch {h}"), Some(Against::Anchor))),
+                    [true, true] => None,
+                }
             };
-            match why {
-                Some(why) => t.left_out.push(LeftOut { seed: r.seed, why }),
-                None => used.push(r),
+            if let Some((why, compared_with)) = why {
+                t.left_out.push(LeftOut { seed: r.seed, why, compared_with });
+            }
+            if r.epochs_reached >= h && sides.iter().any(|&x| x) && !used.iter().any(|(u, _)| u.seed == r.seed) {
+                used.push((r, sides));
             }
         }
-        used.sort_by_key(|r| r.seed);
-        t.seeds = used.iter().map(|r| r.seed).collect();
-        for against in [Against::Anchor, Against::Pair] {
+        used.sort_by_key(|(r, _)| r.seed);
+        t.seeds = used.iter().map(|(r, _)| r.seed).collect();
+        for (side, against) in [Against::Anchor, Against::Pair].into_iter().enumerate() {
+            let used: Vec<&ControlRun> = used.iter().filter(|(_, sides)| sides[side]).map(|(r, _)| *r).collect();
             for metric in COMPARED {
                 let margin = effect_margin(metric);
                 let scale = if margin.scale == Scale::Log { DiffScale::Log } else { DiffScale::Absolute };
@@ -327,7 +347,8 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
                     let test = paired(&differences);
                     let estimate = if differences.is_empty() { f64::NAN } else { differences.iter().sum::<f64>() / differences.len() as f64 };
                     family.push((test, margin.value));
-                    t.comparisons.push(Comparison { against, metric: metric.into(), at, scale, differences, estimate, interval: test.map(|t| t.interval(0.95)), decision: None });
+                    let seeds = used.iter().map(|r| r.seed).collect();
+                    t.comparisons.push(Comparison { against, metric: metric.into(), at, scale, seeds, differences, estimate, interval: test.map(|t| t.interval(0.95)), decision: None });
                 }
             }
         }
@@ -365,7 +386,21 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
     let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     let text = std::fs::read_to_string(study_json).map_err(|e| io(study_json, e))?;
     let study: StudyReport = serde_json::from_str(&text).map_err(|e| format_err(study_json, format!("not a qcreep.study/2 file: {e}")))?;
-    let running: Vec<CellRecord> = study.in_progress.iter().map(|c| c.as_record()).collect();
+    // Cells in progress carry no configuration; the design gives it (the plan's cell at the
+    // same index and id), so that a control can pair with a cell still training.
+    let spec = crate::StudySpec::from_report(&study.name, &study.design);
+    let plan = spec.as_ref().map(|s| s.plan()).unwrap_or_default();
+    let running: Vec<CellRecord> = study
+        .in_progress
+        .iter()
+        .map(|c| {
+            let mut r = c.as_record();
+            if let (Ok(spec), Some(cell)) = (&spec, plan.get(c.index).filter(|p| p.id == c.id)) {
+                r.config = serde_json::to_value(spec.config(cell)).unwrap_or_default();
+            }
+            r
+        })
+        .collect();
     let (logs, _) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
     let mut report = ControlReport { schema: CONTROL_SCHEMA.into(), revision: qcreep_reports::revision(), study: study_json.display().to_string(), command: command.into(), runs: Vec::new(), together: Vec::new() };
     let mut pairs: Vec<(&CellRecord, Option<&CellRecord>)> = Vec::new();
@@ -388,8 +423,12 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             return Err(format_err(&path, format!("epochs_completed is {} but the metrics hold {lens:?} values", m.epochs_completed)));
         }
         let want = identity(serde_json::to_value(&m.config).map_err(|e| format_err(&path, e.to_string()))?);
-        let pair = study.cells.iter().find(|c| identity(c.config.clone()) == want).ok_or_else(|| {
-            format_err(&path, format!("no finished cell of {} has this run's configuration without the scale (dataset {}, level {}, seed {}, param_dtype {:?}, protocol {:?})", study_json.display(), m.config.dataset, m.config.level, m.config.seed, m.config.param_dtype, m.config.protocol))
+        let pair = study.cells.iter().chain(&running).find(|c| !c.config.is_null() && identity(c.config.clone()) == want).ok_or_else(|| {
+            let unread = match &spec {
+                Ok(_) => String::new(),
+                Err(e) => format!("; its cells in progress were not searched: their configuration comes from the design, which did not read ({e})"),
+            };
+            format_err(&path, format!("no cell of {} (finished or in progress) has this run's configuration without the scale (dataset {}, level {}, seed {}, param_dtype {:?}, protocol {:?}){unread}", study_json.display(), m.config.dataset, m.config.level, m.config.seed, m.config.param_dtype, m.config.protocol))
         })?;
         let anchor = study.cells.iter().chain(&running).find(|c| c.dataset == pair.dataset && c.level == pair.level && c.seed == pair.seed && c.factor.is_none() && c.variant == pair.anchor && c.id != pair.id);
         // The mean over the authors' distinct runs, per framework and metric, once per run.
@@ -507,13 +546,17 @@ fn together_markdown(groups: &[Together]) -> String {
         if !g.seeds.is_empty() {
             line.push(format!("Seeds compared: {}.", g.seeds.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")));
         }
-        line.extend(g.left_out.iter().map(|l| format!("Seed {} left out: {}.", l.seed, l.why)));
+        line.extend(g.left_out.iter().map(|l| match l.compared_with {
+            None => format!("Seed {} left out: {}.", l.seed, l.why),
+            Some(Against::Anchor) => format!("Seed {} compared with its anchor only: {}.", l.seed, l.why),
+            Some(Against::Pair) => format!("Seed {} compared with its pair only: {}.", l.seed, l.why),
+        }));
         s += &line.join(" ");
         s += "\n\n";
         if g.seeds.is_empty() {
             continue;
         }
-        s += "| against | metric | at | per seed | mean | 95% interval | p | p (Holm) | p equiv (Holm) | verdict |\n|---|---|---|---|---:|---|---:|---:|---:|---|\n";
+        s += "| against | metric | at | per seed (seed: difference) | mean | 95% interval | p | p (Holm) | p equiv (Holm) | verdict |\n|---|---|---|---|---:|---|---:|---:|---:|---|\n";
         for c in &g.comparisons {
             let (unit, k) = match c.scale {
                 DiffScale::Absolute => ("points", 100.0),
@@ -527,7 +570,11 @@ fn together_markdown(groups: &[Together]) -> String {
                 Against::Anchor => "anchor",
                 Against::Pair => "pair",
             };
-            let per: Vec<String> = c.differences.iter().map(|d| format!("{:+.3}", k * d)).collect();
+            if c.seeds.is_empty() {
+                s += &format!("| {against} | {} ({unit}) | {at} | no seed reached it | — | — | — | — | — | no test |\n", c.metric);
+                continue;
+            }
+            let per: Vec<String> = c.seeds.iter().zip(&c.differences).map(|(seed, d)| format!("{seed}: {:+.3}", k * d)).collect();
             let (p, pa, pe, verdict) = match c.decision {
                 Some(d) => (
                     fmt_p(d.p),
@@ -673,15 +720,22 @@ mod tests {
     }
 
     /// Two seeds: the paired mean, its t interval (df 1, t₀.₉₇₅ = 12.7062) and the log ratio of
-    /// the losses, by hand; a run short of the horizon, one whose anchor is short of it, and a
-    /// run at another scale rate are kept apart and named.
+    /// the losses, by hand; a run short of the horizon and a run at another scale rate are kept
+    /// apart and named; a seed whose anchor (or pair) is short of the horizon is compared with
+    /// the other side only, and named; one with neither side there is left out.
     #[test]
     fn seeds_are_paired_at_the_planned_horizon_and_the_short_runs_named() {
+        let short_pair = |mut r: ControlRun, from: usize| {
+            r.epochs.iter_mut().skip(from).for_each(|e| e.pair = None);
+            r
+        };
         let runs = vec![
             run(1, Some(0.01), 5, 5, 5, (0.86, 0.40), (0.85, 0.42), (0.79, 1.77)),
             run(2, Some(0.01), 5, 5, 5, (0.87, 0.38), (0.85, 0.40), (0.80, 1.76)),
             run(3, Some(0.01), 5, 3, 5, (0.10, 9.0), (0.85, 0.40), (0.80, 1.76)),
-            run(4, Some(0.01), 5, 5, 4, (0.10, 9.0), (0.85, 0.40), (0.80, 1.76)),
+            run(4, Some(0.01), 5, 5, 4, (0.81, 0.50), (0.85, 0.40), (0.80, 1.75)),
+            short_pair(run(5, Some(0.01), 5, 5, 5, (0.88, 0.36), (0.85, 0.39), (0.80, 1.76)), 2),
+            short_pair(run(6, Some(0.01), 5, 5, 1, (0.10, 9.0), (0.85, 0.40), (0.80, 1.76)), 4),
             run(1, None, 5, 5, 5, (0.84, 0.52), (0.85, 0.42), (0.79, 1.77)),
         ];
         let t = summarise(&runs);
@@ -690,13 +744,29 @@ mod tests {
             failures.push(format!("{} groups, expected 2 (the two scale rates)", t.len()));
         }
         let g = &t[0];
-        if g.seeds != [1, 2] || g.horizon != 5 || g.window != 5 {
+        if g.seeds != [1, 2, 4, 5] || g.horizon != 5 || g.window != 5 {
             failures.push(format!("seeds {:?}, horizon {}, window {}", g.seeds, g.horizon, g.window));
         }
-        let why: Vec<(u64, &str)> = g.left_out.iter().map(|l| (l.seed, l.why.as_str())).collect();
-        if why != [(3, "at epoch 3 of 5"), (4, "its anchor has not reached epoch 5")] {
+        let why: Vec<(u64, &str, Option<Against>)> = g.left_out.iter().map(|l| (l.seed, l.why.as_str(), l.compared_with)).collect();
+        let want_why = [(3, "at epoch 3 of 5", None), (4, "its anchor has not reached epoch 5", Some(Against::Pair)), (5, "its pair has not reached epoch 5", Some(Against::Anchor)), (6, "neither its anchor nor its pair has reached epoch 5", None)];
+        if why != want_why {
             failures.push(format!("left out {why:?}"));
         }
+        for c in &g.comparisons {
+            let want: &[u64] = if c.against == Against::Anchor { &[1, 2, 5] } else { &[1, 2, 4] };
+            if c.seeds != want || c.differences.len() != want.len() {
+                failures.push(format!("{:?} {} {:?}: seeds {:?}, {} differences", c.against, c.metric, c.at, c.seeds, c.differences.len()));
+            }
+        }
+        let md = together_markdown(&t);
+        for want in ["Seed 4 compared with its pair only: its anchor has not reached epoch 5.", "Seed 5 compared with its anchor only: its pair has not reached epoch 5.", "Seed 6 left out: neither"] {
+            if !md.contains(want) {
+                failures.push(format!("the markdown lacks {want:?}:\n{md}"));
+            }
+        }
+        let runs: Vec<ControlRun> = runs.into_iter().filter(|r| r.seed <= 3).collect();
+        let t = summarise(&runs);
+        let g = &t[0];
         let acc = find(g, Against::Anchor, "test_acc", At::Horizon);
         // d = 0.01, 0.02: mean 0.015, sd 0.00707, se 0.005, half-width 12.7062 × 0.005.
         let (lo, hi) = acc.interval.unwrap_or((f64::NAN, f64::NAN));
@@ -732,6 +802,6 @@ mod tests {
         let got = [verdict(Against::Anchor, "test_acc"), verdict(Against::Anchor, "test_loss"), verdict(Against::Pair, "test_acc"), verdict(Against::Pair, "test_loss")];
         assert_eq!(got, [Some(Verdict::Equivalent), Some(Verdict::Equivalent), Some(Verdict::Differs), Some(Verdict::Differs)]);
         let md = together_markdown(&t);
-        assert!(md.contains("5 seeds at epoch 3") && md.contains("**equivalent**") && md.contains("**differs**"), "{md}");
+        assert!(md.contains("5 seeds at epoch 3") && md.contains("**equivalent**") && md.contains("**differs**") && md.contains("| 1: +0.100, 2: +0.200, 3: +0.300, 4: +0.400, 5: +0.500 |"), "{md}");
     }
 }

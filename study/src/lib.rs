@@ -274,6 +274,14 @@ impl StudySpec {
         Ok(())
     }
 
+    /// The spec a `study.json` was made from: its `name` and `design` (the design with the
+    /// device and dtype beside it, as [`collect`] writes it). Not validated.
+    pub fn from_report(name: &str, design_v: &serde_json::Value) -> Result<StudySpec, String> {
+        let design: Design = serde_json::from_value(design_v.clone()).map_err(|e| format!("design: {e}"))?;
+        let text_of = |k: &str| design_v.get(k).and_then(|x| x.as_str()).map(String::from).ok_or_else(|| format!("design.{k}: expected a string"));
+        Ok(StudySpec { name: name.to_string(), design, device: text_of("device")?, dtype: text_of("dtype")? })
+    }
+
     /// The cells.
     pub fn plan(&self) -> Vec<Cell> {
         plan(&self.design)
@@ -721,9 +729,7 @@ pub fn restore(study_json: &Path, out: &Path) -> Result<Restored, StudyError> {
         return Err(bad(format!("expected a qcreep.study/N file, found schema {schema:?}")));
     }
     let design_v = v.get("design").cloned().ok_or_else(|| bad("no design".into()))?;
-    let design: Design = serde_json::from_value(design_v.clone()).map_err(|e| bad(format!("design: {e}")))?;
-    let text_of = |k: &str| design_v.get(k).and_then(|x| x.as_str()).map(String::from).ok_or_else(|| bad(format!("design.{k}: expected a string")));
-    let spec = StudySpec { name: v["name"].as_str().ok_or_else(|| bad("name: expected a string".into()))?.to_string(), design, device: text_of("device")?, dtype: text_of("dtype")? };
+    let spec = StudySpec::from_report(v["name"].as_str().ok_or_else(|| bad("name: expected a string".into()))?, &design_v).map_err(bad)?;
     spec.validate()?;
     let cells: Vec<CellRecord> = serde_json::from_value(v.get("cells").cloned().unwrap_or_default()).map_err(|e| bad(format!("cells: {e}")))?;
     let plan = spec.plan();
