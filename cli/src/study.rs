@@ -121,7 +121,7 @@ enum StudyCmd {
         out: PathBuf,
     },
     /// The readout-scale control: `qcreep train --readout-scale` runs beside the study cell each
-    /// pairs with (the same configuration without the scale; finished or in progress), that
+    /// pairs with (the same configuration without the scale; finished, in progress or planned), that
     /// cell's anchor and the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/3),
     /// OUT/report.md and OUT/plots/*.svg.
     Control {

@@ -479,9 +479,10 @@ variants = ["torch", "torch+param_dtype"]
 /// `qcreep study control` as a user runs it: a `--readout-scale` run of a cell's configuration
 /// finds that cell and its anchor; its first step is the cell's first step to the bit (at `s = 1`
 /// the same model; one step an epoch, so epoch 1's train loss and accuracy are that step's); the
-/// report, JSON and plots are written; a run without the scale, a study without the pair, a
-/// truncated study.json and a metrics.json short of its epochs are refused with exit 2 and
-/// nothing written.
+/// report, JSON and plots are written; a pair still training or not started is found by the
+/// design and the seed compared with its anchor only; a run without the scale, a run no cell of
+/// the design pairs with, a design that does not read, a truncated study.json and a metrics.json
+/// short of its epochs are refused with exit 2 and nothing written.
 #[test]
 fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     need_fashion_mnist();
@@ -550,6 +551,19 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     if g["left_out"][0]["compared_with"] != "anchor" || sides.iter().any(|(a, s)| s.len() != usize::from(a == "anchor")) {
         failures.push(format!("seed 1 with its pair at epoch 1 of 2: left out {}, comparisons' seeds {sides:?}", g["left_out"]));
     }
+    // The pair not started (no record at all): paired by the design, no epoch of it beside the
+    // control's, compared with the anchor only.
+    let not_started = root.join("not-started.json");
+    let mut w = cell.clone();
+    w["cells"].as_array_mut().unwrap().retain(|c| c["variant"] != "torch+param_dtype");
+    std::fs::write(&not_started, serde_json::to_string(&w).unwrap()).unwrap();
+    let out_planned = root.join("report-planned");
+    ok(&control(&not_started, &run, &out_planned), "study control with the pair not started");
+    let c: serde_json::Value = serde_json::from_str(&read(&out_planned.join("control.json"))).unwrap();
+    let (r, g) = (&c["runs"][0], &c["together"][0]);
+    if r["pair"] != pair["id"] || r["epochs"].as_array().unwrap().iter().any(|e| !e["pair"].is_null()) || g["left_out"][0]["compared_with"] != "anchor" {
+        failures.push(format!("paired with the planned cell: pair {}, left out {}", r["pair"], g["left_out"]));
+    }
     // The same with a design that does not read: the cells in progress cannot be searched, and
     // the refusal says why.
     let undesigned = root.join("undesigned.json");
@@ -560,17 +574,19 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     ok(&train(&plain, &[]), "a run without the scale");
     let bad_study = root.join("bad.json");
     std::fs::write(&bad_study, &read(&sj)[..200]).unwrap();
-    let other = root.join("other.json");
-    let mut v = cell.clone();
-    v["cells"].as_array_mut().unwrap().retain(|c| c["variant"] != "torch+param_dtype");
-    std::fs::write(&other, serde_json::to_string(&v).unwrap()).unwrap();
+    // A run of a seed the design does not have: no cell, planned or run, is its pair.
+    let stranger = root.join("stranger");
+    std::fs::create_dir_all(&stranger).unwrap();
+    let mut mv: serde_json::Value = serde_json::from_str(&read(&run.join("metrics.json"))).unwrap();
+    mv["config"]["seed"] = serde_json::json!(9);
+    std::fs::write(stranger.join("metrics.json"), serde_json::to_string(&mv).unwrap()).unwrap();
     // A metrics.json that claims more epochs than it holds.
     let short = root.join("short");
     std::fs::create_dir_all(&short).unwrap();
     let mut mv: serde_json::Value = serde_json::from_str(&read(&run.join("metrics.json"))).unwrap();
     mv["epochs_completed"] = serde_json::json!(5);
     std::fs::write(short.join("metrics.json"), serde_json::to_string(&mv).unwrap()).unwrap();
-    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&other, &run, "no cell of"), (&undesigned, &run, "its cells in progress were not searched"), (&sj, &short, "epochs_completed is 5 but the metrics hold [2, 2, 2, 2] values")] {
+    for (s, r, needle) in [(&sj, &plain, "not a readout-scale run"), (&bad_study, &run, "not a qcreep.study/2 file"), (&sj, &stranger, "no cell of"), (&undesigned, &run, "its cells in progress and not yet started were not searched"), (&sj, &short, "epochs_completed is 5 but the metrics hold [2, 2, 2, 2] values")] {
         let o_dir = root.join("refused");
         let o = control(s, r, &o_dir);
         let err = String::from_utf8_lossy(&o.stderr);

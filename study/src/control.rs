@@ -2,8 +2,8 @@
 //!
 //! A control run is a `qcreep train --readout-scale` run (a learnable output scale `s` on the
 //! level-2 readout, `z = s·p + b`, from `s = 1`) whose configuration is, but for the scale, that
-//! of a cell of a study, finished or in progress (an unfinished cell's configuration is the
-//! design's for its index): its **pair** (same initial parameters to the bit, same shuffles;
+//! of a cell of a study, finished, in progress or not yet started (an unfinished cell's
+//! configuration is the design's for its index; one not started has no epochs to compare yet): its **pair** (same initial parameters to the bit, same shuffles;
 //! `backends/tests/readout_scale.rs`). The pair's anchor with the same seed (finished or in
 //! progress) and the authors' runs of that dataset and level are put beside it, epoch by epoch.
 //! With real parameters the pair's state is normalised and its loss sits over the floor of
@@ -401,6 +401,34 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             r
         })
         .collect();
+    // Planned cells with no result yet (not started): a control's pair may be one of them, so
+    // that its comparison with the anchor need not wait for the pair to start.
+    let planned: Vec<CellRecord> = match &spec {
+        Ok(spec) => plan
+            .iter()
+            .filter(|c| !study.cells.iter().chain(&running).any(|r| r.index == c.index))
+            .map(|c| CellRecord {
+                schema: qcreep_reports::study::CELL_SCHEMA.into(),
+                study: study.name.clone(),
+                revision: String::new(),
+                index: c.index,
+                id: c.id.clone(),
+                dataset: c.dataset.clone(),
+                level: c.level,
+                variant: c.variant.name.clone(),
+                anchor: c.variant.anchor.clone(),
+                factor: c.variant.factor.clone(),
+                seed: c.seed,
+                config: serde_json::to_value(spec.config(c)).unwrap_or_default(),
+                data: serde_json::Value::Null,
+                initial_drift: Default::default(),
+                epochs: Vec::new(),
+                seconds: None,
+                cpu_seconds: None,
+            })
+            .collect(),
+        Err(_) => Vec::new(),
+    };
     let (logs, _) = fixtures.map(qcreep_reports::study::author_logs).unwrap_or_default();
     let mut report = ControlReport { schema: CONTROL_SCHEMA.into(), revision: qcreep_reports::revision(), study: study_json.display().to_string(), command: command.into(), runs: Vec::new(), together: Vec::new() };
     let mut pairs: Vec<(&CellRecord, Option<&CellRecord>)> = Vec::new();
@@ -423,12 +451,12 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             return Err(format_err(&path, format!("epochs_completed is {} but the metrics hold {lens:?} values", m.epochs_completed)));
         }
         let want = identity(serde_json::to_value(&m.config).map_err(|e| format_err(&path, e.to_string()))?);
-        let pair = study.cells.iter().chain(&running).find(|c| !c.config.is_null() && identity(c.config.clone()) == want).ok_or_else(|| {
+        let pair = study.cells.iter().chain(&running).chain(&planned).find(|c| !c.config.is_null() && identity(c.config.clone()) == want).ok_or_else(|| {
             let unread = match &spec {
                 Ok(_) => String::new(),
-                Err(e) => format!("; its cells in progress were not searched: their configuration comes from the design, which did not read ({e})"),
+                Err(e) => format!("; its cells in progress and not yet started were not searched: their configuration comes from the design, which did not read ({e})"),
             };
-            format_err(&path, format!("no cell of {} (finished or in progress) has this run's configuration without the scale (dataset {}, level {}, seed {}, param_dtype {:?}, protocol {:?}){unread}", study_json.display(), m.config.dataset, m.config.level, m.config.seed, m.config.param_dtype, m.config.protocol))
+            format_err(&path, format!("no cell of {} (finished, in progress or planned) has this run's configuration without the scale (dataset {}, level {}, seed {}, param_dtype {:?}, protocol {:?}){unread}", study_json.display(), m.config.dataset, m.config.level, m.config.seed, m.config.param_dtype, m.config.protocol))
         })?;
         let anchor = study.cells.iter().chain(&running).find(|c| c.dataset == pair.dataset && c.level == pair.level && c.seed == pair.seed && c.factor.is_none() && c.variant == pair.anchor && c.id != pair.id);
         // The mean over the authors' distinct runs, per framework and metric, once per run.
