@@ -527,6 +527,15 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     if plots != 4 {
         failures.push(format!("{plots} plots, expected 4 (test and train accuracy and loss)"));
     }
+    // A stale plot of an earlier report in the folder (another numbering of the runs) is
+    // removed; the report's own are kept.
+    let stale = out.join("plots/run7-fashion-mnist-level2-seed1-test_acc.svg");
+    std::fs::write(&stale, "<svg/>").unwrap();
+    ok(&control(&sj, &run, &out), "study control again");
+    let plots_again = std::fs::read_dir(out.join("plots")).map(|d| d.count()).unwrap_or(0);
+    if stale.exists() || plots_again != 4 {
+        failures.push(format!("rerun into the same folder: stale plot kept {}, {plots_again} plots", stale.exists()));
+    }
     // The pair still training (moved to the study's cells in progress at epoch 1 of 2, as a
     // collect of a running study writes it): paired by the design's configuration of that cell,
     // its epoch 1 beside the control's; the seed is compared with its anchor only.

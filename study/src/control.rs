@@ -531,6 +531,16 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             }
         }
     }
+    // A plot of an earlier report in this folder that this one did not write (its runs were
+    // numbered differently) would sit beside the new ones looking current: removed.
+    if let Ok(entries) = std::fs::read_dir(&plot_dir) {
+        for e in entries.flatten() {
+            let name = format!("plots/{}", e.file_name().to_string_lossy());
+            if name.starts_with("plots/run") && name.ends_with(".svg") && !plots.contains(&name) {
+                std::fs::remove_file(e.path()).map_err(|err| io(&e.path(), err))?;
+            }
+        }
+    }
     qcreep_reports::write_json(&out.join("control.json"), &report)?;
     qcreep_reports::write_atomic(&out.join("report.md"), markdown(&report, &pairs, &plots).as_bytes())?;
     Ok((report, plots))
