@@ -290,7 +290,8 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
             let reaches = |f: fn(&ControlEpoch) -> bool| r.epochs.len() >= t.horizon && r.epochs[..t.horizon].iter().all(f);
             let sides = [reaches(|e| e.anchor.is_some()), reaches(|e| e.pair.is_some())];
             let h = t.horizon;
-            let why = if used.iter().any(|(u, _)| u.seed == r.seed) {
+            let repeated = used.iter().any(|(u, _)| u.seed == r.seed);
+            let why = if repeated {
                 Some(("another run of this seed is compared".to_string(), None))
             } else if r.epochs_reached < h {
                 Some((format!("at epoch {} of {h}", r.epochs_reached), None))
@@ -305,7 +306,7 @@ pub fn summarise(runs: &[ControlRun]) -> Vec<Together> {
             if let Some((why, compared_with)) = why {
                 t.left_out.push(LeftOut { seed: r.seed, why, compared_with });
             }
-            if r.epochs_reached >= h && sides.iter().any(|&x| x) && !used.iter().any(|(u, _)| u.seed == r.seed) {
+            if !repeated && r.epochs_reached >= h && sides.iter().any(|&x| x) {
                 used.push((r, sides));
             }
         }
@@ -386,45 +387,21 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
     let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
     let text = std::fs::read_to_string(study_json).map_err(|e| io(study_json, e))?;
     let study: StudyReport = serde_json::from_str(&text).map_err(|e| format_err(study_json, format!("not a qcreep.study/2 file: {e}")))?;
-    // Cells in progress carry no configuration; the design gives it (the plan's cell at the
-    // same index and id), so that a control can pair with a cell still training.
+    let running: Vec<CellRecord> = study.in_progress.iter().map(|c| c.as_record()).collect();
+    // Every planned cell without a result, in progress or not started, with the configuration
+    // the design gives it (unfinished cells carry none), so that a control can pair with a cell
+    // still training or not yet started and be compared with its anchor meanwhile.
     let spec = crate::StudySpec::from_report(&study.name, &study.design);
-    let plan = spec.as_ref().map(|s| s.plan()).unwrap_or_default();
-    let running: Vec<CellRecord> = study
-        .in_progress
-        .iter()
-        .map(|c| {
-            let mut r = c.as_record();
-            if let (Ok(spec), Some(cell)) = (&spec, plan.get(c.index).filter(|p| p.id == c.id)) {
-                r.config = serde_json::to_value(spec.config(cell)).unwrap_or_default();
-            }
-            r
-        })
-        .collect();
-    // Planned cells with no result yet (not started): a control's pair may be one of them, so
-    // that its comparison with the anchor need not wait for the pair to start.
-    let planned: Vec<CellRecord> = match &spec {
-        Ok(spec) => plan
+    let unfinished: Vec<CellRecord> = match &spec {
+        Ok(spec) => spec
+            .plan()
             .iter()
-            .filter(|c| !study.cells.iter().chain(&running).any(|r| r.index == c.index))
-            .map(|c| CellRecord {
-                schema: qcreep_reports::study::CELL_SCHEMA.into(),
-                study: study.name.clone(),
-                revision: String::new(),
-                index: c.index,
-                id: c.id.clone(),
-                dataset: c.dataset.clone(),
-                level: c.level,
-                variant: c.variant.name.clone(),
-                anchor: c.variant.anchor.clone(),
-                factor: c.variant.factor.clone(),
-                seed: c.seed,
-                config: serde_json::to_value(spec.config(c)).unwrap_or_default(),
-                data: serde_json::Value::Null,
-                initial_drift: Default::default(),
-                epochs: Vec::new(),
-                seconds: None,
-                cpu_seconds: None,
+            .filter(|c| !study.cells.iter().any(|r| r.index == c.index))
+            .map(|c| {
+                let reached = study.in_progress.iter().find(|p| p.index == c.index && p.id == c.id);
+                let mut r = reached.map_or_else(|| spec.in_progress(c, Default::default(), Vec::new()), Clone::clone).as_record();
+                r.config = serde_json::to_value(spec.config(c)).unwrap_or_default();
+                r
             })
             .collect(),
         Err(_) => Vec::new(),
@@ -451,7 +428,7 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
             return Err(format_err(&path, format!("epochs_completed is {} but the metrics hold {lens:?} values", m.epochs_completed)));
         }
         let want = identity(serde_json::to_value(&m.config).map_err(|e| format_err(&path, e.to_string()))?);
-        let pair = study.cells.iter().chain(&running).chain(&planned).find(|c| !c.config.is_null() && identity(c.config.clone()) == want).ok_or_else(|| {
+        let pair = study.cells.iter().chain(&unfinished).find(|c| identity(c.config.clone()) == want).ok_or_else(|| {
             let unread = match &spec {
                 Ok(_) => String::new(),
                 Err(e) => format!("; its cells in progress and not yet started were not searched: their configuration comes from the design, which did not read ({e})"),

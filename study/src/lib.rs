@@ -282,6 +282,24 @@ impl StudySpec {
         Ok(StudySpec { name: name.to_string(), design, device: text_of("device")?, dtype: text_of("dtype")? })
     }
 
+    /// A planned cell's record as `study.json` lists an unfinished one: its identity, its planned
+    /// epochs, and the drift and epochs it has reached (none for a cell not started).
+    pub fn in_progress(&self, c: &Cell, initial_drift: DriftRecord, epochs: Vec<EpochRecord>) -> qcreep_reports::study::InProgress {
+        qcreep_reports::study::InProgress {
+            index: c.index,
+            id: c.id.clone(),
+            dataset: c.dataset.clone(),
+            level: c.level,
+            variant: c.variant.name.clone(),
+            anchor: c.variant.anchor.clone(),
+            factor: c.variant.factor.clone(),
+            seed: c.seed,
+            epochs_planned: self.config(c).epochs,
+            initial_drift,
+            epochs,
+        }
+    }
+
     /// The cells.
     pub fn plan(&self) -> Vec<Cell> {
         plan(&self.design)
@@ -845,19 +863,7 @@ pub fn collect_with(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, comma
         .iter()
         .filter_map(|(&i, (_, p))| {
             let c = df.cells.get(i)?;
-            Some(qcreep_reports::study::InProgress {
-                index: i,
-                id: c.id.clone(),
-                dataset: c.dataset.clone(),
-                level: c.level,
-                variant: c.variant.name.clone(),
-                anchor: c.variant.anchor.clone(),
-                factor: c.variant.factor.clone(),
-                seed: c.seed,
-                epochs_planned: df.spec.config(c).epochs,
-                initial_drift: p.initial_drift,
-                epochs: p.epochs.clone(),
-            })
+            Some(df.spec.in_progress(c, p.initial_drift, p.epochs.clone()))
         })
         .collect();
     if keep_work {
