@@ -89,8 +89,9 @@ impl From<XAxisArg> for qcreep_reports::plot::XAxis {
 
 #[derive(clap::Subcommand)]
 enum StudyCmd {
-    /// Merge the finished cells of one or more study folders and write study.json, report.md and
-    /// the plots. Exits 1 when planned cells are missing (the reports are written anyway).
+    /// Merge the finished cells of one or more study folders and write study.json, report.md,
+    /// epochs.csv (every epoch of every cell and of the authors' runs, one row each) and the
+    /// plots. Exits 1 when planned cells are missing (the reports are written anyway).
     Collect {
         /// Study folders holding the same study.
         #[arg(required = true)]
@@ -123,7 +124,7 @@ enum StudyCmd {
     /// The readout-scale control: `qcreep train --readout-scale` runs beside the study cell each
     /// pairs with (the same configuration without the scale; finished, in progress or planned), that
     /// cell's anchor and the authors' runs, epoch by epoch: OUT/control.json (qcreep.control/3),
-    /// OUT/report.md and OUT/plots/*.svg.
+    /// OUT/report.md, OUT/epochs.csv (one row per run, epoch and side) and OUT/plots/*.svg.
     Control {
         /// The study.json holding the pairs (a collected study).
         #[arg(long)]
@@ -250,7 +251,7 @@ fn line(bar: &ProgressBar, s: String) {
 
 fn print_conclusion(c: &study::Collected, out: &Path) {
     let r = &c.report;
-    println!("{}: {} of {} cells; report {}, {} plots", out.join("study.json").display(), r.cells_done, r.cells_planned, out.join("report.md").display(), c.plots.len());
+    println!("{}: {} of {} cells; report {}, epochs.csv, {} plots", out.join("study.json").display(), r.cells_done, r.cells_planned, out.join("report.md").display(), c.plots.len());
     for s in &r.conclusion {
         println!("- {s}");
     }
@@ -286,7 +287,7 @@ pub fn study(args: StudyArgs) -> Result<ExitCode> {
                 e.scale.map_or("–".into(), |s| format!("{s:.3}"))
             );
         }
-        println!("{}: report.md, control.json, {} plots", out.display(), plots.len());
+        println!("{}: report.md, control.json, epochs.csv, {} plots", out.display(), plots.len());
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(StudyCmd::Restore { study_json, out }) = &args.cmd {

@@ -70,6 +70,23 @@ fn study_runs_resumes_after_kill_9_and_merges_cells() {
     assert_eq!((s["schema"].as_str(), s["cells_done"].as_u64(), s["missing"].as_array().map(Vec::len)), (Some("qcreep.study/2"), Some(16), Some(0)));
     let report = read(&a.join("report.md"));
     let mut failures = Vec::new();
+    // epochs.csv: a row per epoch of each cell (2 epochs) under the header, each cell's last test
+    // loss as study.json has it.
+    let csv = read(&a.join("epochs.csv"));
+    let lines: Vec<&str> = csv.lines().collect();
+    let qcreep_rows: Vec<&&str> = lines.iter().filter(|l| l.starts_with("qcreep,finished,")).collect();
+    if !lines[0].starts_with("source,status,id,dataset,level,variant,anchor,factor,seed,epoch,train_loss") || qcreep_rows.len() != 16 * 2 {
+        failures.push(format!("epochs.csv: header {:?}, {} cell rows (expected 32)", lines[0], qcreep_rows.len()));
+    }
+    for c in s["cells"].as_array().unwrap() {
+        let last = c["epochs"].as_array().unwrap().last().unwrap();
+        let want = format!("qcreep,finished,{},", c["id"].as_str().unwrap());
+        let row = qcreep_rows.iter().find(|l| l.starts_with(&want) && l.split(',').nth(9) == Some(&last["epoch"].to_string()));
+        let back = row.and_then(|l| l.split(',').nth(12)).and_then(|x| x.parse::<f64>().ok());
+        if back != last["test_loss"].as_f64() {
+            failures.push(format!("epochs.csv: {} last test loss {back:?}, study.json {}", c["id"], last["test_loss"]));
+        }
+    }
     for want in ["## Conclusion", "## Effects (variant − anchor)", "tab:res-avg-jax-first-iter", "## Unitarity and normalisation drift", "plots/fashion-mnist-level2-unitarity.svg"] {
         if !report.contains(want) {
             failures.push(format!("report.md lacks {want:?}"));
@@ -518,6 +535,24 @@ fn the_readout_scale_control_pairs_with_its_cell_to_the_bit() {
     }
     if r["epochs"][1]["scale"].as_f64().is_none_or(|s| s == 1.0) || r["epochs"][1]["pair"]["test_acc"] != pair["epochs"][1]["test_acc"] {
         failures.push(format!("epoch 2: {}", r["epochs"][1]));
+    }
+    // epochs.csv: the control and its pair and anchor on each of the 2 epochs, the pair's as
+    // study.json has them.
+    let csv = read(&out.join("epochs.csv"));
+    let sides: Vec<(String, String, String)> = csv.lines().skip(1).map(|l| {
+        let f: Vec<&str> = l.split(',').collect();
+        (f[6].to_string(), f[7].to_string(), f[12].to_string())
+    }).collect();
+    for epoch in 1..=2 {
+        for side in ["control", "pair", "anchor"] {
+            if !sides.iter().any(|(e, s, _)| e == &epoch.to_string() && s == side) {
+                failures.push(format!("epochs.csv: no {side} row at epoch {epoch}:\n{csv}"));
+            }
+        }
+        let pair_acc = sides.iter().find(|(e, s, _)| e == &epoch.to_string() && s == "pair").and_then(|r| r.2.parse::<f64>().ok());
+        if pair_acc != pair["epochs"][epoch - 1]["test_acc"].as_f64() {
+            failures.push(format!("epochs.csv: the pair's test accuracy at epoch {epoch} {pair_acc:?}, study.json {}", pair["epochs"][epoch - 1]["test_acc"]));
+        }
     }
     let md = read(&out.join("report.md"));
     if !md.contains("descriptive") || !md.contains("| 2 |") {

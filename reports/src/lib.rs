@@ -25,6 +25,7 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod csv;
 pub mod junit;
 pub mod paper;
 pub mod perf;

@@ -346,7 +346,7 @@ mod tests {
         let r = crate::study::build("one", serde_json::json!({}), &[ours.id.clone()], vec![ours.as_record()]);
         let theirs = [0.91, 0.92, 0.93];
         let per_run = ["test_acc", "train_acc"].iter().map(|m| (m.to_string(), theirs.iter().map(|&a| vec![a]).collect())).collect();
-        let logs = vec![AuthorLog { framework: "pytorch".into(), dataset: "mnist".into(), level: 0, runs: 3, duplicates: Vec::new(), per_run }];
+        let logs = vec![AuthorLog { framework: "pytorch".into(), dataset: "mnist".into(), level: 0, runs: 3, files: Vec::new(), duplicates: Vec::new(), per_run }];
         let cs = compare(&r, &logs, &PaperTables::bundled().unwrap());
         let c = cs.iter().find(|c| c.metric == "test_acc").expect("a test-accuracy row");
         assert!(c.method.contains("one run of ours"), "{}", c.method);

@@ -1049,6 +1049,9 @@ pub struct AuthorLog {
     pub level: u8,
     /// Distinct repetitions averaged.
     pub runs: usize,
+    /// The distinct repetitions' file names, in `per_run`'s order (empty where the log was not
+    /// read from files).
+    pub files: Vec<String>,
     /// Files skipped as byte-identical copies of another (`copy → original`).
     pub duplicates: Vec<String>,
     /// Metric (qcreep's name) → one series per run, each cut to the shortest run's length.
@@ -1071,6 +1074,7 @@ impl AuthorLog {
 pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
     let mut runs: BTreeMap<(String, String, u8), Vec<BTreeMap<String, Vec<f64>>>> = BTreeMap::new();
     let mut copies: BTreeMap<(String, String, u8), Vec<String>> = BTreeMap::new();
+    let mut names: BTreeMap<(String, String, u8), Vec<String>> = BTreeMap::new();
     let mut seen: Vec<(String, String)> = Vec::new();
     let mut skipped = Vec::new();
     for (sub, fw) in [("authors-torch", "pytorch"), ("authors-jax", "jax")] {
@@ -1117,6 +1121,7 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
                 m.insert(key.to_string(), v);
             }
             runs.entry((fw.to_string(), ds.to_string(), level as u8)).or_default().push(m);
+            names.entry((fw.to_string(), ds.to_string(), level as u8)).or_default().push(name);
         }
     }
     let logs = runs
@@ -1130,7 +1135,8 @@ pub fn author_logs(dir: &std::path::Path) -> (Vec<AuthorLog>, Vec<String>) {
                 }
             }
             let duplicates = copies.get(&(fw.clone(), ds.clone(), level)).cloned().unwrap_or_default();
-            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), duplicates, per_run }
+            let files = names.remove(&(fw.clone(), ds.clone(), level)).unwrap_or_default();
+            AuthorLog { framework: fw, dataset: ds, level, runs: rs.len(), files, duplicates, per_run }
         })
         .collect();
     (logs, skipped)

@@ -264,7 +264,7 @@ fn every_plot_renders_with_its_curves() {
     use qcreep_reports::plot::{curves, panels};
     let cells = synthetic();
     let refs: Vec<&CellRecord> = cells.iter().collect();
-    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 1, duplicates: Vec::new(), per_run: Default::default() };
+    let mut log = qcreep_reports::study::AuthorLog { framework: "pytorch".into(), dataset: "fashion-mnist".into(), level: 2, runs: 1, files: Vec::new(), duplicates: Vec::new(), per_run: Default::default() };
     log.per_run.insert("test_loss".into(), vec![vec![1.4, 1.2, 1.0]]);
     let mut failures = Vec::new();
     for m in qcreep_reports::study::METRICS {
@@ -395,6 +395,97 @@ fn an_effect_many_times_the_gap_is_no_share_of_it() {
     for (x, want) in [(1.5, "1.500"), (9999.0, "9999.000"), (112207620.9, "1.122e8")] {
         if num(x) != want {
             failures.push(format!("num({x}) = {:?}, expected {want:?}", num(x)));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// RFC 4180 fields of a CSV text, quotes undone (the test's own reader, so that what
+/// `qcreep_reports::csv` writes is read back by something else than its writer).
+fn read_csv(text: &str) -> Vec<Vec<String>> {
+    let (mut rows, mut row, mut field) = (Vec::new(), Vec::new(), String::new());
+    let (mut quoted, mut chars) = (false, text.chars().peekable());
+    while let Some(c) = chars.next() {
+        match (quoted, c) {
+            (true, '"') if chars.peek() == Some(&'"') => {
+                chars.next();
+                field.push('"');
+            }
+            (true, '"') => quoted = false,
+            (true, c) => field.push(c),
+            (false, '"') => quoted = true,
+            (false, ',') => row.push(std::mem::take(&mut field)),
+            (false, '\n') => {
+                row.push(std::mem::take(&mut field));
+                rows.push(std::mem::take(&mut row));
+            }
+            (false, c) => field.push(c),
+        }
+    }
+    rows
+}
+
+#[test]
+fn epochs_csv_has_a_row_per_epoch_and_reads_back_to_the_bit() {
+    use qcreep_reports::csv::{STUDY_EPOCH_COLUMNS, study_epochs};
+    use qcreep_reports::study::{AuthorLog, InProgress, ReadoutRecord};
+    let mut cells = synthetic();
+    cells[0].epochs[1].readout = Some(ReadoutRecord { images: 10, loss: 0.7, logit_range: 0.45, logit_std: 0.1, psi_norm_sq_min: 1.0, psi_norm_sq_mean: 1.0, psi_norm_sq_max: 1.0, bias: vec![0.0; 10], ce_floor_unit: 1.4617, ce_floor: 1.4617, scale: Some(4.1) });
+    cells[0].epochs[1].revision = Some("abc, \"quoted\"".into());
+    let planned: Vec<String> = cells.iter().map(|c| c.id.clone()).chain(["fashion-mnist/level2/jax/seed1".to_string()]).collect();
+    let mut report = build("synthetic", serde_json::json!({}), &planned, cells.clone());
+    let r = cells[0].epochs[0].clone();
+    report.in_progress.push(InProgress { index: 16, id: "fashion-mnist/level2/jax/seed1".into(), dataset: "fashion-mnist".into(), level: 2, variant: "jax".into(), anchor: "jax".into(), factor: None, seed: 1, epochs_planned: 100, initial_drift: DriftRecord::default(), epochs: vec![r] });
+    let mut log = AuthorLog { framework: "jax".into(), dataset: "fashion-mnist".into(), level: 2, runs: 2, files: vec!["rep_0.json".into(), "rep_1.json".into()], duplicates: Vec::new(), per_run: Default::default() };
+    // Three epochs logged, two reached by the study's cells: the third is left out.
+    log.per_run.insert("test_loss".into(), vec![vec![1.8, 1.77, 1.76], vec![1.81, 1.78, 1.75]]);
+    log.per_run.insert("test_acc".into(), vec![vec![0.7, 0.75, 0.8], vec![0.71, 0.76, 0.79]]);
+    let mut elsewhere = log.clone();
+    elsewhere.dataset = "mnist".into();
+    let rows = read_csv(&study_epochs(&report, &[log, elsewhere]).render());
+    let mut failures = Vec::new();
+    if rows[0] != STUDY_EPOCH_COLUMNS {
+        failures.push(format!("header {:?}", rows[0]));
+    }
+    // 16 cells of 2 epochs, one epoch in progress, 2 authors' runs cut at 2 epochs; none for MNIST.
+    if rows.len() != 1 + 16 * 2 + 1 + 2 * 2 {
+        failures.push(format!("{} rows", rows.len()));
+    }
+    let col = |name: &str| STUDY_EPOCH_COLUMNS.iter().position(|c| *c == name).unwrap();
+    for (k, row) in rows.iter().enumerate().skip(1) {
+        if row.len() != STUDY_EPOCH_COLUMNS.len() {
+            failures.push(format!("row {k}: {} fields", row.len()));
+        }
+    }
+    for (row, (c, e)) in rows[1..].iter().zip(cells.iter().flat_map(|c| c.epochs.iter().map(move |e| (c, e)))) {
+        let back = |name: &str| row[col(name)].parse::<f64>().ok();
+        let want = [("test_loss", Some(e.test_loss)), ("train_acc", Some(e.train_acc)), ("unitarity", e.drift.unitarity), ("hermiticity", e.drift.hermiticity)];
+        for (name, v) in want {
+            if back(name).map(f64::to_bits) != v.map(f64::to_bits) {
+                failures.push(format!("{} epoch {}: {name} {:?} read back, {v:?} in the record", c.id, e.epoch, row[col(name)]));
+            }
+        }
+        if row[col("id")] != c.id || row[col("status")] != "finished" || row[col("seed")] != c.seed.to_string() || row[col("factor")] != c.factor.clone().unwrap_or_default() {
+            failures.push(format!("{} epoch {}: {row:?}", c.id, e.epoch));
+        }
+    }
+    let with_readout = &rows[2];
+    if with_readout[col("readout_scale")] != "4.1" || with_readout[col("ce_floor_unit")] != "1.4617" || with_readout[col("revision")] != "abc, \"quoted\"" {
+        failures.push(format!("the readout and revision of cell 0's epoch 2: {with_readout:?}"));
+    }
+    if !rows[1][col("readout_scale")].is_empty() || !rows[1][col("revision")].is_empty() {
+        failures.push(format!("cell 0's epoch 1 has no readout or revision: {:?}", rows[1]));
+    }
+    let running = &rows[33];
+    if running[col("status")] != "in-progress" || running[col("id")] != "fashion-mnist/level2/jax/seed1" {
+        failures.push(format!("the cell in progress: {running:?}"));
+    }
+    let authors: Vec<&Vec<String>> = rows[34..].iter().collect();
+    let want = [("rep_0.json", "1", "1.8", "0.7"), ("rep_0.json", "2", "1.77", "0.75"), ("rep_1.json", "1", "1.81", "0.71"), ("rep_1.json", "2", "1.78", "0.76")];
+    for (file, epoch, loss, acc) in want {
+        let found = authors.iter().any(|r| r[col("id")] == file && r[col("epoch")] == epoch && r[col("test_loss")] == loss && r[col("test_acc")] == acc && r[col("source")] == "authors-jax" && r[col("train_loss")].is_empty() && r[col("seed")].is_empty());
+        if !found {
+            failures.push(format!("no authors' row {file} epoch {epoch} ({loss}, {acc}): {authors:?}"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -58,6 +58,15 @@
 //! ```
 //! `floor` is the control's test-pass floor for normalised states at its scale (the mean of
 //! `log(1 + Σ_{j≠y} e^{b_j − b_y − |s|})`).
+//!
+//! # `OUT/epochs.csv` ([`epochs_csv`])
+//! `control.json`'s runs as one tidy table ([`qcreep_reports::csv`]: quoting and numbers), one row
+//! per run, epoch and side: `run` (the control's folder), `seed`, `dataset`, `level`, `variant`
+//! (the pair's), `scale_lr` (empty: the protocol's), `epoch`, `side` (`control`, `pair`,
+//! `anchor`, `authors-pytorch`, `authors-jax`: the authors' are means over their distinct runs),
+//! `id` (the control's folder, the pair's or anchor's cell id, empty for the authors),
+//! `train_loss`, `train_acc`, `test_loss`, `test_acc` (accuracies as fractions), and on the
+//! control's rows `readout_scale` and `floor`. A side with no epoch there has no row.
 use crate::StudyError;
 use qcreep_reports::plot::{Curve, XAxis};
 use qcreep_reports::stats::verdict::{ACCURACY, Decision, LOSS_LOG, Scale, Verdict, decide, effect_margin, fmt_p};
@@ -380,8 +389,8 @@ fn identity(mut v: serde_json::Value) -> serde_json::Value {
     v
 }
 
-/// Read `study_json` and the runs, pair them, and write `OUT/control.json`, `OUT/report.md`
-/// and `OUT/plots/*.svg`. `fixtures`: the authors' logs (`authors-torch/`, `authors-jax/`).
+/// Read `study_json` and the runs, pair them, and write `OUT/control.json`, `OUT/report.md`,
+/// `OUT/epochs.csv` and `OUT/plots/*.svg`. `fixtures`: the authors' logs (`authors-torch/`, `authors-jax/`).
 /// Returns the report and the plots written (relative to `out`).
 pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out: &Path, command: &str) -> Result<(ControlReport, Vec<String>), StudyError> {
     let io = |p: &Path, e| StudyError::Io { path: p.display().to_string(), source: e };
@@ -519,8 +528,52 @@ pub fn control(study_json: &Path, runs: &[PathBuf], fixtures: Option<&Path>, out
         }
     }
     qcreep_reports::write_json(&out.join("control.json"), &report)?;
+    qcreep_reports::write_atomic(&out.join("epochs.csv"), epochs_csv(&report.runs).render().as_bytes())?;
     qcreep_reports::write_atomic(&out.join("report.md"), markdown(&report, &pairs, &plots).as_bytes())?;
     Ok((report, plots))
+}
+
+/// The columns of `OUT/epochs.csv` (module docs).
+pub const EPOCH_COLUMNS: [&str; 15] = ["run", "seed", "dataset", "level", "variant", "scale_lr", "epoch", "side", "id", "train_loss", "train_acc", "test_loss", "test_acc", "readout_scale", "floor"];
+
+/// `OUT/epochs.csv` of these runs (module docs): per run, per epoch, the control, then its pair,
+/// its anchor and the authors' means where they have that epoch.
+pub fn epochs_csv(runs: &[ControlRun]) -> qcreep_reports::csv::Table<15> {
+    use qcreep_reports::csv::{maybe, missing, number, text};
+    let mut t = qcreep_reports::csv::Table::new(EPOCH_COLUMNS);
+    for r in runs {
+        for e in &r.epochs {
+            let sides: [(&str, Option<&Point>, String); 5] = [
+                ("control", Some(&e.control), r.run.clone()),
+                ("pair", e.pair.as_ref(), r.pair.clone()),
+                ("anchor", e.anchor.as_ref(), r.anchor.clone().unwrap_or_default()),
+                ("authors-pytorch", e.authors_pytorch.as_ref(), String::new()),
+                ("authors-jax", e.authors_jax.as_ref(), String::new()),
+            ];
+            for (side, p, id) in sides {
+                let Some(p) = p else { continue };
+                let own = side == "control";
+                t.push([
+                    text(&r.run),
+                    r.seed.to_string(),
+                    text(&r.dataset),
+                    r.level.to_string(),
+                    text(&r.variant),
+                    maybe(r.scale_lr),
+                    e.epoch.to_string(),
+                    text(side),
+                    text(&id),
+                    number(p.train_loss),
+                    number(p.train_acc),
+                    number(p.test_loss),
+                    number(p.test_acc),
+                    if own { maybe(e.scale) } else { missing() },
+                    if own { maybe(e.floor) } else { missing() },
+                ]);
+            }
+        }
+    }
+    t
 }
 
 /// The control's name in plots: `readout_scale`, or with its own learning rate

@@ -16,6 +16,8 @@
 //! DIR/work/NNNN/           an unfinished cell: checkpoint.npz and progress.json after each epoch
 //! DIR/study.json           qcreep.study/2 (qcreep_reports::study)
 //! DIR/report.md, DIR/plots/*.svg
+//! DIR/epochs.csv           every epoch of every cell and of the authors' runs, one row each
+//!                          (qcreep_reports::csv: its columns)
 //! DIR/slurm/               --emit slurm: one job array per level, submit.sh, collect.sbatch
 //! ```
 //! A cell is a pure function of its identity (seeded initialisation, shuffles and subsets, on
@@ -801,7 +803,7 @@ pub struct Collected {
 }
 
 /// Merge the finished cells of `dirs` (which must hold the same study) and write
-/// `out/study.json`, `out/report.md` and `out/plots/*.svg`. `fixtures`: where the authors'
+/// `out/study.json`, `out/report.md`, `out/epochs.csv` and `out/plots/*.svg`. `fixtures`: where the authors'
 /// per-epoch logs are (`authors-torch/`, `authors-jax/`), if anywhere; `axis`: the plots' x-axis
 /// (epochs, optimizer steps or images seen).
 pub fn collect(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, command: &str, axis: qcreep_reports::plot::XAxis) -> Result<Collected, StudyError> {
@@ -934,6 +936,7 @@ pub fn collect_with(dirs: &[PathBuf], out: &Path, fixtures: Option<&Path>, comma
         }
     }
     qcreep_reports::write_json(&out.join("study.json"), &report)?;
+    qcreep_reports::write_atomic(&out.join("epochs.csv"), qcreep_reports::csv::study_epochs(&report, &logs).render().as_bytes())?;
     let md = qcreep_reports::study::markdown(&report, &paper, &logs, &plots, command, &qcreep_reports::reproduce::markdown(&report.reproduction, &report));
     qcreep_reports::write_atomic(&out.join("report.md"), md.as_bytes())?;
     Ok(Collected { report, plots, skipped_logs })
