@@ -63,7 +63,7 @@ pub struct TrainArgs {
     /// Dataset root (else $QCREEP_DATA, ./data, /usr/share/datasets).
     #[arg(long)]
     data: Option<PathBuf>,
-    /// Run folder: metrics.json and checkpoint.npz.
+    /// Run folder: metrics.json, metrics.csv (its epochs as a table) and checkpoint.npz.
     #[arg(long, default_value = "runs/train")]
     out: PathBuf,
     /// Continue the run in --out from its last completed epoch.
@@ -258,6 +258,7 @@ pub fn train(args: TrainArgs) -> Result<ExitCode> {
             test_readouts: readouts.clone(),
         };
         qcreep_reports::write_json(&files.metrics, &m)?;
+        qcreep_reports::write_atomic(&files.metrics_csv, m.epochs_csv().render().as_bytes())?;
         let e = t.epoch - 1;
         let scale = t.readout.as_ref().and_then(|r| r.scale).map(|s| format!(" | readout scale {s:.4}")).unwrap_or_default();
         bar.suspend(|| {

@@ -139,6 +139,20 @@ fn kill_9_mid_epoch_then_resume_ends_with_identical_metrics() {
     }
     assert_eq!(a["config"], b["config"]);
     assert_eq!(std::fs::read(whole.join("checkpoint.npz")).unwrap(), std::fs::read(cut.join("checkpoint.npz")).unwrap(), "identical final checkpoints");
+    // metrics.csv: rewritten with metrics.json, so the resumed run's holds all three epochs, and
+    // their metrics (not their wall times) are those of the uninterrupted run, to the bit; each
+    // number reads back to metrics.json's within the last bit (serde_json parses without
+    // `float_roundtrip`).
+    let table = |dir: &Path| -> Vec<Vec<String>> {
+        std::fs::read_to_string(dir.join("metrics.csv")).unwrap().lines().map(|l| l.split(',').take(5).map(String::from).collect()).collect()
+    };
+    let (ta, tb) = (table(&whole), table(&cut));
+    assert_eq!(ta[0], ["epoch", "train_loss", "train_acc", "test_loss", "test_acc"], "metrics.csv header");
+    assert_eq!((ta.len(), &ta), (4, &tb), "metrics.csv: three epochs, the same after kill -9 and --resume");
+    for (row, want) in ta[1..].iter().zip(floats(&a["test_losses"])) {
+        let got: f64 = row[3].parse().unwrap();
+        assert!((got - want).abs() <= 2.0 * f64::EPSILON * want.abs(), "metrics.csv test loss {got} against metrics.json's {want}");
+    }
 
     // Same seed, same device: bit-identical (determinism), as the uninterrupted run showed; a
     // different configuration is refused on resume, and an existing run is never overwritten.
@@ -279,6 +293,13 @@ fn a_level_2_run_with_a_readout_scale_trains_it_records_it_and_resumes() {
     ok(&run(&[&base[..], &["--epochs", "2", "--resume"]].concat(), &out), "--resume with --readout-scale");
     if metrics(&out)["test_readouts"].as_array().map(Vec::len) != Some(2) {
         failures.push(format!("after the resume, test_readouts: {}", metrics(&out)["test_readouts"]));
+    }
+    // metrics.csv carries the readout: the scale after each epoch, the last one the checkpoint's.
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap_or_default();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let last_scale = rows.get(2).and_then(|r| r.get(10)).and_then(|x| x.parse::<f64>().ok());
+    if rows.len() != 3 || rows[0].get(10) != Some(&"readout_scale") || last_scale != Some(scale_of(&out)) || rows[1].get(7).is_none_or(|x| x.is_empty()) {
+        failures.push(format!("metrics.csv after the resume (the scale {}):\n{csv}", scale_of(&out)));
     }
     // The scale's own learning rate: Adam moves it by about that rate a step (two steps here;
     // at least 0.13 in all even if the second step's gradient reverses and dwarfs the first's),

@@ -1,5 +1,6 @@
 //! What a run records: the per-epoch metrics under the authors' names, `metrics.json`
-//! (`qcreep.train/1`, schema below), the data a split used, and the files of a run folder.
+//! (`qcreep.train/1`, schema below) and `metrics.csv` (the same epochs as a table), the data a
+//! split used, and the files of a run folder.
 use crate::config::TrainConfig;
 use qcreep_data::datasets::{Dataset, SourceFile};
 use serde::{Deserialize, Serialize};
@@ -123,6 +124,42 @@ impl std::fmt::Display for SplitRecord {
 /// The schema of `metrics.json`.
 pub const TRAIN_SCHEMA: &str = "qcreep.train/1";
 
+/// The columns of `metrics.csv` ([`MetricsFile::epochs_csv`]).
+pub const EPOCH_COLUMNS: [&str; 11] = ["epoch", "train_loss", "train_acc", "test_loss", "test_acc", "seconds", "train_samples_per_s", "logit_range", "ce_floor_unit", "ce_floor", "readout_scale"];
+
+impl MetricsFile {
+    /// `metrics.csv`: the per-epoch part of `metrics.json` as a tidy table
+    /// ([`qcreep_reports::csv`]: quoting, numbers that read back to the bit), one row an epoch:
+    /// `epoch` (1-based), the authors' four metrics under qcreep's names (accuracies as
+    /// fractions), the epoch's wall `seconds` and `train_samples_per_s`, and at level 2 the test
+    /// pass's readout (`logit_range`, `ce_floor_unit`, `ce_floor`, and `readout_scale` with
+    /// `--readout-scale`); a value the file does not hold is an empty field. The step losses
+    /// stay in `metrics.json`.
+    pub fn epochs_csv(&self) -> qcreep_reports::csv::Table<11> {
+        use qcreep_reports::csv::{maybe, number};
+        let mut t = qcreep_reports::csv::Table::new(EPOCH_COLUMNS);
+        let m = &self.metrics;
+        for e in 0..self.epochs_completed.min(m.test_losses.len()) {
+            let at = |v: &Vec<f64>| maybe(v.get(e).copied());
+            let r = self.test_readouts.get(e);
+            t.push([
+                (e + 1).to_string(),
+                at(&m.train_losses),
+                at(&m.train_accs),
+                number(m.test_losses[e]),
+                at(&m.test_accs),
+                at(&self.epoch_seconds),
+                at(&self.train_samples_per_s),
+                maybe(r.map(|r| r.logit_range)),
+                maybe(r.map(|r| r.ce_floor_unit)),
+                maybe(r.map(|r| r.ce_floor)),
+                maybe(r.and_then(|r| r.scale)),
+            ]);
+        }
+        t
+    }
+}
+
 /// The files of a run folder.
 #[derive(Debug, Clone)]
 pub struct RunFiles {
@@ -130,11 +167,14 @@ pub struct RunFiles {
     pub checkpoint: PathBuf,
     /// `DIR/metrics.json`.
     pub metrics: PathBuf,
+    /// `DIR/metrics.csv`: the per-epoch metrics as a table ([`MetricsFile::epochs_csv`]),
+    /// rewritten with `metrics.json`.
+    pub metrics_csv: PathBuf,
 }
 
 impl RunFiles {
     /// The files in `dir`.
     pub fn new(dir: &Path) -> Self {
-        Self { checkpoint: dir.join("checkpoint.npz"), metrics: dir.join("metrics.json") }
+        Self { checkpoint: dir.join("checkpoint.npz"), metrics: dir.join("metrics.json"), metrics_csv: dir.join("metrics.csv") }
     }
 }
