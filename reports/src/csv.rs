@@ -64,15 +64,11 @@ impl<const N: usize> Table<N> {
 
     /// The CSV text: the header, then the rows, each line ended by `\n`.
     pub fn render(&self) -> String {
+        let header = self.header.map(text);
         let mut out = String::new();
-        let mut line = |fields: &mut dyn Iterator<Item = String>| {
-            let joined: Vec<String> = fields.collect();
-            out.push_str(&joined.join(","));
+        for fields in std::iter::once(&header).chain(&self.rows) {
+            out.push_str(&fields.join(","));
             out.push('\n');
-        };
-        line(&mut self.header.iter().map(|h| text(h)));
-        for r in &self.rows {
-            line(&mut r.iter().cloned());
         }
         out
     }
@@ -181,19 +177,32 @@ pub fn study_epochs(report: &StudyReport, logs: &[AuthorLog]) -> Table<22> {
             let len = ["train_loss", "train_acc", "test_loss", "test_acc"].iter().filter_map(|m| series(m, run).map(Vec::len)).max().unwrap_or(0).min(horizon);
             for e in 0..len {
                 let at = |m: &str| maybe(series(m, run).and_then(|s| s.get(e)).copied());
-                let mut row: [String; 22] = Default::default();
-                row[0] = text(&source);
-                row[1] = text("log");
-                row[2] = text(&name);
-                row[3] = text(&log.dataset);
-                row[4] = log.level.to_string();
-                row[5] = text(&source);
-                row[9] = (e + 1).to_string();
-                row[10] = at("train_loss");
-                row[11] = at("train_acc");
-                row[12] = at("test_loss");
-                row[13] = at("test_acc");
-                t.push(row);
+                // The columns in STUDY_EPOCH_COLUMNS' order, as `cell_rows` writes them; the
+                // authors' logs have no anchor, factor, seed, drift, readout or revision.
+                t.push([
+                    text(&source),
+                    text("log"),
+                    text(&name),
+                    text(&log.dataset),
+                    log.level.to_string(),
+                    text(&source),
+                    missing(),
+                    missing(),
+                    missing(),
+                    (e + 1).to_string(),
+                    at("train_loss"),
+                    at("train_acc"),
+                    at("test_loss"),
+                    at("test_acc"),
+                    missing(),
+                    missing(),
+                    missing(),
+                    missing(),
+                    missing(),
+                    missing(),
+                    missing(),
+                    missing(),
+                ]);
             }
         }
     }

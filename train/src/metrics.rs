@@ -136,7 +136,7 @@ impl MetricsFile {
     /// `--readout-scale`); a value the file does not hold is an empty field. The step losses
     /// stay in `metrics.json`.
     pub fn epochs_csv(&self) -> qcreep_reports::csv::Table<11> {
-        use qcreep_reports::csv::{maybe, number};
+        use qcreep_reports::csv::maybe;
         let mut t = qcreep_reports::csv::Table::new(EPOCH_COLUMNS);
         let m = &self.metrics;
         for e in 0..self.epochs_completed.min(m.test_losses.len()) {
@@ -146,7 +146,7 @@ impl MetricsFile {
                 (e + 1).to_string(),
                 at(&m.train_losses),
                 at(&m.train_accs),
-                number(m.test_losses[e]),
+                at(&m.test_losses),
                 at(&m.test_accs),
                 at(&self.epoch_seconds),
                 at(&self.train_samples_per_s),
